@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import tarfile
 import zipfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -61,13 +61,20 @@ def is_archive(path: str | os.PathLike) -> bool:
     return name.endswith(".zip") or name.endswith(_TAR_SUFFIXES)
 
 
+ProgressFn = Callable[[int, int], None]
+
+
 def iter_source_files(
-    path: str | os.PathLike, suffixes: Iterable[str] | None = MOCAP_SUFFIXES
+    path: str | os.PathLike,
+    suffixes: Iterable[str] | None = MOCAP_SUFFIXES,
+    progress: ProgressFn | None = None,
 ) -> Iterator[SourceFile]:
     """Yield every file under ``path`` whose suffix is in ``suffixes`` (None: all).
 
     ``path`` may be a single file, a folder (searched recursively, archives inside
     it included) or an archive (.zip, .tar, .tar.gz, .tar.xz, .tar.bz2).
+    ``progress(done, total)`` is called with bytes read from disk (compressed bytes
+    for archives) so a progress bar can show real progress while streaming.
     Raises :class:`MocapFormatError` for a missing path or a corrupt archive.
     """
     p = Path(path)
@@ -75,20 +82,35 @@ def iter_source_files(
     if not p.exists():
         raise MocapFormatError("no such file or folder", source=str(p))
     if p.is_dir():
-        for sub in sorted(p.rglob("*")):
-            if not sub.is_file():
-                continue
+        subs = [s for s in sorted(p.rglob("*")) if s.is_file()]
+        subs = [s for s in subs if is_archive(s) or _wanted(s.name, wanted)]
+        total = sum(s.stat().st_size for s in subs)
+        done = 0
+        for sub in subs:
             rel = sub.relative_to(p).as_posix()
+            size = sub.stat().st_size
             if is_archive(sub):
-                for member in _iter_archive(sub, wanted):
+                base = done
+
+                def sub_progress(d: int, _t: int, base: int = base) -> None:
+                    if progress is not None:
+                        progress(base + d, total)
+
+                for member in _iter_archive(sub, wanted, sub_progress):
                     yield SourceFile(member.label, f"{rel}/{member.relpath}", member.data)
-            elif _wanted(rel, wanted):
+            else:
                 yield SourceFile(str(sub), rel, _read(sub))
+            done += size
+            if progress is not None:
+                progress(done, total)
         return
     if is_archive(p):
-        yield from _iter_archive(p, wanted)
+        yield from _iter_archive(p, wanted, progress)
         return
-    yield SourceFile(str(p), p.name, _read(p))
+    data = _read(p)
+    if progress is not None:
+        progress(len(data), len(data))
+    yield SourceFile(str(p), p.name, data)
 
 
 def _wanted(name: str, wanted: tuple[str, ...] | None) -> bool:
@@ -102,8 +124,11 @@ def _read(p: Path) -> bytes:
         raise MocapFormatError(f"cannot read: {exc.strerror or exc}", source=str(p)) from exc
 
 
-def _iter_archive(p: Path, wanted: tuple[str, ...] | None) -> Iterator[SourceFile]:
+def _iter_archive(
+    p: Path, wanted: tuple[str, ...] | None, progress: ProgressFn | None = None
+) -> Iterator[SourceFile]:
     name = str(p).lower()
+    total = p.stat().st_size
     if name.endswith(".zip"):
         try:
             zf = zipfile.ZipFile(p)
@@ -119,13 +144,20 @@ def _iter_archive(p: Path, wanted: tuple[str, ...] | None) -> Iterator[SourceFil
                     raise MocapFormatError(
                         f"corrupt archive member ({exc})", source=f"{p}:{info.filename}"
                     ) from exc
+                if progress is not None:
+                    progress(info.header_offset + info.compress_size, total)
                 yield SourceFile(f"{p}:{info.filename}", info.filename, data)
         return
     try:
-        tf = tarfile.open(p, mode="r|*")  # streaming: .tar.xz has no random access
+        raw = open(p, "rb")  # noqa: SIM115 - closed below; its position is the progress
+    except OSError as exc:
+        raise MocapFormatError(f"cannot read: {exc.strerror or exc}", source=str(p)) from exc
+    try:
+        tf = tarfile.open(fileobj=raw, mode="r|*")  # streaming: .tar.xz has no random access
     except (tarfile.TarError, OSError, EOFError) as exc:
+        raw.close()
         raise MocapFormatError(f"not a readable tar archive ({exc})", source=str(p)) from exc
-    with tf:
+    with raw, tf:
         try:
             for info in tf:
                 if not info.isfile() or not _wanted(info.name, wanted):
@@ -134,6 +166,8 @@ def _iter_archive(p: Path, wanted: tuple[str, ...] | None) -> Iterator[SourceFil
                 if fh is None:
                     continue
                 data = fh.read()
+                if progress is not None:
+                    progress(raw.tell(), total)
                 yield SourceFile(f"{p}:{info.name}", info.name, data)
         except (tarfile.TarError, OSError, EOFError) as exc:
             raise MocapFormatError(f"corrupt or truncated archive ({exc})", source=str(p)) from exc

@@ -1,0 +1,62 @@
+"""Build the shipped character (``resources/character.json``) from CMU data.
+
+1. Rest geometry: average of the *training* subjects' ASF skeletons
+   (:func:`core.skeleton.build_character`); test subjects never shape it.
+2. Joint limits: convert all data onto that geometry, take the training poses and
+   learn per-coordinate boxes (:func:`core.skeleton.limits_from_poses`).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from core.dataset import TEST_SUBJECTS, build_database, subject_of, train_test_split
+from core.errors import DatasetError, MocapFormatError
+from core.mocap.asf import parse_asf
+from core.mocap.sources import iter_source_files
+from core.skeleton import Character, build_character, limits_from_poses
+
+LIMIT_PERCENTILES = (0.1, 99.9)
+LIMIT_WIDEN = 0.1
+
+
+def build_default_character(
+    path: str | os.PathLike, fps: float = 30.0, progress: bool = False
+) -> tuple[Character, dict]:
+    asfs = []
+    for f in iter_source_files(path, suffixes=(".asf",)):
+        if subject_of(f.relpath) in TEST_SUBJECTS:
+            continue
+        try:
+            asfs.append(parse_asf(f.text(), f.label))
+        except MocapFormatError:
+            continue
+    if not asfs:
+        raise DatasetError(f"{path}: no readable ASF skeletons of training subjects")
+    ch = build_character(asfs)
+    db, rep = build_database(path, ch, fps=fps, progress=progress)
+    train, _ = train_test_split(db)
+    if len(train) == 0:
+        raise DatasetError(f"{path}: no training poses")
+    lo, hi = limits_from_poses(db.poses[train], *LIMIT_PERCENTILES, widen=LIMIT_WIDEN)
+    ch = Character(ch.joints, lo, hi, dict(ch.provenance))
+    ch.provenance.update(
+        {
+            "limits": f"percentiles {LIMIT_PERCENTILES} of {len(train)} training poses at "
+            f"{fps:g} fps, widened by {LIMIT_WIDEN:g} x range (at least 3 degrees)",
+            "test_subjects": list(TEST_SUBJECTS),
+            "asf_files": len(asfs),
+        }
+    )
+    summary = {
+        "asf_files": len(asfs),
+        "joints": ch.n_joints,
+        "coordinates": ch.n_coords,
+        "training_poses": int(len(train)),
+        "clips_failed": len(rep.clips_failed),
+        "rest_height_m": round(ch.rest_height(), 4),
+        "limit_range_deg_median": round(float(np.degrees(np.median(hi - lo))), 1),
+    }
+    return ch, summary

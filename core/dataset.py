@@ -1,0 +1,584 @@
+"""The pose database: every readable mocap clip as character poses, with subject ids.
+
+``build_database(path)`` reads a file, folder or archive (see
+:mod:`core.mocap.sources`), converts each clip to the character
+(:mod:`core.mocap.retarget`), resamples it to a common frame rate and stacks the
+poses into one matrix (N x D) plus root trajectories, subject ids and clip names.
+Unreadable clips are reported with the reason and skipped; they still count in
+the report. The result is saved as ``.npz`` (``allow_pickle=False``).
+
+Subjects. Evaluation splits by subject (never evaluate on a subject the prior was
+trained on). Subject ids come from CMU file names (``NN_TT.*`` is subject NN),
+with the CMU groups of ``../shared/data/cmu`` documented in its README:
+``salsa_01..15`` are subject 60 and ``salsa_16..30`` subject 61, ``indian_XX``
+is subject 94, the golf swing is (probably) subject 64.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import sys
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from core.errors import DatasetError, MocapFormatError
+from core.fileio import atomic_open
+from core.mocap.sources import SourceFile, iter_source_files
+from core.skeleton import Character
+
+FORMAT_VERSION = 1
+
+#: Held-out subjects of every evaluation (never trained on). Chosen for variety:
+#: 02 walk/run/jump/punch/swordplay, 13 jumps/reaching/everyday (a Daz BVH, so the
+#: BVH path is evaluated too), 17 stealthy walk/boxing, 86 long mixed sequences
+#: (jumps, kicks, punches, sitting), 131 hops/jumps/stylised walks. About 10% of
+#: the frames.
+TEST_SUBJECTS: tuple[str, ...] = ("02", "13", "17", "86", "131")
+
+#: CMU capture rate; AMC files carry no rate.
+AMC_FPS = 120.0
+#: Per-file frame-rate corrections documented in the data's README: the salsa takes
+#: were captured at 60 Hz although their BVH header says 1/120 s.
+FPS_OVERRIDES: tuple[tuple[str, float], ...] = ((r"(^|/)salsa_\d+\.bvh$", 60.0),)
+
+_NUMBERED = re.compile(r"^(\d+)_(\d+)$")
+
+
+def subject_of(relpath: str) -> str:
+    """Subject id of a clip from its path (see the module docstring)."""
+    p = PurePosixPath(relpath)
+    stem = p.stem.lower()
+    m = _NUMBERED.match(stem)
+    if m:
+        return f"{int(m.group(1)):02d}"
+    m = re.match(r"^salsa_(\d+)$", stem)
+    if m:
+        return "60" if int(m.group(1)) <= 15 else "61"
+    if stem.startswith("indian_"):
+        return "94"
+    if stem.startswith("golf"):
+        return "64"
+    if re.fullmatch(r"\d+", stem):
+        return f"{int(stem):02d}"
+    parent = p.parent.name
+    return parent if parent else stem
+
+
+def _fps_override(relpath: str) -> float | None:
+    for pattern, fps in FPS_OVERRIDES:
+        if re.search(pattern, relpath):
+            return fps
+    return None
+
+
+# --- clip listing and statistics --------------------------------------------------------
+
+
+@dataclass
+class ClipInfo:
+    name: str  # path relative to the opened root
+    label: str  # what messages show (file or archive:member)
+    subject: str
+    fmt: str  # amc | bvh-motionbuilder | bvh-daz | bvh
+    frames: int  # as stored in the file
+    fps: float
+    error: str | None = None
+
+    @property
+    def seconds(self) -> float:
+        return self.frames / self.fps if self.fps > 0 else 0.0
+
+
+_BVH_FRAMES = re.compile(rb"Frames:\s*(\d+)")
+_BVH_TIME = re.compile(rb"Frame\s+Time:\s*([0-9.eE+-]+)")
+
+
+def bvh_flavour(text_head: bytes | str) -> str:
+    """Which CMU conversion a BVH is, from its joint names."""
+    head = text_head if isinstance(text_head, bytes) else text_head.encode()
+    if b"LHipJoint" in head and b"LowerBack" in head:
+        return "bvh-motionbuilder"
+    if b"abdomen" in head and (b"lButtock" in head or b"lThigh" in head):
+        return "bvh-daz"
+    return "bvh"
+
+
+def _quick_info(f: SourceFile) -> ClipInfo | None:
+    """Frame count and rate without a full parse (for ``data stats``)."""
+    if f.suffix == ".amc":
+        text = f.data
+        frames = len(re.findall(rb"(?m)^[ \t]*\d+[ \t]*\r?$", text))
+        return ClipInfo(f.relpath, f.label, subject_of(f.relpath), "amc", frames, AMC_FPS)
+    if f.suffix == ".bvh":
+        m = _BVH_FRAMES.search(f.data)
+        t = _BVH_TIME.search(f.data)
+        frames = int(m.group(1)) if m else 0
+        try:
+            ft = float(t.group(1)) if t else 0.0
+        except ValueError:
+            ft = 0.0
+        fps = _fps_override(f.relpath) or (1.0 / ft if ft > 0 else 0.0)
+        err = None if m and t else "no Frames:/Frame Time: header"
+        fmt = bvh_flavour(f.data[:20000])
+        return ClipInfo(f.relpath, f.label, subject_of(f.relpath), fmt, frames, fps, err)
+    return None
+
+
+def stats(path: str | os.PathLike, progress: bool = False) -> dict:
+    """Clips, frames (as stored), subjects and seconds, overall and by format."""
+    clips: list[ClipInfo] = []
+    with _progress_bar(progress, "scanning") as bar:
+        for f in iter_source_files(path, progress=bar):
+            info = _quick_info(f)
+            if info is not None:
+                clips.append(info)
+    return _summarise(clips)
+
+
+def _summarise(clips: Iterable[ClipInfo]) -> dict:
+    clips = list(clips)
+
+    def block(cs: list[ClipInfo]) -> dict:
+        return {
+            "clips": len(cs),
+            "frames": int(sum(c.frames for c in cs)),
+            "subjects": len({c.subject for c in cs}),
+            "seconds": round(float(sum(c.seconds for c in cs)), 1),
+        }
+
+    out = block(clips)
+    out["by_format"] = {
+        fmt: block([c for c in clips if c.fmt == fmt]) for fmt in sorted({c.fmt for c in clips})
+    }
+    return out
+
+
+# --- the database -----------------------------------------------------------------
+
+
+@dataclass
+class PoseDatabase:
+    """Poses of the character stacked over clips.
+
+    ``poses`` (N, D) joint coordinates; ``root`` (N, 6) root translation (metres)
+    and orientation (rotation vector); ``clip`` (N,) index into the clip arrays;
+    ``frame`` (N,) frame index in the source file (0-based, after any reference
+    frame was dropped).
+    """
+
+    poses: np.ndarray
+    root: np.ndarray
+    clip: np.ndarray
+    frame: np.ndarray
+    clip_names: np.ndarray  # (C,) str
+    clip_subjects: np.ndarray  # (C,) str
+    clip_formats: np.ndarray  # (C,) str
+    clip_source_fps: np.ndarray  # (C,) float
+    fps: float
+    coordinate_names: np.ndarray  # (D,) str
+    provenance: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    @property
+    def subjects(self) -> np.ndarray:
+        """(N,) subject id of every pose."""
+        return self.clip_subjects[self.clip]
+
+    @property
+    def pose_vectors(self) -> np.ndarray:
+        """(N, 6+D) full pose vectors x = (t, r, q)."""
+        return np.concatenate([self.root, self.poses], axis=1)
+
+    def subset(self, mask: np.ndarray) -> PoseDatabase:
+        idx = np.flatnonzero(mask) if np.asarray(mask).dtype == bool else np.asarray(mask)
+        return PoseDatabase(
+            self.poses[idx],
+            self.root[idx],
+            self.clip[idx],
+            self.frame[idx],
+            self.clip_names,
+            self.clip_subjects,
+            self.clip_formats,
+            self.clip_source_fps,
+            self.fps,
+            self.coordinate_names,
+            dict(self.provenance),
+        )
+
+    def save(self, path: str | os.PathLike) -> None:
+        import json
+
+        arrays = {
+            "format_version": np.array(FORMAT_VERSION),
+            "poses": self.poses.astype(np.float32),
+            "root": self.root.astype(np.float32),
+            "clip": self.clip.astype(np.int32),
+            "frame": self.frame.astype(np.int32),
+            "clip_names": np.asarray(self.clip_names, dtype=str),
+            "clip_subjects": np.asarray(self.clip_subjects, dtype=str),
+            "clip_formats": np.asarray(self.clip_formats, dtype=str),
+            "clip_source_fps": np.asarray(self.clip_source_fps, dtype=float),
+            "fps": np.array(self.fps),
+            "coordinate_names": np.asarray(self.coordinate_names, dtype=str),
+            "provenance": np.array(json.dumps(self.provenance)),
+        }
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> PoseDatabase:
+        import json
+        import zipfile
+
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            raise DatasetError(f"{path}: not a readable pose database ({exc})") from None
+        need = (
+            "format_version poses root clip frame clip_names clip_subjects clip_formats "
+            "clip_source_fps fps coordinate_names"
+        ).split()
+        for k in need:
+            if k not in data:
+                raise DatasetError(f"{path}: missing array {k!r}")
+        if int(data["format_version"]) != FORMAT_VERSION:
+            raise DatasetError(
+                f"{path}: format_version {int(data['format_version'])}, expected {FORMAT_VERSION}"
+            )
+        poses = data["poses"].astype(float)
+        N = len(poses)
+        C = len(data["clip_names"])
+        checks = [
+            ("poses", poses.ndim == 2),
+            ("root", data["root"].shape == (N, 6)),
+            ("clip", data["clip"].shape == (N,) and (N == 0 or data["clip"].max() < C)),
+            ("frame", data["frame"].shape == (N,)),
+            ("clip_subjects", data["clip_subjects"].shape == (C,)),
+            ("clip_formats", data["clip_formats"].shape == (C,)),
+            ("coordinate_names", data["coordinate_names"].shape == (poses.shape[1],)),
+        ]
+        for k, ok in checks:
+            if not ok:
+                raise DatasetError(f"{path}: array {k!r} has an inconsistent shape")
+        if not np.all(np.isfinite(poses)) or not np.all(np.isfinite(data["root"])):
+            raise DatasetError(f"{path}: poses contain NaN or infinite values")
+        prov = json.loads(str(data["provenance"])) if "provenance" in data else {}
+        return cls(
+            poses,
+            data["root"].astype(float),
+            data["clip"].astype(int),
+            data["frame"].astype(int),
+            data["clip_names"],
+            data["clip_subjects"],
+            data["clip_formats"],
+            data["clip_source_fps"].astype(float),
+            float(data["fps"]),
+            data["coordinate_names"],
+            prov,
+        )
+
+
+def train_test_split(
+    db: PoseDatabase, test_subjects: Iterable[str] = TEST_SUBJECTS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of training and test poses, split by subject (never mixed)."""
+    test = {str(s) for s in test_subjects}
+    is_test = np.isin(db.subjects, sorted(test))
+    return np.flatnonzero(~is_test), np.flatnonzero(is_test)
+
+
+# --- conversion ------------------------------------------------------------------
+
+
+@dataclass
+class BuildReport:
+    clips_read: int = 0
+    clips_failed: list[tuple[str, str]] = field(default_factory=list)
+    frames_stored: int = 0  # in the files that were read
+    frames_kept: int = 0  # after resampling
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict:
+        return {
+            "clips_read": self.clips_read,
+            "clips_failed": len(self.clips_failed),
+            "failures": [{"clip": c, "reason": r} for c, r in self.clips_failed],
+            "frames_stored": self.frames_stored,
+            "frames_kept": self.frames_kept,
+            "build_seconds": round(self.seconds, 1),
+        }
+
+
+@dataclass
+class ConvertedClip:
+    name: str
+    label: str
+    subject: str
+    fmt: str
+    fps: float
+    frames_stored: int
+    poses: np.ndarray  # (F, 6+D) after dropping any converter reference frame
+    first_frame: int  # index of poses[0] in the stored frames
+
+
+def resample_indices(n: int, source_fps: float, fps: float | None) -> np.ndarray:
+    """Frames to keep when going from ``source_fps`` to ``fps`` (nearest frame, no
+    interpolation: every kept pose is a real captured pose)."""
+    if fps is None or fps <= 0 or fps >= source_fps or n == 0:
+        return np.arange(n)
+    step = source_fps / fps
+    idx = np.round(np.arange(0, n - 1e-9, step)).astype(int)
+    return np.unique(idx[idx < n])
+
+
+def iter_converted(
+    path: str | os.PathLike,
+    ch: Character,
+    on_error: Callable[[str, str], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+):
+    """Yield :class:`ConvertedClip` for every readable clip under ``path``.
+
+    AMC files are paired with the ASF of their folder (the one whose name matches
+    the AMC's subject prefix if there are several). An archive streams in member
+    order, so AMCs wait for their folder's ASF; any left without one are reported.
+    """
+    from core.mocap.amc import bind_amc, parse_amc
+    from core.mocap.asf import parse_asf
+    from core.mocap.retarget import amc_to_poses
+
+    asfs: dict[str, dict[str, object]] = {}  # folder -> stem -> AsfSkeleton | error str
+    pending: dict[str, list[SourceFile]] = {}
+
+    def report(name: str, reason: str) -> None:
+        if on_error is not None:
+            on_error(name, reason)
+
+    def convert_amc(f: SourceFile, asf) -> ConvertedClip | None:
+        try:
+            amc = parse_amc(f.text(), f.label)
+            X = amc_to_poses(asf, bind_amc(amc, asf), ch)
+        except MocapFormatError as exc:
+            report(f.relpath, str(exc))
+            return None
+        return ConvertedClip(
+            f.relpath, f.label, subject_of(f.relpath), "amc", AMC_FPS, len(X), X, 0
+        )
+
+    def pick_asf(f: SourceFile):
+        cands = asfs.get(f.parent, {})
+        if not cands:
+            return None
+        prefix = f.stem.split("_")[0]
+        if prefix in cands:
+            return cands[prefix]
+        if len(cands) == 1:
+            return next(iter(cands.values()))
+        return None
+
+    for f in iter_source_files(path, progress=progress):
+        if f.suffix == ".asf":
+            try:
+                asfs.setdefault(f.parent, {})[f.stem] = parse_asf(f.text(), f.label)
+            except MocapFormatError as exc:
+                asfs.setdefault(f.parent, {})[f.stem] = str(exc)
+                report(f.relpath, str(exc))
+            for g in list(pending.get(f.parent, [])):
+                asf = pick_asf(g)
+                if asf is not None:
+                    pending[f.parent].remove(g)
+                    if isinstance(asf, str):
+                        report(g.relpath, f"its ASF could not be read: {asf}")
+                    else:
+                        clip = convert_amc(g, asf)
+                        if clip is not None:
+                            yield clip
+        elif f.suffix == ".amc":
+            asf = pick_asf(f)
+            if asf is None:
+                pending.setdefault(f.parent, []).append(f)
+            elif isinstance(asf, str):
+                report(f.relpath, f"its ASF could not be read: {asf}")
+            else:
+                clip = convert_amc(f, asf)
+                if clip is not None:
+                    yield clip
+        elif f.suffix == ".bvh":
+            clip = _convert_bvh(f, ch, report)
+            if clip is not None:
+                yield clip
+    for folder, files in pending.items():
+        for g in files:
+            report(g.relpath, f"no ASF skeleton for this AMC in {folder or '.'}")
+
+
+def _convert_bvh(f: SourceFile, ch: Character, report) -> ConvertedClip | None:
+    try:
+        from core.mocap.bvh import parse_bvh
+        from core.mocap.retarget import bvh_to_poses
+    except ImportError as exc:  # pragma: no cover - during development only
+        report(f.relpath, f"BVH support unavailable ({exc})")
+        return None
+    try:
+        motion = parse_bvh(f.text(), f.label)
+        X, first = bvh_to_poses(motion, ch)
+    except MocapFormatError as exc:
+        report(f.relpath, str(exc))
+        return None
+    fps = _fps_override(f.relpath) or (1.0 / motion.frame_time if motion.frame_time > 0 else 0)
+    if fps <= 0:
+        report(f.relpath, "Frame Time must be positive")
+        return None
+    return ConvertedClip(
+        f.relpath,
+        f.label,
+        subject_of(f.relpath),
+        bvh_flavour(f.data[:20000]),
+        fps,
+        motion.frames.shape[0],
+        X,
+        first,
+    )
+
+
+def build_database(
+    path: str | os.PathLike,
+    ch: Character,
+    fps: float | None = 30.0,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> tuple[PoseDatabase, BuildReport]:
+    """Convert every readable clip under ``path`` (see :func:`iter_converted`)."""
+    t0 = time.perf_counter()
+    rep = BuildReport()
+    poses, roots, clip_idx, frame_idx = [], [], [], []
+    names, subjects, formats, src_fps = [], [], [], []
+
+    def on_error(name: str, reason: str) -> None:
+        rep.clips_failed.append((name, reason))
+        if log is not None:
+            log(f"skipped {name}: {reason}")
+
+    with _progress_bar(progress, "converting") as bar:
+        for clip in iter_converted(path, ch, on_error=on_error, progress=bar):
+            keep = resample_indices(len(clip.poses), clip.fps, fps)
+            X = clip.poses[keep]
+            c = len(names)
+            names.append(clip.name)
+            subjects.append(clip.subject)
+            formats.append(clip.fmt)
+            src_fps.append(clip.fps)
+            poses.append(X[:, 6:])
+            roots.append(X[:, :6])
+            clip_idx.append(np.full(len(X), c, dtype=np.int32))
+            frame_idx.append((keep + clip.first_frame).astype(np.int32))
+            rep.clips_read += 1
+            rep.frames_stored += clip.frames_stored
+            rep.frames_kept += len(X)
+    if not names:
+        raise DatasetError(f"{path}: no readable motion clips")
+    D = ch.n_coords
+    db = PoseDatabase(
+        poses=np.concatenate(poses) if poses else np.zeros((0, D)),
+        root=np.concatenate(roots) if roots else np.zeros((0, 6)),
+        clip=np.concatenate(clip_idx),
+        frame=np.concatenate(frame_idx),
+        clip_names=np.array(names, dtype=str),
+        clip_subjects=np.array(subjects, dtype=str),
+        clip_formats=np.array(formats, dtype=str),
+        clip_source_fps=np.array(src_fps, dtype=float),
+        fps=float(fps) if fps else 0.0,
+        coordinate_names=np.array(ch.coord_names, dtype=str),
+        provenance={
+            "source": str(path),
+            "fps": fps,
+            "character": ch.provenance,
+            "clips_failed": len(rep.clips_failed),
+        },
+    )
+    rep.seconds = time.perf_counter() - t0
+    return db, rep
+
+
+# --- cache ---------------------------------------------------------------------------
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("POSETRACE_CACHE", Path.home() / ".cache" / "posetrace"))
+
+
+def _cache_key(path: Path, fps: float | None, ch: Character) -> str:
+    h = hashlib.sha256()
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    for p in files:
+        st = p.stat()
+        h.update(f"{p}:{st.st_size}:{st.st_mtime_ns};".encode())
+    h.update(f"fps={fps};v={FORMAT_VERSION};".encode())
+    import json
+
+    h.update(json.dumps(ch.to_dict(), sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def load_or_build(
+    path: str | os.PathLike, ch: Character, fps: float | None = 30.0, progress: bool = False
+) -> PoseDatabase:
+    """A ``.npz`` pose database as is, or a mocap path converted once and cached
+    (keyed by the files' sizes and times, the frame rate and the character)."""
+    p = Path(path)
+    if p.is_file() and p.suffix == ".npz":
+        return PoseDatabase.load(p)
+    if not p.exists():
+        raise DatasetError(f"{p}: no such file or folder")
+    target = cache_dir() / f"poses-{_cache_key(p, fps, ch)}.npz"
+    if target.is_file():
+        try:
+            return PoseDatabase.load(target)
+        except DatasetError:
+            pass  # a stale or broken cache entry is rebuilt
+    db, _ = build_database(p, ch, fps=fps, progress=progress)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    db.save(target)
+    return db
+
+
+# --- progress -----------------------------------------------------------------------
+
+
+class _progress_bar:
+    """Byte-based tqdm bar fed by :func:`iter_source_files`' progress callback."""
+
+    def __init__(self, enabled: bool, desc: str):
+        self.enabled = enabled and sys.stderr is not None
+        self.desc = desc
+        self.bar = None
+
+    def __enter__(self):
+        if not self.enabled:
+            return None
+        from tqdm import tqdm
+
+        # disable=None: no bar when stderr is not a terminal (logs, CI)
+        self.bar = tqdm(
+            total=0, unit="B", unit_scale=True, desc=self.desc, leave=False, disable=None
+        )
+        return self
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is not None:
+            if self.bar.total != total:
+                self.bar.total = total
+            self.bar.update(done - self.bar.n)
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -1,0 +1,107 @@
+"""BVH export of character poses (Blender, Maya, MotionBuilder) and clip conversion.
+
+Every joint of the character is written, with three rotation channels (rigid
+joints carry zeros), the root with three position channels, Y up, in centimetres
+by default. Joint names are MotionBuilder-style (``Hips``, ``LeftUpLeg``...), the
+naming HumanIK and Blender's importers map automatically.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import MocapFormatError
+from core.kinematics import local_rotations_batch
+from core.skeleton import Character
+
+UNITS = {"cm": 100.0, "m": 1.0}
+
+
+def write_character_bvh(
+    path: str | os.PathLike,
+    ch: Character,
+    X: np.ndarray,
+    fps: float = 30.0,
+    unit: str = "cm",
+) -> Path:
+    """Write poses X (F, 6+D) or one pose (6+D,) as a BVH of the character (atomic)."""
+    from core.mocap.bvh import write_bvh
+
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    if X.shape[1] != ch.n_pose:
+        raise ValueError(f"poses must have {ch.n_pose} numbers, got {X.shape[1]}")
+    if not np.all(np.isfinite(X)):
+        raise ValueError("poses contain NaN or infinite values")
+    if unit not in UNITS:
+        raise ValueError(f"unit must be one of {sorted(UNITS)}, got {unit!r}")
+    A = local_rotations_batch(ch, X)
+    ends = [jt.bone.copy() if not ch.children(j) else None for j, jt in enumerate(ch.joints)]
+    return write_bvh(
+        path,
+        names=[jt.bvh_name for jt in ch.joints],
+        parents=ch.parents,
+        offsets=np.array([jt.offset for jt in ch.joints]),
+        end_sites=ends,
+        root_positions=X[:, :3],
+        local_rotations=A,
+        frame_time=1.0 / fps,
+        rotation_order="ZYX",
+        unit_scale=UNITS[unit],
+    )
+
+
+def convert_clip(
+    src: Path,
+    dst: Path,
+    asf: str | None = None,
+    fps: float | None = None,
+    unit: str = "cm",
+    ch: Character | None = None,
+) -> int:
+    """Convert one AMC (with its ASF) or BVH clip to the character's BVH; frames written."""
+    from core.dataset import AMC_FPS, _fps_override, resample_indices
+    from core.mocap.amc import bind_amc, parse_amc
+    from core.mocap.asf import parse_asf
+    from core.mocap.bvh import read_bvh
+    from core.mocap.retarget import amc_to_poses, bvh_to_poses
+    from core.skeleton import default_character
+
+    ch = ch or default_character()
+    if not src.is_file():
+        raise MocapFormatError("no such file", str(src))
+    suffix = src.suffix.lower()
+    if suffix == ".amc":
+        asf_path = Path(asf) if asf else _find_asf(src)
+        skel = parse_asf(asf_path.read_text(errors="replace"), str(asf_path))
+        amc = parse_amc(src.read_text(errors="replace"), str(src))
+        X = amc_to_poses(skel, bind_amc(amc, skel), ch)
+        src_fps = AMC_FPS
+    elif suffix == ".bvh":
+        motion = read_bvh(src)
+        X, _ = bvh_to_poses(motion, ch)
+        src_fps = _fps_override(src.name) or motion.fps
+    else:
+        raise MocapFormatError("expected an .amc or .bvh file", str(src))
+    keep = resample_indices(len(X), src_fps, fps)
+    out_fps = fps if fps and fps < src_fps else src_fps
+    write_character_bvh(dst, ch, X[keep], fps=out_fps, unit=unit)
+    return len(keep)
+
+
+def _find_asf(amc: Path) -> Path:
+    cands = sorted(amc.parent.glob("*.asf")) + sorted(amc.parent.glob("*.ASF"))
+    prefix = amc.stem.split("_")[0]
+    for c in cands:
+        if c.stem == prefix:
+            return c
+    if len(cands) == 1:
+        return cands[0]
+    raise MocapFormatError(
+        "no ASF skeleton found next to this AMC (pass --asf)"
+        if not cands
+        else f"several ASF files next to this AMC ({', '.join(c.name for c in cands)}): pass --asf",
+        str(amc),
+    )
