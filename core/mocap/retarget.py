@@ -299,7 +299,7 @@ def _daz_to_poses(motion, ch: Character, first: int) -> np.ndarray:
     from core.mocap.bvh import bvh_world_transforms
 
     names = list(motion.skeleton.names)
-    for cj, (src, _) in DAZ_MAP.items():
+    for src, _share in DAZ_MAP.values():
         if src not in names:
             raise MocapFormatError(f"Daz-friendly BVH without joint {src!r}", motion.source)
     P, Ws = bvh_world_transforms(motion)
