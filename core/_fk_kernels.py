@@ -238,3 +238,12 @@ def points_jacobian(
             J_out[m, 0, 3 + c] = wy * dz - wz * dy
             J_out[m, 1, 3 + c] = wz * dx - wx * dz
             J_out[m, 2, 3 + c] = wx * dy - wy * dx
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def fk_single(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P):
+    """World rotations W (J,3,3) and positions P (J,3) of one pose."""
+    A = np.empty((3, 3))
+    t1 = np.empty((3, 3))
+    t2 = np.empty((3, 3))
+    _fk_one(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P, A, t1, t2)

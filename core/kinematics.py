@@ -189,8 +189,20 @@ def forward(ch: Character, x: np.ndarray) -> FKResult:
 
 
 def joint_positions(ch: Character, x: np.ndarray) -> np.ndarray:
-    """World positions (J,3) of every joint for one pose."""
-    return forward(ch, x).positions
+    """World positions (J,3) of every joint for one pose (compiled)."""
+    return world_transforms(ch, x)[0]
+
+
+def world_transforms(ch: Character, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (J,3) and rotations (J,3,3) of one pose (compiled)."""
+    m = _model(ch)
+    x = np.ascontiguousarray(_check_pose(m, x))
+    P = np.empty((m.n_joints, 3))
+    W = np.empty((m.n_joints, 3, 3))
+    _kern.fk_single(
+        x, m.parents, m.offsets, m.k_kind, m.k_cstart, m.k_frames, m.k_ax1, m.k_ax2, W, P
+    )
+    return P, W
 
 
 @dataclass

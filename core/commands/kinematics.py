@@ -37,6 +37,7 @@ def bench_fk(batch: int = 1_000_000, repeats: int = 7, seed: int = 0) -> dict:
     pts20 = K.compile_points(ch, names[: 20 * 3 : 3])
     X1 = random_poses(64)
     K.forward(ch, X1[0])
+    K.world_transforms(ch, X1[0])
     K.point_jacobian(ch, X1[0], pts20)  # compile / warm caches
     K.forward_batch(ch, X1)
 
@@ -49,7 +50,8 @@ def bench_fk(batch: int = 1_000_000, repeats: int = 7, seed: int = 0) -> dict:
             runs.append((time.perf_counter() - t0) / n * 1e6)
         return statistics.median(runs)
 
-    fk_us = per_call_us(lambda x: K.forward(ch, x), 300)
+    fk_us = per_call_us(lambda x: K.world_transforms(ch, x), 3000)
+    fk_numpy_us = per_call_us(lambda x: K.forward(ch, x), 300)
     jac_us = per_call_us(lambda x: K.point_jacobian(ch, x, pts20), 3000)
     XB = random_poses(batch)
     rates = []
@@ -60,11 +62,13 @@ def bench_fk(batch: int = 1_000_000, repeats: int = 7, seed: int = 0) -> dict:
     return {
         "fk_us": round(fk_us, 2),
         "fk_jacobian_us": round(jac_us, 2),
+        "fk_numpy_reference_us": round(fk_numpy_us, 2),
         "batch_poses_per_s": round(statistics.median(rates)),
         "points": len(pts20),
         "batch": batch,
         "repeats": repeats,
-        "note": "fk_us: numpy reference FK (world rotations + positions of all 31 joints); "
+        "note": "fk_us: compiled FK, world rotations + positions of all 31 joints; "
+        "fk_numpy_reference_us: the numpy implementation the tests check against; "
         "fk_jacobian_us: compiled positions + Jacobians of 20 body points (solver path); "
         "batch: compiled, 2 threads",
     }
