@@ -1,0 +1,487 @@
+"""User constraints on the pose: one class per type, each a residual with its Jacobian.
+
+Every term of the MAP energy is ``sum(residual**2)`` with residuals already divided
+by the constraint's own sigma (user-adjustable, live), so a constraint's energy is
+``|f(x) - target|^2 / sigma^2`` exactly as in DESIGN. Types:
+
+* :class:`Point2D`   ``|P(F(x;p)) - y|^2 / s^2``           (pixels in a camera)
+* :class:`Point3D`   ``|F(x;p) - z|^2 / s^2``              (metres)
+* :class:`Distance3D` ``(|F(x;a) - F(x;b)| - D)^2 / s^2``
+* :class:`Distance2D` ``(|P(F(x;a)) - P(F(x;b))| - d)^2 / s^2``
+* :class:`Orientation2D` ``(1 - u(x).a)^2 / s^2``, u the unit projected bone direction
+* :class:`Fixed`     ``|F(x;p) - F(x0;p)|^2 / s^2``        (keep a point where it was)
+
+Body points are any point on a bone: a landmark name (``"left_knee"``), a joint
+(``"ltibia"``), ``"joint.mid"`` / ``"joint.end"``, or ``{"joint": ..., "offset": [x,
+y, z]}`` (metres in the bone's rest frame). A :class:`ConstraintSet` holds the
+constraints and the cameras they refer to, emits a signal on every change, and
+serialises to schema-versioned JSON (documented in the README).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import os
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from core.camera import PinholeCamera
+from core.errors import CameraError, ConstraintError
+from core.events import Signal
+from core.skeleton import BodyPoint, Character
+
+FORMAT = "posetrace-constraints"
+FORMAT_VERSION = 1
+
+#: Default sigmas: pixels for screen-space terms, metres for 3D terms, unitless for
+#: orientation (1 - cos). Chosen so that a satisfied constraint dominates the prior
+#: (see ``posetrace eval`` for how they were picked).
+DEFAULT_SIGMA = {
+    "point2d": 2.0,
+    "point3d": 0.01,
+    "distance3d": 0.01,
+    "distance2d": 2.0,
+    "orientation2d": 0.002,
+    "fixed": 0.01,
+}
+
+_ids = itertools.count(1)
+
+
+def _new_id(kind: str) -> str:
+    return f"{kind}-{next(_ids)}"
+
+
+# --- body points in JSON --------------------------------------------------------------
+
+
+def point_to_json(p: str | Mapping | tuple) -> str | dict:
+    if isinstance(p, str):
+        return p
+    if isinstance(p, Mapping):
+        return {"joint": str(p["joint"]), "offset": [float(v) for v in p["offset"]]}
+    if isinstance(p, tuple):
+        return {"joint": str(p[0]), "offset": [float(v) for v in p[1]]}
+    raise TypeError(f"body point must be a name or (joint, offset), got {p!r}")
+
+
+def resolve_point(ch: Character, p: str | Mapping | tuple, where: str) -> BodyPoint:
+    try:
+        if isinstance(p, Mapping):
+            if set(p) - {"joint", "offset"} or "joint" not in p:
+                raise KeyError(f"expected {{'joint': ..., 'offset': [x, y, z]}}, got {p!r}")
+            return ch.body_point((p["joint"], p.get("offset", (0.0, 0.0, 0.0))))
+        return ch.body_point(p)
+    except (KeyError, TypeError, ValueError) as exc:
+        msg = exc.args[0] if exc.args else str(exc)
+        raise ConstraintError(f"{where}: {msg}") from None
+
+
+def _vec(value: Any, n: int, where: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConstraintError(f"{where}: expected {n} numbers, got {value!r}") from None
+    if v.shape != (n,):
+        raise ConstraintError(f"{where}: expected {n} numbers, got {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise ConstraintError(f"{where}: must be finite, got {v.tolist()}")
+    return v
+
+
+def _positive(value: Any, where: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConstraintError(f"{where}: expected a number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise ConstraintError(f"{where}: must be positive and finite, got {value!r}")
+    return v
+
+
+def _nonneg(value: Any, where: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConstraintError(f"{where}: expected a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise ConstraintError(f"{where}: must be >= 0 and finite, got {value!r}")
+    return v
+
+
+# --- constraint types -----------------------------------------------------------------
+
+
+@dataclass
+class Constraint:
+    """Base: an id, a sigma, an enabled flag and an optional ``source`` (the sketch that
+    produced it). Subclasses list their body points and fields."""
+
+    kind: ClassVar[str] = ""
+    screen: ClassVar[bool] = False  # needs a camera
+    point_fields: ClassVar[tuple[str, ...]] = ()
+
+    sigma: float = 0.0
+    id: str = ""
+    enabled: bool = True
+    source: str | None = None
+    camera: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.id:
+            self.id = _new_id(self.kind)
+        if not self.sigma:
+            self.sigma = DEFAULT_SIGMA[self.kind]
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind} {self.id}"
+
+    def points(self) -> list:
+        return [getattr(self, f) for f in self.point_fields]
+
+    def validate(self, ch: Character, cameras: Mapping[str, PinholeCamera]) -> None:
+        """Raise :class:`ConstraintError` naming this constraint and the bad field."""
+        where = self.label
+        _positive(self.sigma, f"{where}: field 'sigma'")
+        for f in self.point_fields:
+            resolve_point(ch, getattr(self, f), f"{where}: field '{f}'")
+        if self.screen:
+            if self.camera not in cameras:
+                raise ConstraintError(
+                    f"{where}: field 'camera': unknown camera {self.camera!r}"
+                    f" (known: {', '.join(sorted(cameras)) or 'none'})"
+                )
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"type": self.kind, "id": self.id, "sigma": self.sigma}
+        if not self.enabled:
+            d["enabled"] = False
+        if self.source is not None:
+            d["source"] = self.source
+        if self.screen:
+            d["camera"] = self.camera
+        for f in self.point_fields:
+            d[f] = point_to_json(getattr(self, f))
+        d.update(self._fields_to_dict())
+        return d
+
+    def _fields_to_dict(self) -> dict:
+        return {}
+
+
+@dataclass
+class Point2D(Constraint):
+    kind: ClassVar[str] = "point2d"
+    screen: ClassVar[bool] = True
+    point_fields: ClassVar[tuple[str, ...]] = ("point",)
+    point: Any = "pelvis"
+    target: Any = (0.0, 0.0)
+
+    def validate(self, ch, cameras) -> None:
+        super().validate(ch, cameras)
+        self.target = _vec(self.target, 2, f"{self.label}: field 'target'")
+
+    def _fields_to_dict(self) -> dict:
+        return {"target": [float(v) for v in self.target]}
+
+
+@dataclass
+class Point3D(Constraint):
+    kind: ClassVar[str] = "point3d"
+    point_fields: ClassVar[tuple[str, ...]] = ("point",)
+    point: Any = "pelvis"
+    target: Any = (0.0, 0.0, 0.0)
+
+    def validate(self, ch, cameras) -> None:
+        super().validate(ch, cameras)
+        self.target = _vec(self.target, 3, f"{self.label}: field 'target'")
+
+    def _fields_to_dict(self) -> dict:
+        return {"target": [float(v) for v in self.target]}
+
+
+@dataclass
+class Fixed(Point3D):
+    """Keep a body point where it is: the target is captured from the pose at creation
+    (:meth:`ConstraintSet.add_fixed`) and stored, so a saved set is reproducible."""
+
+    kind: ClassVar[str] = "fixed"
+
+
+@dataclass
+class Distance3D(Constraint):
+    kind: ClassVar[str] = "distance3d"
+    point_fields: ClassVar[tuple[str, ...]] = ("a", "b")
+    a: Any = "left_wrist"
+    b: Any = "right_wrist"
+    distance: float = 0.0
+
+    def validate(self, ch, cameras) -> None:
+        super().validate(ch, cameras)
+        self.distance = _nonneg(self.distance, f"{self.label}: field 'distance'")
+
+    def _fields_to_dict(self) -> dict:
+        return {"distance": float(self.distance)}
+
+
+@dataclass
+class Distance2D(Distance3D):
+    kind: ClassVar[str] = "distance2d"
+    screen: ClassVar[bool] = True
+
+
+@dataclass
+class Orientation2D(Constraint):
+    """The projected bone from ``a`` to ``b`` should point along ``direction`` (pixels,
+    y down). ``bone="lradius"`` is shorthand for a = the joint, b = its bone's end."""
+
+    kind: ClassVar[str] = "orientation2d"
+    screen: ClassVar[bool] = True
+    point_fields: ClassVar[tuple[str, ...]] = ("a", "b")
+    a: Any = "lradius"
+    b: Any = "lradius.end"
+    direction: Any = (1.0, 0.0)
+
+    def validate(self, ch, cameras) -> None:
+        super().validate(ch, cameras)
+        d = _vec(self.direction, 2, f"{self.label}: field 'direction'")
+        n = float(np.linalg.norm(d))
+        if n < 1e-12:
+            raise ConstraintError(f"{self.label}: field 'direction': must not be zero")
+        self.direction = d / n
+
+    def _fields_to_dict(self) -> dict:
+        return {"direction": [float(v) for v in self.direction]}
+
+
+TYPES: dict[str, type[Constraint]] = {
+    c.kind: c for c in (Point2D, Point3D, Fixed, Distance3D, Distance2D, Orientation2D)
+}
+
+
+def constraint_from_dict(d: Mapping, where: str = "constraint") -> Constraint:
+    if not isinstance(d, Mapping):
+        raise ConstraintError(f"{where}: expected an object, got {type(d).__name__}")
+    kind = d.get("type")
+    cls = TYPES.get(kind)  # type: ignore[arg-type]
+    if cls is None:
+        raise ConstraintError(
+            f"{where}: field 'type': unknown constraint type {kind!r}"
+            f" (known: {', '.join(sorted(TYPES))})"
+        )
+    args = dict(d)
+    args.pop("type")
+    if "bone" in args and cls is Orientation2D:
+        bone = str(args.pop("bone"))
+        args.setdefault("a", bone)
+        args.setdefault("b", f"{bone}.end")
+    allowed = {f for f in cls.__dataclass_fields__ if not f.startswith("_")}
+    unknown = set(args) - allowed
+    if unknown:
+        cid = args.get("id", "?")
+        raise ConstraintError(
+            f"{where} ({kind} {cid}): unknown field(s) {', '.join(sorted(unknown))}"
+        )
+    try:
+        return cls(**args)
+    except (TypeError, ValueError) as exc:
+        raise ConstraintError(f"{where} ({kind}): {exc}") from None
+
+
+# --- the set ------------------------------------------------------------------------
+
+
+@dataclass
+class ConstraintSet:
+    """Constraints plus the cameras they refer to and the prior weight.
+
+    A plain model: every change goes through a method that validates it and emits
+    ``changed(event, constraint_id)`` (events: added, removed, updated, cleared,
+    camera, weight). The solver recompiles only when ``version`` changes.
+    """
+
+    character: Character
+    cameras: dict[str, PinholeCamera] = field(default_factory=dict)
+    prior_weight: float = 1.0
+    sketches: list[dict] = field(default_factory=list)
+    _items: dict[str, Constraint] = field(default_factory=dict)
+    version: int = 0
+
+    def __post_init__(self) -> None:
+        self.changed = Signal()
+
+    # container protocol
+    def __iter__(self) -> Iterator[Constraint]:
+        return iter(list(self._items.values()))
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, cid: str) -> Constraint:
+        try:
+            return self._items[cid]
+        except KeyError:
+            raise ConstraintError(f"no constraint with id {cid!r}") from None
+
+    def __contains__(self, cid: object) -> bool:
+        return cid in self._items
+
+    def enabled(self) -> list[Constraint]:
+        return [c for c in self._items.values() if c.enabled]
+
+    def _bump(self, event: str, cid: str | None) -> None:
+        self.version += 1
+        self.changed.emit(event, cid)
+
+    # edits
+    def add(self, c: Constraint) -> str:
+        if c.id in self._items:
+            raise ConstraintError(f"{c.label}: id already used")
+        c.validate(self.character, self.cameras)
+        self._items[c.id] = c
+        self._bump("added", c.id)
+        return c.id
+
+    def extend(self, cs: Iterable[Constraint]) -> list[str]:
+        """Add several constraints atomically: all validated first, one signal each."""
+        cs = list(cs)
+        seen = set(self._items)
+        for c in cs:
+            if c.id in seen:
+                raise ConstraintError(f"{c.label}: id already used")
+            seen.add(c.id)
+            c.validate(self.character, self.cameras)
+        ids = []
+        for c in cs:
+            self._items[c.id] = c
+            self._bump("added", c.id)
+            ids.append(c.id)
+        return ids
+
+    def remove(self, cid: str) -> Constraint:
+        c = self[cid]
+        del self._items[cid]
+        self._bump("removed", cid)
+        return c
+
+    def remove_source(self, source: str) -> list[Constraint]:
+        """Remove every constraint a sketch (or other source) produced."""
+        gone = [c for c in self._items.values() if c.source == source]
+        for c in gone:
+            self.remove(c.id)
+        return gone
+
+    def update(self, cid: str, **fields: Any) -> Constraint:
+        """Change fields of one constraint (e.g. its target while dragging, its sigma).
+        Validated on a copy first: a bad value leaves the constraint as it was."""
+        c = self[cid]
+        trial = copy.copy(c)
+        for k, v in fields.items():
+            if k in ("id", "kind") or k not in c.__dataclass_fields__:
+                raise ConstraintError(f"{c.label}: cannot set field {k!r}")
+            setattr(trial, k, v)
+        trial.validate(self.character, self.cameras)
+        self._items[cid] = trial
+        self._bump("updated", cid)
+        return trial
+
+    def clear(self) -> None:
+        self._items.clear()
+        self.sketches.clear()
+        self._bump("cleared", None)
+
+    def set_camera(self, name: str, cam: PinholeCamera) -> None:
+        if not isinstance(cam, PinholeCamera):
+            raise ConstraintError(f"camera {name!r}: expected a PinholeCamera")
+        self.cameras[name] = cam
+        self._bump("camera", name)
+
+    def set_prior_weight(self, w: float) -> None:
+        self.prior_weight = _nonneg(w, "field 'prior_weight'")
+        self._bump("weight", None)
+
+    def add_fixed(self, point: Any, x: np.ndarray, sigma: float | None = None, **kw) -> str:
+        """Pin a body point where it is in pose ``x``."""
+        from core.kinematics import compile_points, point_positions
+
+        bp = resolve_point(self.character, point, "fixed: field 'point'")
+        pos = point_positions(self.character, x, compile_points(self.character, [bp]))[0]
+        return self.add(Fixed(point=point, target=pos, sigma=sigma or 0.0, **kw))
+
+    # serialisation
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "prior_weight": self.prior_weight,
+            "cameras": {k: v.to_dict() for k, v in self.cameras.items()},
+            "constraints": [c.to_dict() for c in self._items.values()],
+            "sketches": copy.deepcopy(self.sketches),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any, ch: Character, source: str = "constraints") -> ConstraintSet:
+        if not isinstance(d, Mapping):
+            raise ConstraintError(f"{source}: expected a JSON object")
+        if d.get("format") != FORMAT:
+            raise ConstraintError(f"{source}: field 'format' must be {FORMAT!r}")
+        if d.get("version") != FORMAT_VERSION:
+            raise ConstraintError(
+                f"{source}: field 'version': unsupported {d.get('version')!r}"
+                f" (this posetrace reads {FORMAT_VERSION})"
+            )
+        unknown = set(d) - {
+            "format",
+            "version",
+            "prior_weight",
+            "cameras",
+            "constraints",
+            "sketches",
+        }
+        if unknown:
+            raise ConstraintError(f"{source}: unknown field(s) {', '.join(sorted(unknown))}")
+        cams = {}
+        raw_cams = d.get("cameras", {})
+        if not isinstance(raw_cams, Mapping):
+            raise ConstraintError(f"{source}: field 'cameras' must be an object")
+        for name, cd in raw_cams.items():
+            try:
+                cams[str(name)] = PinholeCamera.from_dict(cd)
+            except CameraError as exc:
+                raise ConstraintError(f"{source}: cameras.{name}: {exc}") from None
+        cs = cls(ch, cams, _nonneg(d.get("prior_weight", 1.0), f"{source}: field 'prior_weight'"))
+        raw = d.get("constraints", [])
+        if not isinstance(raw, list):
+            raise ConstraintError(f"{source}: field 'constraints' must be a list")
+        items = [constraint_from_dict(c, f"{source}: constraints[{i}]") for i, c in enumerate(raw)]
+        cs.extend(items)
+        sk = d.get("sketches", [])
+        if not isinstance(sk, list):
+            raise ConstraintError(f"{source}: field 'sketches' must be a list")
+        cs.sketches = copy.deepcopy(sk)
+        return cs
+
+    def save(self, path: str | os.PathLike) -> None:
+        from core.fileio import atomic_write_text
+
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, ch: Character) -> ConstraintSet:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConstraintError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConstraintError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+        return cls.from_dict(d, ch, str(path))

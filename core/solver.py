@@ -1,0 +1,720 @@
+"""MAP pose: minimise the constraint terms plus w_prior * E_prior, inside the joint limits.
+
+    E(x) = sum_c |r_c(x)|^2 + w * E_prior(q),   x = (t, r, q),  lower <= q <= upper
+
+Minimised by a bounded Levenberg-Marquardt (hand-written: it measured faster than
+``scipy.optimize.least_squares`` at equal energy, see ``posetrace bench solve
+--backend``). The constraint residuals come with analytic Jacobians
+(:mod:`core.kinematics`, :mod:`core.constraints`); the prior enters exactly, through
+its gradient and a Gauss-Newton-style positive definite Hessian (for a mixture
+``sum_k gamma_k Sigma_k^-1``), and every step is accepted or rejected on the real
+energy, so the minimised energy is the real one (no surrogate). Bounds: variables at
+a bound whose gradient points outwards are held (active set), steps are projected.
+
+Starts. Cold: every component mean of the prior (the paper's initialisation),
+each with its root aligned to the constraints (PnP for 2D points, Kabsch for 3D,
+then a few root-only Gauss-Newton steps); the best by energy is refined. Warm: the
+previous pose (dragging). ``hypotheses=n`` also refines other starts, including
+depth-flipped limbs (a limb pointing towards instead of away from the camera gives
+the same 2D clicks), and returns the n best distinct local minima by energy.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from core import kinematics as K
+from core.constraints import (
+    Constraint,
+    ConstraintSet,
+    Distance3D,
+    Fixed,
+    Orientation2D,
+    Point2D,
+    Point3D,
+    resolve_point,
+)
+from core.errors import ConstraintError
+from core.prior_features import features_and_jacobian, layout_for
+from core.skeleton import Character
+
+# --- compiled constraint terms ------------------------------------------------------------
+
+
+class _Term:
+    kind: str
+    rows: int
+    ids: list[str]
+
+    def evaluate(self, P, J, jac: bool):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class _Points3D(_Term):
+    def __init__(self, kind, ids, idx, targets, w):
+        self.kind, self.ids = kind, ids
+        self.idx, self.targets, self.w = np.array(idx), np.array(targets), np.array(w)
+        self.rows = 3 * len(ids)
+
+    def evaluate(self, P, J, jac):
+        r = ((P[self.idx] - self.targets) * self.w[:, None]).reshape(-1)
+        if not jac:
+            return r, None
+        Jr = (J[self.idx] * self.w[:, None, None]).reshape(self.rows, -1)
+        return r, Jr
+
+
+class _Points2D(_Term):
+    kind = "point2d"
+
+    def __init__(self, ids, cam, idx, targets, w):
+        self.ids, self.cam = ids, cam
+        self.idx, self.targets, self.w = np.array(idx), np.array(targets), np.array(w)
+        self.rows = 2 * len(ids)
+
+    def evaluate(self, P, J, jac):
+        pix, dpix, _ = self.cam.project_with_jacobian(P[self.idx])
+        r = ((pix - self.targets) * self.w[:, None]).reshape(-1)
+        if not jac:
+            return r, None
+        Jr = np.einsum("kab,kbn->kan", dpix * self.w[:, None, None], J[self.idx])
+        return r, Jr.reshape(self.rows, -1)
+
+
+_EPS_LEN = 1e-9
+
+
+class _Distances(_Term):
+    def __init__(self, kind, ids, cam, ia, ib, dist, w):
+        self.kind, self.ids, self.cam = kind, ids, cam
+        self.ia, self.ib = np.array(ia), np.array(ib)
+        self.dist, self.w = np.array(dist), np.array(w)
+        self.rows = len(ids)
+
+    def evaluate(self, P, J, jac):
+        if self.cam is None:
+            va, vb = P[self.ia], P[self.ib]
+            Ja, Jb = J[self.ia], J[self.ib]
+        else:
+            va, da, _ = self.cam.project_with_jacobian(P[self.ia])
+            vb, db, _ = self.cam.project_with_jacobian(P[self.ib])
+            if jac:
+                Ja = np.einsum("kab,kbn->kan", da, J[self.ia])
+                Jb = np.einsum("kab,kbn->kan", db, J[self.ib])
+        v = va - vb
+        n = np.sqrt((v * v).sum(1) + _EPS_LEN**2)
+        r = (n - self.dist) * self.w
+        if not jac:
+            return r, None
+        u = v / n[:, None]
+        Jr = np.einsum("ka,kan->kn", u * self.w[:, None], Ja - Jb)
+        return r, Jr
+
+
+class _Orientations(_Term):
+    kind = "orientation2d"
+
+    def __init__(self, ids, cam, ia, ib, dirs, w):
+        self.ids, self.cam = ids, cam
+        self.ia, self.ib = np.array(ia), np.array(ib)
+        self.dirs, self.w = np.array(dirs), np.array(w)
+        self.rows = len(ids)
+
+    def evaluate(self, P, J, jac):
+        pa, da, _ = self.cam.project_with_jacobian(P[self.ia])
+        pb, db, _ = self.cam.project_with_jacobian(P[self.ib])
+        v = pb - pa
+        n = np.sqrt((v * v).sum(1) + _EPS_LEN**2)
+        u = v / n[:, None]
+        c = (u * self.dirs).sum(1)
+        r = (1.0 - c) * self.w
+        if not jac:
+            return r, None
+        # d(1 - u.a)/dv = -(a - (u.a) u) / |v|
+        g = -(self.dirs - c[:, None] * u) / n[:, None] * self.w[:, None]
+        Jv = np.einsum("kab,kbn->kan", db, J[self.ib]) - np.einsum("kab,kbn->kan", da, J[self.ia])
+        return r, np.einsum("ka,kan->kn", g, Jv)
+
+
+@dataclass
+class Problem:
+    """A constraint set compiled for fast repeated evaluation (rebuild when it changes)."""
+
+    ch: Character
+    points: K.PointSet
+    terms: list[_Term]
+    n_rows: int
+    version: int = -1
+
+    @classmethod
+    def compile(cls, ch: Character, cons: Sequence[Constraint], cameras: dict) -> Problem:
+        pts: list = []
+        key_to_idx: dict[tuple, int] = {}
+
+        def pidx(spec: Any, where: str) -> int:
+            bp = resolve_point(ch, spec, where)
+            key = (bp.joint, *np.round(bp.offset, 12).tolist())
+            if key not in key_to_idx:
+                key_to_idx[key] = len(pts)
+                pts.append(bp)
+            return key_to_idx[key]
+
+        groups: dict[tuple, list] = {}
+        for c in cons:
+            if not c.enabled:
+                continue
+            c.validate(ch, cameras)
+            w = 1.0 / c.sigma
+            cam = cameras.get(c.camera) if c.screen else None
+            if isinstance(c, Point2D):
+                groups.setdefault(("p2", c.camera), []).append(
+                    (c.id, pidx(c.point, c.label), c.target, w)
+                )
+            elif isinstance(c, Point3D):  # includes Fixed
+                groups.setdefault(("p3", c.kind), []).append(
+                    (c.id, pidx(c.point, c.label), c.target, w)
+                )
+            elif isinstance(c, Distance3D):  # includes Distance2D
+                groups.setdefault(("d", c.kind, c.camera if cam else None), []).append(
+                    (c.id, pidx(c.a, c.label), pidx(c.b, c.label), c.distance, w)
+                )
+            elif isinstance(c, Orientation2D):
+                groups.setdefault(("o", c.camera), []).append(
+                    (c.id, pidx(c.a, c.label), pidx(c.b, c.label), c.direction, w)
+                )
+            else:  # pragma: no cover
+                raise ConstraintError(f"{c.label}: unsupported constraint type")
+        terms: list[_Term] = []
+        for key, items in groups.items():
+            ids = [it[0] for it in items]
+            cols = list(zip(*items, strict=True))
+            if key[0] == "p2":
+                terms.append(_Points2D(ids, cameras[key[1]], cols[1], cols[2], cols[3]))
+            elif key[0] == "p3":
+                terms.append(_Points3D(key[1], ids, cols[1], cols[2], cols[3]))
+            elif key[0] == "d":
+                cam = cameras[key[2]] if key[2] is not None else None
+                terms.append(_Distances(key[1], ids, cam, cols[1], cols[2], cols[3], cols[4]))
+            else:
+                terms.append(
+                    _Orientations(ids, cameras[key[1]], cols[1], cols[2], cols[3], cols[4])
+                )
+        ps = K.compile_points(ch, pts) if pts else K.compile_points(ch, ["root"])
+        return cls(ch, ps, terms, sum(t.rows for t in terms))
+
+    def residuals(self, x: np.ndarray, jac: bool = True):
+        """Stacked weighted residuals r (m,) [and Jacobian (m, 6+D)], plus each term's rows."""
+        P, J = K.point_jacobian(self.ch, x, self.points)
+        rs, Js = [], []
+        for t in self.terms:
+            r, Jr = t.evaluate(P, J, jac)
+            rs.append(r)
+            Js.append(Jr)
+        if not rs:
+            return np.zeros(0), (np.zeros((0, self.ch.n_pose)) if jac else None)
+        r = np.concatenate(rs)
+        return r, (np.concatenate(Js) if jac else None)
+
+    def energies(self, x: np.ndarray) -> dict[str, float]:
+        P, J = K.point_jacobian(self.ch, x, self.points)
+        out: dict[str, float] = {}
+        for t in self.terms:
+            r, _ = t.evaluate(P, J, False)
+            out[t.kind] = out.get(t.kind, 0.0) + float(r @ r)
+        return out
+
+
+# --- results and options ---------------------------------------------------------------
+
+
+@dataclass
+class SolveOptions:
+    max_iterations: int = 100
+    max_seconds: float = 2.0
+    tol_energy: float = 1e-9  # relative energy decrease that counts as converged
+    tol_step: float = 1e-9
+    respect_limits: bool = True
+    root_align_iterations: int = 4
+    candidates: int = 3  # cold start: refine this many best-aligned starts
+    distinct_mpjpe: float = 0.05  # metres: hypotheses closer than this are the same minimum
+
+
+@dataclass
+class SolveResult:
+    x: np.ndarray
+    energy: float
+    energies: dict[str, float]
+    iterations: int
+    seconds: float
+    converged: bool
+    reason: str
+    start: str = ""
+    hypotheses: list[SolveResult] = field(default_factory=list)
+
+    def to_dict(self, ch: Character | None = None) -> dict:
+        d = {
+            "pose": [float(v) for v in self.x],
+            "energy": self.energy,
+            "energies": self.energies,
+            "iterations": self.iterations,
+            "seconds": self.seconds,
+            "converged": self.converged,
+            "reason": self.reason,
+            "start": self.start,
+        }
+        if ch is not None:
+            P = K.joint_positions(ch, self.x)
+            d["pose_layout"] = ["tx", "ty", "tz", "rx", "ry", "rz"] + ch.coord_names
+            d["joints"] = {n: [float(v) for v in p] for n, p in zip(ch.names, P, strict=True)}
+        if self.hypotheses:
+            d["hypotheses"] = [h.to_dict(ch) for h in self.hypotheses]
+        return d
+
+
+class _Param:
+    """x = full pose vector directly, or (t, r, z) with q = mean + B z (subspace priors)."""
+
+    def __init__(self, ch: Character, subspace: tuple[np.ndarray, np.ndarray] | None):
+        self.ch = ch
+        self.subspace = subspace
+        if subspace is None:
+            self.n = ch.n_pose
+        else:
+            self.mean, self.B = subspace
+            self.n = 6 + self.B.shape[1]
+
+    def to_full(self, y: np.ndarray) -> np.ndarray:
+        if self.subspace is None:
+            return y
+        return np.concatenate([y[:6], self.mean + self.B @ y[6:]])
+
+    def from_full(self, x: np.ndarray) -> np.ndarray:
+        if self.subspace is None:
+            return x.copy()
+        return np.concatenate([x[:6], self.B.T @ (x[6:] - self.mean)])
+
+    def chain(self, Jx: np.ndarray) -> np.ndarray:
+        if self.subspace is None:
+            return Jx
+        return np.concatenate([Jx[:, :6], Jx[:, 6:] @ self.B], axis=1)
+
+
+# --- the solver ----------------------------------------------------------------------
+
+
+class Solver:
+    """MAP solver for one character and one prior (None: plain IK, no prior term)."""
+
+    def __init__(self, ch: Character, prior: Any = None, options: SolveOptions | None = None):
+        self.ch = ch
+        self.prior = prior
+        self.options = options or SolveOptions()
+        self._problem: Problem | None = None
+        self._problem_key: tuple | None = None
+
+    # -- energy pieces -------------------------------------------------------------------
+    def problem(self, cset: ConstraintSet) -> Problem:
+        key = (id(cset), cset.version)
+        if self._problem is None or self._problem_key != key:
+            self._problem = Problem.compile(self.ch, cset.enabled(), cset.cameras)
+            self._problem_key = key
+        return self._problem
+
+    @property
+    def prior_layout(self) -> str:
+        if self.prior is None:
+            return "q"
+        return layout_for(self.ch, int(self.prior.n_features_in_))
+
+    def prior_energy(self, x: np.ndarray) -> float:
+        """E_prior at full pose x (0 without a prior)."""
+        if self.prior is None or getattr(self.prior, "energy_is_zero_", False):
+            return 0.0
+        layout = self.prior_layout
+        f = x[6:] if layout == "q" else features_and_jacobian(x, layout)[0]
+        return float(self.prior.energy(f))
+
+    def _prior_grad_hess(self, x: np.ndarray):
+        """E_prior, its gradient (6+D,) and Gauss-Newton Hessian (6+D, 6+D) at x."""
+        n = self.ch.n_pose
+        layout = self.prior_layout
+        if layout == "q":
+            E, g, H = self.prior.energy_grad_hess(x[6:])
+            G = np.zeros(n)
+            G[6:] = g
+            HH = np.zeros((n, n))
+            HH[6:, 6:] = H
+            return E, G, HH
+        f, Jf = features_and_jacobian(x, layout)
+        E, g, H = self.prior.energy_grad_hess(f)
+        return E, Jf.T @ g, Jf.T @ H @ Jf
+
+    def energy(self, cset: ConstraintSet, x: np.ndarray) -> tuple[float, dict[str, float]]:
+        """Total energy and its terms (per constraint kind and 'prior') at pose x."""
+        pb = self.problem(cset)
+        terms = pb.energies(x)
+        terms["prior"] = cset.prior_weight * self.prior_energy(x)
+        return float(sum(terms.values())), terms
+
+    # -- public API ------------------------------------------------------------------------
+    def solve(
+        self,
+        cset: ConstraintSet,
+        x0: np.ndarray | None = None,
+        hypotheses: int = 1,
+        starts: Sequence[np.ndarray] | None = None,
+    ) -> SolveResult:
+        """Best pose for the constraint set. ``x0``: warm start (dragging); ``starts``:
+        explicit cold-start poses (default: the prior's component means)."""
+        t0 = time.perf_counter()
+        if len(cset.enabled()) == 0:
+            raise ConstraintError("the constraint set is empty: add at least one constraint")
+        if hypotheses < 1:
+            raise ConstraintError(f"hypotheses must be >= 1, got {hypotheses}")
+        pb = self.problem(cset)
+        param = _Param(self.ch, getattr(self.prior, "subspace_", None) if self.prior else None)
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float)
+            if x0.shape != (self.ch.n_pose,) or not np.all(np.isfinite(x0)):
+                raise ConstraintError(f"start pose must be {self.ch.n_pose} finite numbers")
+            res = self._lm(pb, cset, param, self._clip(x0), "warm")
+            if hypotheses > 1:
+                hyps = self._hypotheses(pb, cset, param, [res], hypotheses, t0)
+                res = replace(hyps[0], hypotheses=hyps)
+            res.seconds = time.perf_counter() - t0
+            return res
+        cands = self._cold_candidates(pb, cset, starts)
+        n_refine = (
+            max(self.options.candidates, 2 * hypotheses)
+            if hypotheses > 1
+            else (self.options.candidates)
+        )
+        results = []
+        for name, x in cands[:n_refine]:
+            results.append(self._lm(pb, cset, param, x, name))
+            if time.perf_counter() - t0 > self.options.max_seconds:
+                break
+        results.sort(key=lambda r: r.energy)
+        if hypotheses > 1:
+            hyps = self._hypotheses(pb, cset, param, results, hypotheses, t0)
+            best = replace(hyps[0], hypotheses=hyps)
+        else:
+            best = results[0]
+        best.seconds = time.perf_counter() - t0
+        return best
+
+    # -- starts ---------------------------------------------------------------------------
+    def _clip(self, x: np.ndarray) -> np.ndarray:
+        x = x.copy()
+        if self.options.respect_limits:
+            x[6:] = np.clip(x[6:], self.ch.lower, self.ch.upper)
+        return x
+
+    def start_poses(self) -> list[tuple[str, np.ndarray]]:
+        """Joint coordinates of the cold-start candidates (component means, or the rest)."""
+        prior = self.prior
+        means = getattr(prior, "means_", None) if prior is not None else None
+        if means is None:
+            mean = getattr(prior, "mean_", None) if prior is not None else None
+            means = np.atleast_2d(mean) if mean is not None else None
+        if means is None:
+            q = np.zeros(self.ch.n_coords)
+            return [("rest", np.clip(q, self.ch.lower, self.ch.upper))]
+        D = self.ch.n_coords
+        return [
+            (f"mean{k}", np.clip(m[:D], self.ch.lower, self.ch.upper)) for k, m in enumerate(means)
+        ]
+
+    def _cold_candidates(self, pb, cset, starts) -> list[tuple[str, np.ndarray]]:
+        if starts is not None:
+            qs = [(f"start{i}", np.asarray(s, dtype=float)) for i, s in enumerate(starts)]
+            qs = [(n, s[6:] if s.shape == (self.ch.n_pose,) else s) for n, s in qs]
+        else:
+            qs = self.start_poses()
+        cands = []
+        w = cset.prior_weight
+        for name, q in qs:
+            x = np.concatenate([np.zeros(6), q])
+            x = self.align_root(pb, cset, x)
+            r, _ = pb.residuals(x, jac=False)
+            e = float(r @ r) + w * self.prior_energy(x)
+            cands.append((e, name, x))
+        cands.sort(key=lambda c: c[0])
+        return [(n, x) for _, n, x in cands]
+
+    def align_root(self, pb: Problem, cset: ConstraintSet, x: np.ndarray) -> np.ndarray:
+        """Root translation/orientation that best fits the constraints for fixed q:
+        closed form first (PnP on 2D points, Kabsch on 3D points), then a few root-only
+        Gauss-Newton steps on all constraints."""
+        x = x.copy()
+        x = _closed_form_root(self.ch, cset, x)
+        for _ in range(self.options.root_align_iterations):
+            r, J = pb.residuals(x)
+            if r.size == 0:
+                break
+            Jr = J[:, :6]
+            H = Jr.T @ Jr + 1e-6 * np.eye(6)
+            step = -np.linalg.solve(H, Jr.T @ r)
+            if not np.all(np.isfinite(step)):
+                break
+            x_new = x.copy()
+            x_new[:6] += step
+            r2, _ = pb.residuals(x_new, jac=False)
+            if r2 @ r2 < r @ r:
+                x = x_new
+            else:
+                break
+        return x
+
+    # -- Levenberg-Marquardt ------------------------------------------------------------
+    def _lm(self, pb: Problem, cset: ConstraintSet, param: _Param, x0: np.ndarray, start: str):
+        opt = self.options
+        t0 = time.perf_counter()
+        w = cset.prior_weight
+        use_prior = (
+            self.prior is not None and w > 0 and not getattr(self.prior, "energy_is_zero_", False)
+        )
+        ch = self.ch
+        n = param.n
+        bounded = opt.respect_limits and param.subspace is None
+        lo = np.concatenate([np.full(6, -np.inf), ch.lower]) if bounded else None
+        hi = np.concatenate([np.full(6, np.inf), ch.upper]) if bounded else None
+
+        def evaluate(y, order):
+            x = param.to_full(y)
+            r, Jx = pb.residuals(x, jac=order > 0)
+            E = float(r @ r)
+            if order == 0:
+                if use_prior:
+                    E += w * self.prior_energy(x)
+                return E
+            J = param.chain(Jx)
+            g = 2.0 * (J.T @ r)
+            H = 2.0 * (J.T @ J)
+            if use_prior:
+                Ep, gp, Hp = self._prior_grad_hess(x)
+                E += w * float(Ep)
+                if param.subspace is None:
+                    g += w * gp
+                    H += w * Hp
+                else:
+                    g6 = np.concatenate([gp[:6], param.B.T @ gp[6:]])
+                    Hs = np.empty((param.n, param.n))
+                    Hs[:6, :6] = Hp[:6, :6]
+                    Hs[:6, 6:] = Hp[:6, 6:] @ param.B
+                    Hs[6:, :6] = Hs[:6, 6:].T
+                    Hs[6:, 6:] = param.B.T @ Hp[6:, 6:] @ param.B
+                    g += w * g6
+                    H += w * Hs
+            return E, g, H
+
+        y = param.from_full(x0)
+        if bounded:
+            y = np.clip(y, lo, hi)
+        E, g, H = evaluate(y, 2)
+        lam = 1e-4
+        nu = 2.0
+        it = 0
+        reason = "max_iterations"
+        converged = False
+        if not math.isfinite(E):
+            return self._result(
+                pb, cset, param, y, 0, t0, False, "non-finite energy at start", start
+            )
+        while it < opt.max_iterations:
+            it += 1
+            if time.perf_counter() - t0 > opt.max_seconds:
+                reason = "time limit"
+                break
+            free = np.ones(n, dtype=bool)
+            if bounded:
+                at_lo = (y <= lo + 1e-12) & (g > 0)
+                at_hi = (y >= hi - 1e-12) & (g < 0)
+                free = ~(at_lo | at_hi)
+            gf = g[free]
+            if np.max(np.abs(gf), initial=0.0) < 1e-10:
+                reason, converged = "gradient", True
+                break
+            Hf = H[np.ix_(free, free)]
+            diag = np.diag(Hf).copy()
+            diag = np.maximum(diag, 1e-9 * max(1.0, float(diag.max(initial=1.0))))
+            accepted = False
+            while True:
+                A = Hf + lam * np.diag(diag)
+                try:
+                    L = np.linalg.cholesky(A)
+                    df = -np.linalg.solve(L.T, np.linalg.solve(L, gf))
+                except np.linalg.LinAlgError:
+                    lam *= 10.0
+                    if lam > 1e12:
+                        break
+                    continue
+                step = np.zeros(n)
+                step[free] = df
+                y_new = y + step
+                if bounded:
+                    y_new = np.clip(y_new, lo, hi)
+                    step = y_new - y
+                pred = -(g @ step) - 0.5 * step @ (H @ step)
+                E_new = evaluate(y_new, 0)
+                if math.isfinite(E_new) and E_new < E:
+                    rho = (E - E_new) / pred if pred > 0 else 0.0
+                    lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                    nu = 2.0
+                    accepted = True
+                    break
+                lam *= nu
+                nu *= 2.0
+                if lam > 1e12 or time.perf_counter() - t0 > opt.max_seconds:
+                    break
+            if not accepted:
+                reason, converged = "no further decrease", True
+                break
+            dE = E - E_new
+            small_step = np.linalg.norm(step) < opt.tol_step * (1.0 + np.linalg.norm(y))
+            y = y_new
+            E_old = E
+            E, g, H = evaluate(y, 2)
+            if dE <= opt.tol_energy * max(1.0, abs(E_old)) or small_step:
+                reason, converged = "converged", True
+                break
+        return self._result(pb, cset, param, y, it, t0, converged, reason, start)
+
+    def _result(self, pb, cset, param, y, it, t0, converged, reason, start) -> SolveResult:
+        x = param.to_full(y)
+        E, terms = self.energy(cset, x)
+        return SolveResult(
+            x=x,
+            energy=E,
+            energies=terms,
+            iterations=it,
+            seconds=time.perf_counter() - t0,
+            converged=converged,
+            reason=reason,
+            start=start,
+        )
+
+    # -- hypotheses -----------------------------------------------------------------------
+    def _hypotheses(self, pb, cset, param, results, n, t0) -> list[SolveResult]:
+        """Distinct local minima, best first: refined starts plus depth-flipped limbs."""
+        pool = list(results)
+        best = min(pool, key=lambda r: r.energy)
+        for name, x in depth_flip_starts(self.ch, cset, best.x):
+            if time.perf_counter() - t0 > 3 * self.options.max_seconds:
+                break
+            guided = self._lm(pb, cset, param, x, name)
+            pool.append(guided)
+        pool.sort(key=lambda r: r.energy)
+        chosen: list[SolveResult] = []
+        Ps = []
+        for r in pool:
+            P = K.joint_positions(self.ch, r.x)
+            if all(
+                np.mean(np.linalg.norm(P - Q, axis=1)) > self.options.distinct_mpjpe for Q in Ps
+            ):
+                chosen.append(r)
+                Ps.append(P)
+            if len(chosen) == n:
+                break
+        return chosen
+
+
+# --- root alignment in closed form -------------------------------------------------------
+
+
+def _closed_form_root(ch: Character, cset: ConstraintSet, x: np.ndarray) -> np.ndarray:
+    """Root from point constraints: PnP when >= 4 2D points share a camera, Kabsch when
+    >= 3 3D points, otherwise the pose stays where it is."""
+    import cv2
+
+    from core.rotations import matrix_to_rotvec, rotvec_to_matrix
+
+    cons = cset.enabled()
+    p3 = [c for c in cons if isinstance(c, (Point3D, Fixed))]
+    p2: dict[str, list[Point2D]] = {}
+    for c in cons:
+        if isinstance(c, Point2D):
+            p2.setdefault(c.camera, []).append(c)
+    x = x.copy()
+    x[:6] = 0.0
+    if len(p3) >= 3:
+        pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in p3])
+        A = K.point_positions(ch, x, pts)
+        B = np.array([c.target for c in p3])
+        ca, cb = A.mean(0), B.mean(0)
+        U, _, Vt = np.linalg.svd((A - ca).T @ (B - cb))
+        d = np.sign(np.linalg.det(Vt.T @ U.T))
+        R = Vt.T @ np.diag([1, 1, d]) @ U.T
+        x[3:6] = matrix_to_rotvec(R)
+        x[:3] = cb - R @ ca
+        return x
+    cam_name, cs2 = max(p2.items(), key=lambda kv: len(kv[1]), default=(None, []))
+    if len(cs2) >= 4:
+        cam = cset.cameras[cam_name]
+        pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in cs2])
+        A = K.point_positions(ch, x, pts)  # body points with the root at the origin
+        B = np.array([c.target for c in cs2], dtype=np.float64)
+        ok, rvec, tvec = cv2.solvePnP(
+            A.astype(np.float64), B, cam.K, None, flags=cv2.SOLVEPNP_SQPNP
+        )
+        if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
+            Rc = rotvec_to_matrix(rvec.reshape(3))  # body -> camera
+            tc = tvec.reshape(3)
+            # world = cam.R^T (camera - cam.t); root rotation R_w = cam.R^T Rc
+            Rw = cam.R.T @ Rc
+            tw = cam.R.T @ (tc - cam.t)
+            if (Rc @ A.T + tc[:, None])[2].min() > 0:
+                x[3:6] = matrix_to_rotvec(Rw)
+                x[:3] = tw
+                return x
+    # fall back: put the pelvis in front of the first screen camera, or at the origin
+    if p2:
+        cam = cset.cameras[next(iter(p2))]
+        tgt = np.mean([c.target for c in next(iter(p2.values()))], axis=0)
+        o, d = cam.backproject(tgt)
+        x[:3] = o + d * 4.0
+    return x
+
+
+def depth_flip_starts(ch: Character, cset: ConstraintSet, x: np.ndarray):
+    """Starts that mirror each limb's depth about its root joint along the camera's view
+    direction: the projection stays (under weak perspective) while the limb points the
+    other way in depth. Yields (name, x)."""
+    from core.mocap.retarget import project_joint
+    from core.rotations import rotvec_to_matrix
+    from core.skeleton import LIMBS
+
+    cams = [cset.cameras[c.camera] for c in cset.enabled() if c.screen and c.camera]
+    if not cams:
+        return
+    cam = cams[0]
+    view = cam.R[2]  # world direction of the optical axis
+    for limb, (a, b, _tip) in LIMBS.items():
+        P = K.joint_positions(ch, x)
+        ia, ib = ch.joint_index(a), ch.joint_index(b)
+        xf = x.copy()
+        sl = ch.coords_of(a)
+        # reflect the root joint's local rotation so its bone direction mirrors in depth:
+        # world bone direction u -> u - 2 (u.view) view, solved by a rotation about the
+        # axis perpendicular to both
+        u = P[ib] - P[ia]
+        u /= np.linalg.norm(u)
+        v = u - 2.0 * (u @ view) * view
+        axis = np.cross(u, v)
+        s = np.linalg.norm(axis)
+        if s < 1e-6:
+            continue
+        ang = math.atan2(s, float(u @ v))
+        Rw = rotvec_to_matrix(axis / s * ang)
+        fk = K.forward(ch, x)
+        Wp = fk.rotations[ch.joints[ia].parent]
+        A_new = Wp.T @ Rw @ fk.rotations[ia]
+        xf[6 + sl.start : 6 + sl.stop] = project_joint(ch, ia, A_new[None])[0]
+        xf[6:] = np.clip(xf[6:], ch.lower, ch.upper)
+        yield f"flip-{limb}", xf
