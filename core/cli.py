@@ -21,6 +21,7 @@ from core.errors import PosetraceError
 COMMAND_MODULES: tuple[str, ...] = (
     "core.commands.data",
     "core.commands.kinematics",
+    "core.commands.prior_bench",
 )
 
 
