@@ -58,6 +58,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PosetraceError as exc:
         print(f"posetrace: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file the user named cannot be read or written
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"posetrace: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("posetrace: interrupted", file=sys.stderr)
         return 130

@@ -100,9 +100,10 @@ _BVH_TIME = re.compile(rb"Frame\s+Time:\s*([0-9.eE+-]+)")
 
 
 def bvh_flavour(text_head: bytes | str) -> str:
-    """Which CMU conversion a BVH is, from its joint names."""
+    """Which CMU conversion a BVH is, from its joint names (posetrace's own exports share
+    MotionBuilder's names but have no ``LeftFingerBase``: plain "bvh")."""
     head = text_head if isinstance(text_head, bytes) else text_head.encode()
-    if b"LHipJoint" in head and b"LowerBack" in head:
+    if b"LHipJoint" in head and b"LowerBack" in head and b"LeftFingerBase" in head:
         return "bvh-motionbuilder"
     if b"abdomen" in head and (b"lButtock" in head or b"lThigh" in head):
         return "bvh-daz"
@@ -235,13 +236,13 @@ class PoseDatabase:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PoseDatabase:
-        import json
         import zipfile
+        import zlib
 
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
             raise DatasetError(f"{path}: not a readable pose database ({exc})") from None
         need = (
             "format_version poses root clip frame clip_names clip_subjects clip_formats "
@@ -250,20 +251,37 @@ class PoseDatabase:
         for k in need:
             if k not in data:
                 raise DatasetError(f"{path}: missing array {k!r}")
+        try:  # arrays of the wrong type or shape: a damaged or foreign file, not a crash
+            return cls._from_arrays(data, path)
+        except (ValueError, TypeError, IndexError) as exc:
+            raise DatasetError(f"{path}: malformed pose database ({exc})") from None
+
+    @classmethod
+    def _from_arrays(cls, data: dict, path) -> PoseDatabase:
+        import json
+
         if int(data["format_version"]) != FORMAT_VERSION:
             raise DatasetError(
                 f"{path}: format_version {int(data['format_version'])}, expected {FORMAT_VERSION}"
             )
         poses = data["poses"].astype(float)
+        if poses.ndim != 2:
+            raise DatasetError(f"{path}: array 'poses' must be 2-D, got shape {poses.shape}")
         N = len(poses)
         C = len(data["clip_names"])
+        clip = data["clip"]
         checks = [
-            ("poses", poses.ndim == 2),
             ("root", data["root"].shape == (N, 6)),
-            ("clip", data["clip"].shape == (N,) and (N == 0 or data["clip"].max() < C)),
+            (
+                "clip",
+                clip.shape == (N,)
+                and np.issubdtype(clip.dtype, np.integer)
+                and (N == 0 or (clip.min() >= 0 and clip.max() < C)),
+            ),
             ("frame", data["frame"].shape == (N,)),
             ("clip_subjects", data["clip_subjects"].shape == (C,)),
             ("clip_formats", data["clip_formats"].shape == (C,)),
+            ("clip_source_fps", data["clip_source_fps"].shape == (C,)),
             ("coordinate_names", data["coordinate_names"].shape == (poses.shape[1],)),
         ]
         for k, ok in checks:
@@ -275,7 +293,7 @@ class PoseDatabase:
         return cls(
             poses,
             data["root"].astype(float),
-            data["clip"].astype(int),
+            clip.astype(int),
             data["frame"].astype(int),
             data["clip_names"],
             data["clip_subjects"],
@@ -548,7 +566,7 @@ def load_or_build(
     db, _ = build_database(p, ch, fps=fps, progress=progress)
     target.parent.mkdir(parents=True, exist_ok=True)
     db.save(target)
-    return db
+    return PoseDatabase.load(target)  # as stored (float32): the same as later cache hits
 
 
 # --- progress -----------------------------------------------------------------------

@@ -21,7 +21,10 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
         raise ValueError("atomic_open supports modes 'w' and 'wb'")
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:  # name the file the user asked for, not our temporary one
+        raise type(exc)(exc.errno, f"cannot write here ({exc.strerror})", str(target)) from None
     try:
         if "b" not in mode:
             kw.setdefault("encoding", "utf-8")

@@ -135,6 +135,38 @@ SPINE: tuple[str, ...] = ("root", "lowerback", "thorax", "lowerneck")
 _AXES = "xyz"
 
 
+def _finite(shape: tuple[int, ...]):
+    def conv(v) -> np.ndarray:
+        a = np.asarray(v, dtype=float).reshape(shape)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("not finite")
+        return a
+
+    return conv
+
+
+#: Fields of a joint in the character file and how each is read.
+_JOINT_FIELDS = (
+    ("name", str),
+    ("parent", int),
+    ("bvh_name", str),
+    ("kind", str),
+    ("axes", str),
+    ("offset", _finite((3,))),
+    ("bone", _finite((3,))),
+    ("frame", _finite((3, 3))),
+)
+
+#: Which ``axes`` each kind of joint may have.
+_KIND_AXES = {
+    "free": lambda a: a == "",
+    "rigid": lambda a: a == "",
+    "ball": lambda a: a == "xyz",
+    "hinge": lambda a: len(a) == 1 and a in _AXES,
+    "saddle": lambda a: len(a) == 2 and set(a) <= set(_AXES) and a[0] != a[1],
+}
+
+
 @dataclass(frozen=True)
 class Joint:
     """One joint of the character (the start of one CMU bone)."""
@@ -332,41 +364,62 @@ class Character:
         if d.get("version") != FORMAT_VERSION:
             raise fail(f"unsupported version {d.get('version')!r} (expected {FORMAT_VERSION})")
         joints = []
-        for i, jd in enumerate(d.get("joints", [])):
-            try:
-                jt = Joint(
-                    name=str(jd["name"]),
-                    parent=int(jd["parent"]),
-                    bvh_name=str(jd["bvh_name"]),
-                    kind=str(jd["kind"]),
-                    axes=str(jd["axes"]),
-                    offset=np.asarray(jd["offset"], dtype=float).reshape(3),
-                    bone=np.asarray(jd["bone"], dtype=float).reshape(3),
-                    frame=np.asarray(jd["frame"], dtype=float).reshape(3, 3),
-                )
-            except (KeyError, TypeError, ValueError) as exc:
-                raise fail(f"joints[{i}]: bad or missing field ({exc})") from None
-            if jt.kind not in ("free", "ball", "hinge", "saddle", "rigid"):
+        joints_in = d.get("joints", [])
+        if not isinstance(joints_in, list):
+            raise fail("joints: must be a list")
+        for i, jd in enumerate(joints_in):
+            if not isinstance(jd, dict):
+                raise fail(f"joints[{i}]: must be an object")
+            vals = {}
+            for key, conv in _JOINT_FIELDS:
+                if key not in jd:
+                    raise fail(f"joints[{i}].{key}: missing")
+                try:
+                    vals[key] = conv(jd[key])
+                except (TypeError, ValueError) as exc:
+                    raise fail(f"joints[{i}].{key}: bad value ({exc})") from None
+            jt = Joint(**vals)
+            if jt.kind not in _KIND_AXES:
                 raise fail(f"joints[{i}].kind: unknown kind {jt.kind!r}")
+            if not _KIND_AXES[jt.kind](jt.axes):
+                raise fail(f"joints[{i}].axes: {jt.axes!r} does not fit a {jt.kind} joint")
             if not (-1 <= jt.parent < i) or (jt.parent == -1) != (i == 0):
                 raise fail(f"joints[{i}].parent: must index an earlier joint")
+            F = jt.frame
+            if np.abs(F @ F.T - np.eye(3)).max() > 1e-6 or np.linalg.det(F) <= 0:
+                raise fail(f"joints[{i}].frame: not a rotation matrix")
             joints.append(jt)
         if not joints:
             raise fail("no joints")
         coords = d.get("coordinates", [])
+        if not isinstance(coords, list):
+            raise fail("coordinates: must be a list")
+        for k, c in enumerate(coords):
+            if not isinstance(c, dict) or not all(key in c for key in ("name", "lower", "upper")):
+                raise fail(f"coordinates[{k}]: needs 'name', 'lower' and 'upper'")
         try:
             lower = np.array([c["lower"] for c in coords], dtype=float)
             upper = np.array([c["upper"] for c in coords], dtype=float)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise fail(f"coordinates: bad or missing field ({exc})") from None
+        except (TypeError, ValueError) as exc:
+            raise fail(f"coordinates: bad limit value ({exc})") from None
         try:
             ch = cls(joints, lower, upper, dict(d.get("provenance", {})))
-        except ValueError as exc:
-            raise fail(str(exc)) from None
-        if [c.get("name") for c in coords] != ch.coord_names:
-            raise fail("coordinates: names do not match the joints")
-        if np.any(~np.isfinite(ch.lower)) or np.any(ch.lower > ch.upper):
-            raise fail("coordinates: limits must be finite with lower <= upper")
+        except (TypeError, ValueError) as exc:
+            raise fail(f"coordinates: {exc}") from None
+        for k, (got, want) in enumerate(
+            zip((c["name"] for c in coords), ch.coord_names, strict=True)
+        ):
+            if got != want:
+                raise fail(f"coordinates[{k}].name: {got!r}, the joints give {want!r}")
+        bad = np.flatnonzero(
+            ~np.isfinite(ch.lower) | ~np.isfinite(ch.upper) | (ch.lower > ch.upper)
+        )
+        if bad.size:
+            k = int(bad[0])
+            raise fail(
+                f"coordinates[{k}] ({ch.coord_names[k]}): limits must be finite with "
+                f"lower <= upper (lower {ch.lower[k]:g}, upper {ch.upper[k]:g})"
+            )
         return ch
 
     def save(self, path: str | os.PathLike) -> None:

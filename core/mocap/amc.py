@@ -34,7 +34,9 @@ class AmcData:
 
 
 def _is_int(s: str) -> bool:
-    return s.isdigit()
+    # ASCII only: str.isdigit() accepts "²" or "١", which int() rejects or misreads;
+    # at most 18 digits so frame numbers fit int64
+    return s.isascii() and s.isdigit() and len(s) <= 18
 
 
 def parse_amc(text: str, source: str = "<amc>") -> AmcData:

@@ -110,9 +110,12 @@ def parse_asf(text: str, source: str = "<asf>") -> AsfSkeleton:
             if key not in cur:
                 raise MocapFormatError(f"bone has no '{key}'", source, cur["line"])
         d = cur["direction"]
-        n = np.linalg.norm(d)
+        with np.errstate(over="ignore"):
+            n = np.linalg.norm(d)
+        if not np.isfinite(n):
+            raise MocapFormatError(f"bone {cur['name']}: direction too large", source, cur["dline"])
         if cur["length"] > 0 and n < 1e-9:
-            raise MocapFormatError(f"bone {cur['name']}: zero direction", source, cur["line"])
+            raise MocapFormatError(f"bone {cur['name']}: zero direction", source, cur["dline"])
         dofs = cur.get("dofs", [])
         limits = cur.get("limits", [])
         if limits and len(limits) != len(dofs):
@@ -169,8 +172,8 @@ def parse_asf(text: str, source: str = "<asf>") -> AsfSkeleton:
             key = tok[0].lower()
             if key == "order":
                 root_order = [t.upper() for t in tok[1:]]
-                bad = [t for t in root_order if t not in ("TX", "TY", "TZ", "RX", "RY", "RZ")]
-                if bad or len(root_order) != 6:
+                # a permutation of the six channels (a repeated one leaves another unset)
+                if sorted(root_order) != ["RX", "RY", "RZ", "TX", "TY", "TZ"]:
                     raise MocapFormatError(f"bad root order {' '.join(tok[1:])!r}", source, lineno)
             elif key == "axis":
                 root_axis = tok[1].upper() if len(tok) > 1 else "XYZ"
@@ -201,6 +204,7 @@ def parse_asf(text: str, source: str = "<asf>") -> AsfSkeleton:
                 pass
             elif key == "direction":
                 cur["direction"] = _floats(tok[1:], 3, source, lineno, "direction")
+                cur["dline"] = lineno
             elif key == "length":
                 cur["length"] = float(_floats(tok[1:], 1, source, lineno, "length")[0])
                 if cur["length"] < 0:
@@ -216,6 +220,10 @@ def parse_asf(text: str, source: str = "<asf>") -> AsfSkeleton:
                 bad = [t for t in dofs if t not in ("rx", "ry", "rz", "tx", "ty", "tz", "l")]
                 if bad:
                     raise MocapFormatError(f"unknown dof {bad[0]!r}", source, lineno)
+                if len(set(dofs)) != len(dofs):
+                    raise MocapFormatError(
+                        f"dof listed twice in {' '.join(dofs)!r}", source, lineno
+                    )
                 cur["dofs"] = dofs
             elif key == "limits" or (in_limits and s.startswith("(")):
                 body = s[len("limits") :] if key == "limits" else s

@@ -47,7 +47,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -910,18 +909,10 @@ def write_bvh(
         channels,
         zero_root_offset=zero_root_offset,
     )
+    from core.fileio import atomic_write_text
+
     p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    # core.fileio: tmp in the same folder, fsync, rename, and the usual permissions
+    # (a bare mkstemp file is 0600: exports would be unreadable to other users and tools)
+    atomic_write_text(p, text)
     return p

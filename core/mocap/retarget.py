@@ -4,15 +4,22 @@
   Each character joint reads its CMU bone's DOF values; the DOF frames are the
   same ASF ``axis`` frames, so local rotations carry over unchanged and only the
   proportions become the character's.
-* BVH from other skeletons (CMU's MotionBuilder-friendly and Daz-friendly
-  conversions, or any BVH with a joint map): world-space matching. Each character
-  bone takes the world *direction* of its source bone (from the source's joint
-  positions, exact), and the *twist* about that direction from the source's world
-  orientation, calibrated once on the converter's reference frame (frame 1,
-  where both skeletons stand in a T-pose). Character joints with no source of
-  their own (the Daz figure has one neck joint for the character's two, two
-  spine joints for three) share their chain's rotation evenly. The resulting
-  world rotations are projected onto each joint's DOFs.
+* BVH: posetrace's own exports and CMU's MotionBuilder-friendly conversion have
+  the ASF's world-aligned frames, so their local rotations are the character's
+  (projected onto each joint's DOFs). The Daz-friendly conversion (another figure)
+  is matched in world space: each character bone turns as its source bone has
+  turned since the converter's reference frame (frame 1, where both skeletons
+  stand in a T-pose), ``W_char(f) = W_src(f) W_src(ref)^T W_char(T)``. Bone
+  directions from the source's joint positions are not used: the Daz figure's
+  joint centres are not collinear in its T-pose (the hand sits about 17 degrees
+  in front of the forearm line, the knee is about 6 degrees bent), and matching
+  directions instead left converted elbows never straighter than 22 degrees and
+  knees 9 in any clip of subjects 12, 13, 60/61 and 94, against 4 and 1 degrees
+  overall with rotation matching, as in AMC clips (tests/test_retarget.py).
+  Character joints with no source of their own (the Daz figure has one neck joint
+  for the character's two, two spine joints for three) share their chain's
+  rotation evenly. The resulting world rotations are projected onto each joint's
+  DOFs.
 """
 
 from __future__ import annotations
@@ -97,7 +104,9 @@ def project_joint(ch: Character, j: int, Aj: np.ndarray) -> np.ndarray:
 
     Ball: q = C^T rotvec(A). Hinge about a: the angle maximising tr(A^T R(a, th)),
     th = atan2(tr(A^T [a]x), tr(A^T (I - a a^T))). Saddle: intrinsic Euler angles of
-    C^T A C in the DOF order (second axis outermost), the unused third angle dropped.
+    C^T A C in the DOF order (second axis outermost), the unused third angle dropped;
+    of the two Euler solutions the one with the smaller third angle, so saddles
+    beyond +-90 degrees come back exactly.
     """
     jt = ch.joints[j]
     if jt.kind == "ball":
@@ -113,6 +122,14 @@ def project_joint(ch: Character, j: int, Aj: np.ndarray) -> np.ndarray:
         k1, k2 = jt.axes[0].upper(), jt.axes[1].upper()
         k3 = ({"X", "Y", "Z"} - {k1, k2}).pop()
         ang = Rotation.from_matrix(B).as_euler(k2 + k1 + k3)
+        # scipy keeps the middle angle in [-90, 90]; a saddle beyond that (data and
+        # limits reach 200 degrees) is the other Tait-Bryan solution (a+180, 180-b, c+180):
+        # take the one whose dropped third angle is smaller
+        alt = ang + np.array([np.pi, 0.0, np.pi])
+        alt[:, 1] = np.pi - ang[:, 1]
+        alt = (alt + np.pi) % (2 * np.pi) - np.pi
+        use = np.abs(alt[:, 2]) < np.abs(ang[:, 2])
+        ang = np.where(use[:, None], alt, ang)
         return np.stack([ang[:, 1], ang[:, 0]], axis=1)
     return np.zeros((Aj.shape[0], 0))
 
