@@ -316,6 +316,15 @@ def test_energy_gradient_and_hessian(known, model, request):
         )
         np.testing.assert_allclose(H, dense, rtol=1e-8, atol=1e-10 * np.abs(dense).max())
         assert E >= m.energy_lower_bound_
+        # H omits only the negative semidefinite between-component term: H >= true Hessian
+        true_h = np.array(
+            [
+                (m.energy_grad(q + h * e)[1] - m.energy_grad(q - h * e)[1]) / (2 * h)
+                for e in np.eye(D)
+            ]
+        )
+        gap = np.linalg.eigvalsh(H - 0.5 * (true_h + true_h.T))
+        assert gap.min() >= -1e-4 * np.abs(H).max()
 
 
 def test_energy_lower_bound_holds_where_it_is_tightest(tmp_path):
@@ -508,3 +517,29 @@ def test_bad_query_input(fitted, known):
         fitted.score(bad)
     with pytest.raises(PriorError, match="non-negative integer"):
         fitted.sample(-1)
+
+
+# --------------------------------------------------------------- benchmark
+
+
+def test_bench_train_command_prints_rows(capsys):
+    import argparse
+    import json
+
+    from core.commands import prior_bench
+
+    parser = argparse.ArgumentParser()
+    commands = parser.add_subparsers()
+    bench = commands.add_parser("bench").add_subparsers()
+    prior_bench.register(commands, bench)
+    args = parser.parse_args(
+        "bench train --json --sizes 300 600 --components 4 --factors 2 --iters 2".split()
+    )
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["n"] for r in out["rows"]] == [300, 600]
+    for row in out["rows"]:
+        assert row["seconds_per_iteration"] > 0 and len(row["iteration_seconds"]) == 2
+    bad = parser.parse_args("bench train --sizes 3 --components 4".split())
+    with pytest.raises(PriorError, match="size"):
+        bad.func(bad)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import os
 import tempfile
 import zipfile
@@ -128,7 +129,7 @@ class PosePrior(ABC):
         """``-log p(q)`` for one pose ``q`` of shape (D,)."""
         q = check_pose(q, self._fitted_dim())
         E = self._energy(q, 0)[0]
-        if not np.isfinite(E):
+        if not math.isfinite(E):
             raise _nonfinite_pose(q)
         return E
 
@@ -136,7 +137,7 @@ class PosePrior(ABC):
         """``(E, dE/dq)`` for one pose."""
         q = check_pose(q, self._fitted_dim())
         E, g = self._energy(q, 1)
-        if not np.isfinite(E):
+        if not math.isfinite(E):
             raise _nonfinite_pose(q)
         return E, g
 
@@ -147,7 +148,7 @@ class PosePrior(ABC):
         """
         q = check_pose(q, self._fitted_dim())
         E, g, H = self._energy(q, 2)
-        if not np.isfinite(E):
+        if not math.isfinite(E):
             raise _nonfinite_pose(q)
         return E, g, H
 

@@ -20,11 +20,17 @@ How the EM stays O(N K D d) and memory-bounded:
   ``C_k`` factors are applied once per component afterwards, and
   ``sum_i h_ik E[s s^T | x_i] = N_k M_k^-1 + C_k^-T (sum h z z^T) C_k^-1``.
 * Data is processed in chunks of ``chunk_size`` rows (memory is bounded by the
-  chunk, not N), centred on the training mean for accuracy, in ``n_jobs`` threads
-  each running single-threaded BLAS. On this project's 2-core machine this was
-  faster than one thread with 2-thread BLAS (thin matmuls with 2 BLAS threads ran
-  2-10x slower per row when another process was busy) and than large chunks
-  (small chunks stay in cache): measured with ``posetrace bench train``.
+  chunk, not N: a few MB per thread), centred on the training mean for accuracy,
+  in ``n_jobs`` threads each running single-threaded BLAS. On this project's
+  2-core machine (shared with other work) ``posetrace bench train --sizes 200000``
+  took 3.7 s per million poses per iteration with 2 threads against 7.9-12.1 s
+  with ``--jobs 1`` (one thread, 2-thread BLAS); 1-2k-row chunks were 10-30%
+  faster than 4-8k-row ones.
+* Log responsibilities are floored at ``e^-64`` of the best component before
+  ``exp``: without it the tails underflow to subnormal numbers, whose arithmetic
+  made the E-step about 5x slower (24 against 4.3 s per million poses, one thread,
+  E-step alone on ``core.prior.bench.synthetic_poses``). The floor is far below
+  rounding of the responsibilities' sum (>= 1).
 """
 
 from __future__ import annotations
@@ -117,8 +123,7 @@ class _Terms:
         self.WTq = np.ascontiguousarray(WT[:, :D])
         self.wt0 = np.ascontiguousarray(WT[:, D])
         self.mu_psi = mu_psi
-        self.Bk = self.WTq[K:]  # (K d, D): row k d + a is column a of B_k
-        self.arange_d = np.arange(d)
+        self.Bk3 = self.WTq[K:].reshape(K, d, D)  # [k, a] is column a of B_k
 
 
 @dataclass
@@ -263,17 +268,28 @@ class MFA(PosePrior):
         held-out subjects 02 13 17 86 131; K = 70, d = 5, 100 EM iterations, seeds
         0-2): held-out log-likelihood per pose 21.66 (21.48 / 21.67 / 21.83) for
         k-means++ against 21.46 (21.43 / 21.26 / 21.70) for the paper's, training
-        49.54 against 48.72, and k-means++ needs fewer iterations to get there (it
+        49.54 against 48.73, and k-means++ needs fewer iterations to get there (it
         starts at 36.9 instead of 13.2). Measured with ``posetrace bench
         mfa-options --what init --poses <database>``.
     shared_psi
-        One diagonal ``Psi`` for all components (the paper) or one per component.
+        One diagonal ``Psi`` for all components (the paper, the default) or one per
+        component. Per-component measured much better on the same data and protocol
+        as ``init`` (k-means++, seeds 0-2): held-out log-likelihood per pose 31.46
+        (30.91 / 32.34 / 31.14) against 21.66, training 57.69 against 49.54
+        (``posetrace bench mfa-options --what psi``).
     psi_floor
         Lower bound on every entry of ``Psi`` (a variance, in squared coordinate
-        units: radians^2 for poses). Keeps coordinates that barely vary in the data
-        (CMU clavicles are constant) from making the density arbitrarily sharp.
+        units: radians^2 for poses; 1e-4 is a standard deviation of 0.57 degrees).
+        Keeps coordinates that barely vary in the data (the CMU clavicles are
+        constant: 4 of the 42 coordinates) from making the density arbitrarily
+        sharp. Held-out log-likelihood per pose (seed 0, same protocol as ``init``,
+        ``--what floor``): 28.21 at 1e-5, 21.48 at 1e-4, 12.06 at 1e-3, 10.47 at 1e-2;
+        but each constant coordinate alone adds ``0.5 log(1 / (2 pi floor))`` to it
+        (4.6 of the 6.7 nats between 1e-5 and 1e-4), so this measure favours tiny
+        floors for a reason the solver does not care about; 1e-4 is kept.
     chunk_size
-        Rows per E-step chunk; memory is O(chunk_size K d) per thread, not O(N).
+        Rows per E-step chunk; memory is O(chunk_size K d) per thread, not O(N)
+        (2048 rows: about 14 MB per thread for K = 70, d = 5).
     n_jobs
         Threads for the E-step (``None``: all CPUs). With more than one, BLAS is
         limited to one thread per worker for the duration of ``fit``.
@@ -297,6 +313,10 @@ class MFA(PosePrior):
     ``reseed_history_`` (components re-seeded in each iteration's M-step; the
     log-likelihood may drop after a re-seed, never otherwise), and
     ``energy_lower_bound_``.
+
+    Hot path (K = 70, d = 5, D = 42, 20 held-out CMU poses, timeit, 2-core machine
+    under load): ``energy`` 13 us, ``energy_grad`` 22 us, ``energy_grad_hess`` 38 us
+    (medians; about 15 components are active in ``H`` per pose).
 
     Interrupting ``fit`` with Ctrl-C (``KeyboardInterrupt``) keeps the parameters
     of the last completed iteration, sets ``interrupted_ = True`` and re-raises, so
@@ -575,11 +595,15 @@ class MFA(PosePrior):
     def predict_proba(self, Q: Any) -> np.ndarray:
         """Responsibilities ``gamma_k(q)`` (N, K): which component explains each pose."""
         D = self._fitted_dim()
-        Q = np.asarray(check_poses(Q, D), dtype=np.float64)
-        logp = self._log_joint(Q)
-        logp -= logp.max(axis=1, keepdims=True)
-        g = np.exp(logp)
-        return g / g.sum(axis=1, keepdims=True)
+        Q = check_poses(Q, D)
+        out = np.empty((Q.shape[0], self._terms.K))
+        step = int(self.chunk_size)
+        for lo in range(0, Q.shape[0], step):
+            logp = self._log_joint(np.asarray(Q[lo : lo + step], dtype=np.float64))
+            logp -= logp.max(axis=1, keepdims=True)
+            g = np.exp(logp)
+            out[lo : lo + step] = g / g.sum(axis=1, keepdims=True)
+        return out
 
     def _log_joint(self, Q: np.ndarray) -> np.ndarray:
         """``log pi_k + log N_k(q)`` for every row and component, (N, K)."""
@@ -649,13 +673,13 @@ class MFA(PosePrior):
         if order == 1:
             return E, grad
         active = np.flatnonzero(g > _HESS_GAMMA_CUTOFF)
-        rows = (active[:, None] * d + T.arange_d).reshape(-1)
-        Ba = T.Bk[rows]  # (n_active d, D): rows B_k^T of the active components
-        H = Ba.T @ (Ba * np.repeat(g[active], d)[:, None])
+        # sum_k g_k B_k B_k^T = A^T A with A the stacked sqrt(g_k) B_k^T; numpy computes
+        # A^T A with a symmetric rank-k update, so H is exactly symmetric.
+        A = T.Bk3[active] * np.sqrt(g[active])[:, None, None]
+        A = A.reshape(-1, T.D)
+        H = A.T @ A
         np.negative(H, out=H)
         H.flat[:: T.D + 1] += prec_diag
-        H += H.T  # exact symmetry (the product above is symmetric only up to rounding)
-        H *= 0.5
         return E, grad, H
 
     # ------------------------------------------------------------------ files
