@@ -475,6 +475,11 @@ def test_flipped_byte_and_garbage_are_rejected(fitted, tmp_path):
         MFA.load(path)
     with pytest.raises(ModelFormatError, match="not found"):
         MFA.load(tmp_path / "missing.npz")
+    np.save(tmp_path / "plain.npy", np.zeros(3))
+    with pytest.raises(ModelFormatError, match="not an .npz"):
+        load_prior(tmp_path / "plain.npy")
+    with pytest.raises(ModelFormatError, match="folder"):
+        load_prior(tmp_path)
 
 
 # --------------------------------------------------------------- bad input

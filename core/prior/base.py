@@ -281,8 +281,12 @@ class ModelReader:
     def __init__(self, path: str | os.PathLike):
         self.path = str(path)
         try:
-            with np.load(self.path, allow_pickle=False) as npz:
-                self.arrays = {name: npz[name] for name in npz.files}
+            with open(self.path, "rb") as fh:  # our handle: closed even if np.load fails
+                npz = np.load(fh, allow_pickle=False)
+                if not isinstance(npz, np.lib.npyio.NpzFile):
+                    raise ModelFormatError(f"{self.path}: not an .npz model file")
+                with npz:
+                    self.arrays = {name: npz[name] for name in npz.files}
         except FileNotFoundError:
             raise ModelFormatError(f"{self.path}: file not found") from None
         except IsADirectoryError:
@@ -291,8 +295,6 @@ class ModelReader:
             raise ModelFormatError(
                 f"{self.path}: not a readable model file (truncated or corrupt?): {exc}"
             ) from None
-        if not isinstance(self.arrays, dict):  # np.load of a plain .npy
-            raise ModelFormatError(f"{self.path}: not an .npz model file")
 
     def raw(self, name: str) -> np.ndarray:
         if name not in self.arrays:
