@@ -62,7 +62,7 @@ def _left_jac(vx, vy, vz, Jl):
 
 
 @njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _local(x, j, kind, cstart, frames, ax1, ax2, A, tmp1, tmp2):
+def _local(x, j, kind, cstart, frames, zeros, ax1, ax2, A, tmp1, tmp2):
     """Local rotation A of joint j for pose x; tmp1/tmp2 are 3x3 scratch."""
     k = kind[j]
     s = cstart[j]
@@ -77,7 +77,14 @@ def _local(x, j, kind, cstart, frames, ax1, ax2, A, tmp1, tmp2):
         ux = frames[j, 0, 0] * v0 + frames[j, 0, 1] * v1 + frames[j, 0, 2] * v2
         uy = frames[j, 1, 0] * v0 + frames[j, 1, 1] * v1 + frames[j, 1, 2] * v2
         uz = frames[j, 2, 0] * v0 + frames[j, 2, 1] * v1 + frames[j, 2, 2] * v2
-        _rod(ux, uy, uz, A)
+        _rod(ux, uy, uz, tmp1)
+        for a in range(3):
+            for b in range(3):
+                A[a, b] = (
+                    tmp1[a, 0] * zeros[j, 0, b]
+                    + tmp1[a, 1] * zeros[j, 1, b]
+                    + tmp1[a, 2] * zeros[j, 2, b]
+                )
     elif k == 3:
         th = x[s]
         _rod(ax1[j, 0] * th, ax1[j, 1] * th, ax1[j, 2] * th, A)
@@ -94,10 +101,10 @@ def _local(x, j, kind, cstart, frames, ax1, ax2, A, tmp1, tmp2):
 
 
 @njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _fk_one(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P, A, tmp1, tmp2):
+def _fk_one(x, parents, offsets, kind, cstart, frames, zeros, ax1, ax2, W, P, A, tmp1, tmp2):
     J = parents.shape[0]
     for j in range(J):
-        _local(x, j, kind, cstart, frames, ax1, ax2, A, tmp1, tmp2)
+        _local(x, j, kind, cstart, frames, zeros, ax1, ax2, A, tmp1, tmp2)
         p = parents[j]
         if p < 0:
             for a in range(3):
@@ -123,7 +130,7 @@ def _fk_one(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P, A, tmp1, 
 
 
 @njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
-def fk_batch(X, parents, offsets, kind, cstart, frames, ax1, ax2, P_out):
+def fk_batch(X, parents, offsets, kind, cstart, frames, zeros, ax1, ax2, P_out):
     """Joint positions P_out (N,J,3) of poses X (N, 6+D)."""
     N = X.shape[0]
     J = parents.shape[0]
@@ -136,13 +143,13 @@ def fk_batch(X, parents, offsets, kind, cstart, frames, ax1, ax2, P_out):
         t2 = np.empty((3, 3))
         P = np.empty((J, 3))
         for i in range(bi * block, min(N, (bi + 1) * block)):
-            _fk_one(X[i], parents, offsets, kind, cstart, frames, ax1, ax2, W, P, A, t1, t2)
+            _fk_one(X[i], parents, offsets, kind, cstart, frames, zeros, ax1, ax2, W, P, A, t1, t2)
             P_out[i] = P
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def points_jacobian(
-    x, parents, offsets, kind, cstart, frames, ax1, ax2, pj, poff, mask, P_out, J_out
+    x, parents, offsets, kind, cstart, frames, zeros, ax1, ax2, pj, poff, mask, P_out, J_out
 ):
     """Positions P_out (M,3) and Jacobians J_out (M,3,6+D) of body points (joint pj, offset
     poff) for one pose; mask (M, 3+D) says which rotational coordinates move each point."""
@@ -153,7 +160,7 @@ def points_jacobian(
     A = np.empty((3, 3))
     t1 = np.empty((3, 3))
     t2 = np.empty((3, 3))
-    _fk_one(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P, A, t1, t2)
+    _fk_one(x, parents, offsets, kind, cstart, frames, zeros, ax1, ax2, W, P, A, t1, t2)
     M = pj.shape[0]
     for m in range(M):
         j = pj[m]
@@ -241,9 +248,9 @@ def points_jacobian(
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def fk_single(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P):
+def fk_single(x, parents, offsets, kind, cstart, frames, zeros, ax1, ax2, W, P):
     """World rotations W (J,3,3) and positions P (J,3) of one pose."""
     A = np.empty((3, 3))
     t1 = np.empty((3, 3))
     t2 = np.empty((3, 3))
-    _fk_one(x, parents, offsets, kind, cstart, frames, ax1, ax2, W, P, A, t1, t2)
+    _fk_one(x, parents, offsets, kind, cstart, frames, zeros, ax1, ax2, W, P, A, t1, t2)

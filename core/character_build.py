@@ -9,13 +9,17 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 
 from core.dataset import TEST_SUBJECTS, build_database, subject_of, train_test_split
 from core.errors import DatasetError, MocapFormatError
+from core.kinematics import local_rotations_batch
 from core.mocap.asf import parse_asf
+from core.mocap.retarget import project_local_rotations
 from core.mocap.sources import iter_source_files
+from core.rotations import nearest_rotation
 from core.skeleton import Character, build_character, limits_from_poses
 
 LIMIT_PERCENTILES = (0.1, 99.9)
@@ -35,19 +39,30 @@ def build_default_character(
             continue
     if not asfs:
         raise DatasetError(f"{path}: no readable ASF skeletons of training subjects")
-    ch = build_character(asfs)
-    db, rep = build_database(path, ch, fps=fps, progress=progress)
+    ch0 = build_character(asfs)
+    db, rep = build_database(path, ch0, fps=fps, progress=progress)
     train, _ = train_test_split(db)
     if len(train) == 0:
         raise DatasetError(f"{path}: no training poses")
-    lo, hi = limits_from_poses(db.poses[train], *LIMIT_PERCENTILES, widen=LIMIT_WIDEN)
-    ch = Character(ch.joints, lo, hi, dict(ch.provenance))
+    # zero rotation of each ball joint: the training data's mean local rotation
+    A = local_rotations_batch(ch0, db.pose_vectors[train])
+    joints = []
+    for j, jt in enumerate(ch0.joints):
+        if jt.kind == "ball":
+            jt = replace(jt, zero=nearest_rotation(A[:, j].mean(axis=0)))
+        joints.append(jt)
+    centred = Character(joints, ch0.lower, ch0.upper, dict(ch0.provenance))
+    Q = project_local_rotations(centred, A)
+    lo, hi = limits_from_poses(Q, *LIMIT_PERCENTILES, widen=LIMIT_WIDEN)
+    ch = Character(joints, lo, hi, dict(ch0.provenance))
     ch.provenance.update(
         {
             "limits": f"percentiles {LIMIT_PERCENTILES} of {len(train)} training poses at "
             f"{fps:g} fps, widened by {LIMIT_WIDEN:g} x range (at least 3 degrees)",
             "test_subjects": list(TEST_SUBJECTS),
             "asf_files": len(asfs),
+            "zero_rotations": "ball joints: mean local rotation of the training poses",
+            "frames_implausible_dropped": rep.frames_implausible,
         }
     )
     summary = {
@@ -56,6 +71,7 @@ def build_default_character(
         "coordinates": ch.n_coords,
         "training_poses": int(len(train)),
         "clips_failed": len(rep.clips_failed),
+        "frames_implausible_dropped": rep.frames_implausible,
         "rest_height_m": round(ch.rest_height(), 4),
         "limit_range_deg_median": round(float(np.degrees(np.median(hi - lo))), 1),
     }

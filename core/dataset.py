@@ -323,6 +323,8 @@ class BuildReport:
     clips_failed: list[tuple[str, str]] = field(default_factory=list)
     frames_stored: int = 0  # in the files that were read
     frames_kept: int = 0  # after resampling
+    frames_implausible: int = 0  # dropped: see implausible_frames
+    implausible_clips: list[tuple[str, int]] = field(default_factory=list)
     seconds: float = 0.0
 
     def as_dict(self) -> dict:
@@ -332,6 +334,8 @@ class BuildReport:
             "failures": [{"clip": c, "reason": r} for c, r in self.clips_failed],
             "frames_stored": self.frames_stored,
             "frames_kept": self.frames_kept,
+            "frames_implausible": self.frames_implausible,
+            "implausible_clips": [{"clip": c, "frames": n} for c, n in self.implausible_clips],
             "build_seconds": round(self.seconds, 1),
         }
 
@@ -346,6 +350,36 @@ class ConvertedClip:
     frames_stored: int
     poses: np.ndarray  # (F, 6+D) after dropping any converter reference frame
     first_frame: int  # index of poses[0] in the stored frames
+
+
+#: Largest local rotation (degrees) a joint can make in a real pose. Larger ones in
+#: the data are capture or conversion glitches: salsa_06/07 turn the head ~178
+#: degrees against the neck for whole takes, a few AMC takes (subject 05, 01_12)
+#: flip an ankle by ~180 degrees. Such frames are dropped and counted.
+PLAUSIBLE_MAX_DEG: dict[str, float] = {
+    "lowerneck": 100.0,
+    "upperneck": 100.0,
+    "head": 100.0,
+    "lfoot": 100.0,
+    "rfoot": 100.0,
+}
+
+
+def implausible_frames(ch: Character, X: np.ndarray) -> np.ndarray:
+    """(F,) True where a joint of ``PLAUSIBLE_MAX_DEG`` rotates further than allowed."""
+    from scipy.spatial.transform import Rotation
+
+    from core.kinematics import local_rotations_batch
+
+    if len(X) == 0:
+        return np.zeros(0, dtype=bool)
+    A = local_rotations_batch(ch, X)
+    bad = np.zeros(len(X), dtype=bool)
+    for name, deg in PLAUSIBLE_MAX_DEG.items():
+        if name in ch.index:
+            ang = Rotation.from_matrix(A[:, ch.joint_index(name)]).magnitude()
+            bad |= ang > np.deg2rad(deg)
+    return bad
 
 
 def resample_indices(n: int, source_fps: float, fps: float | None) -> np.ndarray:
@@ -489,6 +523,11 @@ def build_database(
     with _progress_bar(progress, "converting") as bar:
         for clip in iter_converted(path, ch, on_error=on_error, progress=bar):
             keep = resample_indices(len(clip.poses), clip.fps, fps)
+            bad = implausible_frames(ch, clip.poses[keep])
+            if bad.any():
+                rep.frames_implausible += int(bad.sum())
+                rep.implausible_clips.append((clip.name, int(bad.sum())))
+                keep = keep[~bad]
             X = clip.poses[keep]
             c = len(names)
             names.append(clip.name)

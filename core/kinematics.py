@@ -7,8 +7,9 @@ offset_j`` (see :mod:`core.skeleton`). Every coordinate moves the body by a
 rotation about a world axis ``w_c`` through its joint ``p_c``, so the Jacobian of
 a point P carried by a descendant bone is ``w_c x (P - p_c)``. The axes:
 
-* root r and ball joints (rotation vector u = C v in the bone's axis frame C):
-  ``w = W_parent J_l(u) C e_i`` with J_l the SO(3) left Jacobian;
+* root r and ball joints (``A = exp(u) Z``, rotation vector u = C v in the bone's
+  axis frame C, Z the joint's fixed zero rotation): ``w = W_parent J_l(u) C e_i``
+  with J_l the SO(3) left Jacobian (Z, on the right, does not change it);
 * hinges (axis a = C e_x): ``w = W_parent a``;
 * saddles ``A = R(a2, th2) R(a1, th1)`` (first value applied first, CMU order):
   ``w1 = W_parent R(a2, th2) a1``, ``w2 = W_parent a2``.
@@ -55,6 +56,8 @@ class _Model:
     k_kind: np.ndarray  # (J,) 0 root, 1 rigid, 2 ball, 3 hinge, 4 saddle
     k_cstart: np.ndarray  # (J,) index into x of the joint's first coordinate, -1 none
     k_frames: np.ndarray  # (J,3,3)
+    k_zeros: np.ndarray  # (J,3,3) zero rotation Z of each ball joint (identity otherwise)
+    ball_zeros: np.ndarray  # (nb,3,3)
     k_ax1: np.ndarray  # (J,3) hinge axis / first-applied saddle axis
     k_ax2: np.ndarray  # (J,3) second saddle axis
 
@@ -135,6 +138,8 @@ def _model(ch: Character) -> _Model:
         k_kind=np.array([_KIND_CODE[jt.kind] for jt in ch.joints], dtype=np.int64),
         k_cstart=np.where(ch.coord_start >= 0, ch.coord_start + 6, -1).astype(np.int64),
         k_frames=np.array([jt.frame for jt in ch.joints], dtype=float),
+        k_zeros=np.array([jt.zero for jt in ch.joints], dtype=float),
+        ball_zeros=np.array([ch.joints[j].zero for j in ball_j], dtype=float).reshape(-1, 3, 3),
         k_ax1=np.array([_axis(jt, 0) for jt in ch.joints], dtype=float),
         k_ax2=np.array([_axis(jt, 1) for jt in ch.joints], dtype=float),
     )
@@ -173,7 +178,7 @@ def forward(ch: Character, x: np.ndarray) -> FKResult:
     A = np.empty((m.n_joints, 3, 3))
     A[:] = np.eye(3)
     A[0] = R[0]
-    A[m.ball_joints] = R[1 : 1 + nb]
+    A[m.ball_joints] = R[1 : 1 + nb] @ m.ball_zeros
     axis_R = R[1 + nb :]
     A[m.hinge_joints] = axis_R[m.hinge_rows]
     A[m.saddle_joints] = axis_R[m.saddle_second] @ axis_R[m.saddle_first]
@@ -200,7 +205,7 @@ def world_transforms(ch: Character, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
     P = np.empty((m.n_joints, 3))
     W = np.empty((m.n_joints, 3, 3))
     _kern.fk_single(
-        x, m.parents, m.offsets, m.k_kind, m.k_cstart, m.k_frames, m.k_ax1, m.k_ax2, W, P
+        x, m.parents, m.offsets, m.k_kind, m.k_cstart, m.k_frames, m.k_zeros, m.k_ax1, m.k_ax2, W, P
     )
     return P, W
 
@@ -273,6 +278,7 @@ def point_jacobian(ch: Character, x: np.ndarray, points: PointSet) -> tuple[np.n
         m.k_kind,
         m.k_cstart,
         m.k_frames,
+        m.k_zeros,
         m.k_ax1,
         m.k_ax2,
         points.joints,
@@ -355,7 +361,9 @@ def _local_soa(m: _Model, xt: np.ndarray) -> np.ndarray:
     A = np.zeros((3, 3, m.n_joints, n))
     A[0, 0] = A[1, 1] = A[2, 2] = 1.0
     A[:, :, 0] = R[:, :, 0]
-    A[:, :, m.ball_joints] = R[:, :, 1 : 1 + nb]
+    A[:, :, m.ball_joints] = _matmul_soa(
+        R[:, :, 1 : 1 + nb], m.ball_zeros.transpose(1, 2, 0)[:, :, :, None]
+    )
     axis_R = R[:, :, 1 + nb :]
     A[:, :, m.hinge_joints] = axis_R[:, :, m.hinge_rows]
     A[:, :, m.saddle_joints] = _matmul_soa(
@@ -369,7 +377,9 @@ def forward_batch(ch: Character, X: np.ndarray) -> np.ndarray:
     m = _model(ch)
     X = np.ascontiguousarray(_check_pose(m, np.atleast_2d(X)))
     P = np.empty((X.shape[0], m.n_joints, 3))
-    _kern.fk_batch(X, m.parents, m.offsets, m.k_kind, m.k_cstart, m.k_frames, m.k_ax1, m.k_ax2, P)
+    _kern.fk_batch(
+        X, m.parents, m.offsets, m.k_kind, m.k_cstart, m.k_frames, m.k_zeros, m.k_ax1, m.k_ax2, P
+    )
     return P
 
 

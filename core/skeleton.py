@@ -1,12 +1,13 @@
 """The one character of the project: joints, coordinates, rest offsets, limits, body points.
 
 The character is derived from the CMU skeleton (31 bones). It keeps the CMU
-hierarchy so BVH export keeps its shape, but only 19 joints carry coordinates:
-13 ball joints (3 coordinates: a rotation vector relative to the rest pose,
-expressed in the bone's ASF ``axis`` frame), 4 hinges (knees, elbows: one angle
-about the ASF x axis) and 4 saddles (clavicles: ry rz; ankles: rx rz, CMU's own
-DOFs). Toes, fingers, thumbs, hands and the forearm twist are rigid children.
-That gives D = 42 joint coordinates (the paper used 40); the root's translation
+hierarchy so BVH export keeps its shape, but only 16 joints carry coordinates:
+10 ball joints (3 coordinates: a rotation vector relative to the joint's zero
+rotation, expressed in the bone's ASF ``axis`` frame), 4 hinges (knees, elbows:
+one angle about the ASF x axis) and 2 saddles (ankles: rx rz, CMU's own DOFs).
+Toes, fingers, thumbs, hands, the forearm twist and the clavicles (constant in
+every clip of the CMU data, so nothing a prior could learn) are rigid children.
+That gives D = 38 joint coordinates (the paper used 40); the root's translation
 and orientation (rotation vector) come first in the pose vector
 ``x = (t, r, q)``, 6 + D numbers.
 
@@ -60,14 +61,14 @@ CHARACTER_SPEC: tuple[tuple[str, str, str | None], ...] = (
     ("lowerneck", "Neck", None),
     ("upperneck", "Neck1", None),
     ("head", "Head", None),
-    ("lclavicle", "LeftShoulder", None),
+    ("lclavicle", "LeftShoulder", "rigid"),
     ("lhumerus", "LeftArm", None),
     ("lradius", "LeftForeArm", None),
     ("lwrist", "LeftForeArmRoll", "rigid"),
     ("lhand", "LeftHand", "rigid"),
     ("lfingers", "LeftHandIndex1", "rigid"),
     ("lthumb", "LeftHandThumb1", "rigid"),
-    ("rclavicle", "RightShoulder", None),
+    ("rclavicle", "RightShoulder", "rigid"),
     ("rhumerus", "RightArm", None),
     ("rradius", "RightForeArm", None),
     ("rwrist", "RightForeArmRoll", "rigid"),
@@ -179,6 +180,10 @@ class Joint:
     bone: np.ndarray  # (3,) metres, rest vector from this joint to its bone's end
     frame: np.ndarray  # (3,3) ASF axis frame C (DOF axes are its columns)
     axes: str  # hinge/saddle: DOF axes in value order, e.g. "x", "xz"; ball: "xyz"
+    #: ball joints: the local rotation at q = 0, ``A = exp(C v) Z``. The data's mean
+    #: rotation of the joint, so rotation vectors stay far from the wrap-around at pi
+    #: (an arm hanging down is 90 degrees from the T-pose; with a twist, near 180).
+    zero: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     @property
     def n_coords(self) -> int:
@@ -264,8 +269,28 @@ class Character:
         s = int(self.coord_start[j])
         return slice(s, s + self.joints[j].n_coords) if s >= 0 else slice(0, 0)
 
+    def rest_coordinates(self) -> np.ndarray:
+        """q of the rest pose (every local rotation the identity: the ASF T-pose)."""
+        q = np.zeros(self.n_coords)
+        for j, jt in enumerate(self.joints):
+            if jt.kind == "ball":
+                # exp(C v) Z = I  ->  C v = rotvec(Z^T)
+                from core.rotations import matrix_to_rotvec
+
+                s = int(self.coord_start[j])
+                q[s : s + 3] = jt.frame.T @ matrix_to_rotvec(jt.zero.T)
+        return q
+
     def rest_pose(self) -> np.ndarray:
         """x for the rest pose (T-pose) standing with the pelvis at its rest height."""
+        x = np.zeros(self.n_pose)
+        x[6:] = self.rest_coordinates()
+        x[1] = self.rest_height()
+        return x
+
+    def neutral_pose(self) -> np.ndarray:
+        """x with q = 0 (every ball joint at the data's mean rotation: arms down), the
+        pelvis at the rest height; the default pose a session starts from."""
         x = np.zeros(self.n_pose)
         x[1] = self.rest_height()
         return x
@@ -275,6 +300,7 @@ class Character:
         from core.kinematics import joint_positions
 
         x = np.zeros(self.n_pose)
+        x[6:] = self.rest_coordinates()
         p = joint_positions(self, x)
         return float(-p[:, 1].min())
 
@@ -345,6 +371,11 @@ class Character:
                     "offset": [float(v) for v in j.offset],
                     "bone": [float(v) for v in j.bone],
                     "frame": [[float(v) for v in row] for row in j.frame],
+                    **(
+                        {"zero": [[float(v) for v in row] for row in j.zero]}
+                        if not np.allclose(j.zero, np.eye(3), atol=0, rtol=0)
+                        else {}
+                    ),
                 }
                 for j in self.joints
             ],
@@ -378,6 +409,18 @@ class Character:
                     vals[key] = conv(jd[key])
                 except (TypeError, ValueError) as exc:
                     raise fail(f"joints[{i}].{key}: bad value ({exc})") from None
+            if "zero" in jd:
+                try:
+                    vals["zero"] = np.asarray(jd["zero"], dtype=float).reshape(3, 3)
+                except (TypeError, ValueError) as exc:
+                    raise fail(f"joints[{i}].zero: bad value ({exc})") from None
+                Z = vals["zero"]
+                if (
+                    not np.all(np.isfinite(Z))
+                    or np.abs(Z @ Z.T - np.eye(3)).max() > 1e-6
+                    or np.linalg.det(Z) <= 0
+                ):
+                    raise fail(f"joints[{i}].zero: not a rotation matrix")
             jt = Joint(**vals)
             if jt.kind not in _KIND_AXES:
                 raise fail(f"joints[{i}].kind: unknown kind {jt.kind!r}")

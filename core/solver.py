@@ -44,6 +44,9 @@ from core.errors import ConstraintError
 from core.prior_features import features_and_jacobian, layout_for
 from core.skeleton import Character
 
+#: Priors without a density: the solver only restricts poses to their subspace.
+ZERO_ENERGY = ("pca", "lpca")
+
 # --- compiled constraint terms ------------------------------------------------------------
 
 
@@ -332,9 +335,14 @@ class Solver:
             return "q"
         return layout_for(self.ch, int(self.prior.n_features_in_))
 
+    @property
+    def has_density(self) -> bool:
+        """False for no prior and for subspace-only baselines (PCA, LPCA)."""
+        return self.prior is not None and getattr(self.prior, "kind", "") not in ZERO_ENERGY
+
     def prior_energy(self, x: np.ndarray) -> float:
-        """E_prior at full pose x (0 without a prior)."""
-        if self.prior is None or getattr(self.prior, "energy_is_zero_", False):
+        """E_prior at full pose x (0 without a density)."""
+        if not self.has_density:
             return 0.0
         layout = self.prior_layout
         f = x[6:] if layout == "q" else features_and_jacobian(x, layout)[0]
@@ -378,6 +386,12 @@ class Solver:
         if hypotheses < 1:
             raise ConstraintError(f"hypotheses must be >= 1, got {hypotheses}")
         pb = self.problem(cset)
+        if hasattr(self.prior, "prepare"):  # query-time models (LPCA)
+            if x0 is not None:
+                est = np.asarray(x0, dtype=float)
+            else:
+                est = self._cold_candidates(pb, cset, starts)[0][1]
+            self.prior.prepare(self, cset, est)
         param = _Param(self.ch, getattr(self.prior, "subspace_", None) if self.prior else None)
         if x0 is not None:
             x0 = np.asarray(x0, dtype=float)
@@ -477,9 +491,7 @@ class Solver:
         opt = self.options
         t0 = time.perf_counter()
         w = cset.prior_weight
-        use_prior = (
-            self.prior is not None and w > 0 and not getattr(self.prior, "energy_is_zero_", False)
-        )
+        use_prior = self.has_density and w > 0
         ch = self.ch
         n = param.n
         bounded = opt.respect_limits and param.subspace is None

@@ -32,6 +32,8 @@ RIGID_DOFS: dict[str, tuple[str, ...]] = {
     "rfingers": ("rx",),
     "lthumb": ("rx", "rz"),
     "rthumb": ("rx", "rz"),
+    "lclavicle": ("ry", "rz"),
+    "rclavicle": ("ry", "rz"),
 }
 
 #: Bone order of the frames in CMU's AMC files.
@@ -152,7 +154,10 @@ def amc_values(ch: Character, X: np.ndarray, length_unit: float = 0.45) -> dict[
         sl = ch.coords_of(jt.name)
         q = X[:, 6 + sl.start : 6 + sl.stop]
         if jt.kind == "ball":
-            e = euler_xyz(q)
+            # character A = exp(C v) Z; ASF A = C R C^T  ->  R = C^T exp(C v) Z C
+            A = Rotation.from_rotvec(q @ jt.frame.T).as_matrix() @ jt.zero
+            R = jt.frame.T @ A @ jt.frame
+            e = euler_xyz(Rotation.from_matrix(R).as_rotvec())
             out[jt.name] = np.stack([e[:, "xyz".index(d[1])] for d in names], axis=1)
         elif jt.kind in ("hinge", "saddle"):
             out[jt.name] = np.degrees(np.stack([q[:, jt.axes.index(d[1])] for d in names], 1))
@@ -357,7 +362,7 @@ def split_evenly(ch: Character, X: np.ndarray) -> np.ndarray:
     assumes for the joints the Daz figure lacks; everything from the upper joint on keeps
     its world rotation."""
     from core.kinematics import local_rotations_batch
-    from core.mocap.retarget import tpose
+    from core.mocap.retarget import project_joint, tpose
 
     X = np.array(np.atleast_2d(X), dtype=float)
     WT = forward(ch, tpose(ch)).rotations
@@ -373,8 +378,6 @@ def split_evenly(ch: Character, X: np.ndarray) -> np.ndarray:
         Ak = np.einsum("fji,fjk->fik", Wj, W[:, k])
         for jj, A in ((j, Aj), (k, Ak)):
             sl = ch.coords_of(ch.joints[jj].name)
-            X[:, 6 + sl.start : 6 + sl.stop] = (
-                Rotation.from_matrix(A).as_rotvec() @ ch.joints[jj].frame
-            )
+            X[:, 6 + sl.start : 6 + sl.stop] = project_joint(ch, jj, A)
         assert np.allclose(local_rotations_batch(ch, X)[:, k], Ak, atol=1e-9)
     return X

@@ -83,7 +83,7 @@ def test_build_character_from_one_asf_reproduces_the_character(ch, asf):
         np.testing.assert_allclose(a.offset, b.offset, atol=1e-12, err_msg=a.name)
         np.testing.assert_allclose(a.bone, b.bone, atol=1e-12, err_msg=a.name)
         np.testing.assert_allclose(a.frame, b.frame, atol=1e-12, err_msg=a.name)
-    assert built.n_coords == 42
+    assert built.n_coords == 38
 
 
 def test_asf_crlf_and_lf_parse_the_same(asf_text, asf):

@@ -449,7 +449,7 @@ def test_real_data_stats(cmu_data):
 
 def test_shipped_character_loads():
     ch = default_character()
-    assert ch.n_joints == 31 and ch.n_coords == 42 and ch.n_pose == 48
+    assert ch.n_joints == 31 and ch.n_coords == 38 and ch.n_pose == 44
     assert ch.joints[0].name == "root" and ch.joints[0].kind == "free"
     assert np.all(ch.lower < ch.upper)
     for jt in ch.joints:

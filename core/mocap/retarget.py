@@ -70,17 +70,25 @@ def amc_to_poses(asf: AsfSkeleton, values: dict[str, np.ndarray], ch: Character)
             )
         s = int(ch.coord_start[j]) + 6
         vals = values.get(jt.name)
-        if vals is None:
-            continue
         if jt.kind == "ball":
-            R = _dof_rotation(bone.dofs, vals)
-            X[:, s : s + 3] = Rotation.from_matrix(R).as_rotvec()
-        else:
+            # A = C R C^T (ASF) = exp(C v) Z (character)  ->  v = C^T rotvec(A Z^T)
+            if vals is None:
+                A = np.broadcast_to(np.eye(3), (F, 3, 3))
+            else:
+                A = jt.frame @ _dof_rotation(bone.dofs, vals) @ jt.frame.T
+            X[:, s : s + 3] = project_joint(ch, j, A)
+        elif vals is not None:
             for k, a in enumerate(jt.axes):
                 name = "r" + a
                 if name in bone.dofs:
-                    X[:, s + k] = vals[:, bone.dofs.index(name)]
+                    X[:, s + k] = wrap_angle(vals[:, bone.dofs.index(name)])
     return X
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles into (-pi, pi]: an Euler angle of 200 degrees is the same rotation as
+    -160, and a coordinate must not jump by 2 pi inside the data."""
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
 # --- projection of local rotations onto the character's DOFs -------------------------
@@ -109,8 +117,8 @@ def project_joint(ch: Character, j: int, Aj: np.ndarray) -> np.ndarray:
     beyond +-90 degrees come back exactly.
     """
     jt = ch.joints[j]
-    if jt.kind == "ball":
-        return Rotation.from_matrix(Aj).as_rotvec() @ jt.frame
+    if jt.kind == "ball":  # A = exp(C v) Z  ->  v = C^T rotvec(A Z^T)
+        return Rotation.from_matrix(Aj @ jt.zero.T).as_rotvec() @ jt.frame
     if jt.kind == "hinge":
         a = jt.frame[:, "xyz".index(jt.axes)]
         K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])

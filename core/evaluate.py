@@ -1,0 +1,334 @@
+"""``posetrace eval``: the paper's Table 1 and the photo case on held-out subjects.
+
+Protocol (Wei & Chai 2011, Table 1): for each test pose of a held-out subject, six
+3D point constraints (both shoulders, both hands, both feet), reconstruct, and
+report the mean over all joints of the 3D distance to the ground truth, in cm.
+Every method starts from the same initial pose and runs the same optimiser
+(:class:`core.solver.Solver`, bounded Levenberg-Marquardt); only the prior
+differs:
+
+* IK: no prior;  PCA: optimise in the principal subspace;  PPCA: the subspace
+  with its Gaussian prior;  GMM: full-covariance Gaussian mixture;  LPCA: PCA of
+  the nearest database poses, found at query time;  MFA: mixture of factor
+  analyzers (the paper's prior).
+
+Database sizes: 5,000 random training poses, and all training poses. Priors for
+the full database are the shipped models when they exist (the default MFA), the
+rest are fitted here and cached.
+
+Photo case: the same test poses seen by random plausible cameras; the 14 joints a
+person would click become 2D point constraints; error after a similarity
+alignment to the ground truth (PA-MPJPE, cm), and the 2D reprojection error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from core import kinematics as K
+from core.camera import PinholeCamera, look_at
+from core.constraints import ConstraintSet, Point2D, Point3D
+from core.dataset import PoseDatabase, cache_dir, train_test_split
+from core.skeleton import PHOTO_JOINTS, Character
+from core.solver import SolveOptions, Solver
+
+METHODS = ("IK", "PCA", "PPCA", "GMM", "LPCA", "MFA")
+TABLE1_POINTS = (
+    "left_shoulder",
+    "right_shoulder",
+    "left_hand",
+    "right_hand",
+    "left_ankle",
+    "right_ankle",
+)
+
+
+@dataclass
+class EvalConfig:
+    n_test: int = 200
+    seed: int = 0
+    sizes: tuple[str, ...] = ("5k", "full")
+    methods: tuple[str, ...] = METHODS
+    sigma3d: float = 0.003  # metres
+    sigma2d: float = 1.0  # pixels
+    prior_weight: float = 1.0
+    start: str = "multistart"  # "multistart": best of the MFA component means; "rest"
+    photo: bool = True
+    gmm_components: int = 20
+    mfa_components: int = 70
+    mfa_factors: int = 5
+    lpca_neighbors: int = 100
+    max_seconds: float = 1.0
+    log: Callable[[str], None] | None = None
+
+
+@dataclass
+class MethodStats:
+    errors_cm: list[float] = field(default_factory=list)
+    times_ms: list[float] = field(default_factory=list)
+    violations: int = 0
+    reproj_px: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        e = np.array(self.errors_cm)
+        out = {
+            "mean_cm": round(float(e.mean()), 3),
+            "median_cm": round(float(np.median(e)), 3),
+            "median_ms": round(float(np.median(self.times_ms)), 2),
+            "limit_violations": round(self.violations / max(1, len(e)), 4),
+            "n": int(len(e)),
+        }
+        if self.reproj_px:
+            out["reprojection_px"] = round(float(np.mean(self.reproj_px)), 3)
+        return out
+
+
+def mpjpe(P: np.ndarray, Q: np.ndarray) -> float:
+    return float(np.linalg.norm(P - Q, axis=-1).mean())
+
+
+def pa_mpjpe(P: np.ndarray, Q: np.ndarray) -> float:
+    """MPJPE after the similarity transform (rotation, translation, scale) that best
+    maps P onto Q (Umeyama)."""
+    mp, mq = P.mean(0), Q.mean(0)
+    A, B = P - mp, Q - mq
+    U, S, Vt = np.linalg.svd(A.T @ B)
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.diag([1.0, 1.0, d])
+    R = (U @ D @ Vt).T
+    s = (S * np.diag(D)).sum() / (A * A).sum()
+    return mpjpe(s * A @ R.T + mq, Q)
+
+
+def violates_limits(ch: Character, x: np.ndarray, tol: float = 1e-6) -> bool:
+    q = x[6:]
+    return bool(np.any(q < ch.lower - tol) or np.any(q > ch.upper + tol))
+
+
+# --- priors ---------------------------------------------------------------------------
+
+
+def _cache_file(kind: str, key: str) -> Path:
+    return cache_dir() / "eval" / f"{kind}-{key}.npz"
+
+
+def fit_priors(
+    cfg: EvalConfig,
+    ch: Character,
+    db: PoseDatabase,
+    train: np.ndarray,
+    size: str,
+    shipped_mfa=None,
+) -> dict[str, object]:
+    """The priors of every method for one database size (fitted once, cached)."""
+    from core.prior import load_prior
+    from core.prior.gmm import GMM
+    from core.prior.lpca import LPCA
+    from core.prior.mfa import MFA
+    from core.prior.pca import PCA
+    from core.prior.ppca import PPCA
+
+    rng = np.random.default_rng(cfg.seed + 1)
+    idx = (
+        train
+        if size == "full"
+        else np.sort(rng.choice(train, min(5000, len(train)), replace=False))
+    )
+    Q = db.poses[idx]
+    key = hashlib.sha256(Q.tobytes()).hexdigest()[:12]
+    out: dict[str, object] = {"IK": None}
+
+    def cached(kind: str, params: str, make):
+        f = _cache_file(kind, f"{key}-{params}")
+        if f.is_file():
+            try:
+                return load_prior(f)
+            except Exception:  # noqa: BLE001 - a broken cache entry is refitted
+                pass
+        t0 = time.perf_counter()
+        m = make()
+        f.parent.mkdir(parents=True, exist_ok=True)
+        m.save(f)
+        if cfg.log:
+            cfg.log(
+                f"  fitted {kind} ({params}) on {len(Q)} poses in {time.perf_counter() - t0:.1f} s"
+            )
+        return m
+
+    m = cfg.methods
+    if "PCA" in m:
+        out["PCA"] = cached("pca", "95", lambda: PCA(n_components=0.95).fit(Q))
+    if "PPCA" in m:
+        out["PPCA"] = cached("ppca", "95", lambda: PPCA(n_components=0.95).fit(Q))
+    if "GMM" in m:
+        k = cfg.gmm_components
+        out["GMM"] = cached("gmm", f"k{k}", lambda: GMM(n_components=k, random_state=0).fit(Q))
+    if "MFA" in m:
+        if size == "full" and shipped_mfa is not None:
+            out["MFA"] = shipped_mfa
+        else:
+            k, d = cfg.mfa_components, cfg.mfa_factors
+            out["MFA"] = cached(
+                "mfa", f"k{k}d{d}", lambda: MFA(n_components=k, n_factors=d, random_state=0).fit(Q)
+            )
+    if "LPCA" in m:
+        out["LPCA"] = LPCA(n_neighbors=cfg.lpca_neighbors).fit(db.pose_vectors[idx], ch)
+    return out
+
+
+# --- the two protocols -------------------------------------------------------------------
+
+
+def _start_poses(cfg: EvalConfig, ch: Character, mfa) -> list[np.ndarray]:
+    if cfg.start == "rest" or mfa is None:
+        from core.mocap.retarget import tpose
+
+        return [tpose(ch)]
+    D = ch.n_coords
+    return [np.concatenate([np.zeros(6), m[:D]]) for m in mfa.means_]
+
+
+def table1(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
+    pts = K.compile_points(ch, list(TABLE1_POINTS))
+    stats = {m: MethodStats() for m in priors}
+    opts = SolveOptions(max_seconds=cfg.max_seconds)
+    for name, prior in priors.items():
+        solver = Solver(ch, prior, opts)
+        for x in X:
+            cs = ConstraintSet(ch, prior_weight=cfg.prior_weight)
+            for n, t in zip(TABLE1_POINTS, K.point_positions(ch, x, pts), strict=True):
+                cs.add(Point3D(point=n, target=t, sigma=cfg.sigma3d))
+            t0 = time.perf_counter()
+            r = solver.solve(cs, starts=starts)
+            stats[name].times_ms.append((time.perf_counter() - t0) * 1e3)
+            stats[name].errors_cm.append(
+                100 * mpjpe(K.joint_positions(ch, r.x), K.joint_positions(ch, x))
+            )
+            stats[name].violations += violates_limits(ch, r.x)
+    return {m: s.summary() for m, s in stats.items()}
+
+
+def random_camera(rng: np.random.Generator, x: np.ndarray, ch: Character) -> PinholeCamera:
+    """A plausible photo camera: 3-6 m away, around the person, eye height +-, a
+    640x480..1280x960 image with focal = image diagonal (the app's default)."""
+    w = int(rng.choice([640, 800, 1024, 1280]))
+    h = w * 3 // 4
+    P = K.joint_positions(ch, x)
+    target = P.mean(0)
+    az = rng.uniform(0, 2 * np.pi)
+    el = np.deg2rad(rng.uniform(-10, 30))
+    dist = rng.uniform(3.0, 6.0)
+    eye = target + dist * np.array([np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)])
+    R, t = look_at(eye, target)
+    f = float(np.hypot(w, h))
+    return PinholeCamera(width=w, height=h, fx=f, R=R, t=t)
+
+
+def photo_case(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
+    rng = np.random.default_rng(cfg.seed + 7)
+    pts = K.compile_points(ch, list(PHOTO_JOINTS))
+    stats = {m: MethodStats() for m in priors}
+    cams = [random_camera(rng, x, ch) for x in X]
+    opts = SolveOptions(max_seconds=cfg.max_seconds)
+    for name, prior in priors.items():
+        solver = Solver(ch, prior, opts)
+        for x, cam in zip(X, cams, strict=True):
+            cs = ConstraintSet(ch, cameras={"photo": cam}, prior_weight=cfg.prior_weight)
+            y = cam.project(K.point_positions(ch, x, pts))
+            for n, t in zip(PHOTO_JOINTS, y, strict=True):
+                cs.add(Point2D(point=n, target=t, camera="photo", sigma=cfg.sigma2d))
+            t0 = time.perf_counter()
+            r = solver.solve(cs, starts=starts)
+            stats[name].times_ms.append((time.perf_counter() - t0) * 1e3)
+            P_sol = K.point_positions(ch, r.x, pts)
+            stats[name].errors_cm.append(
+                100 * pa_mpjpe(K.joint_positions(ch, r.x), K.joint_positions(ch, x))
+            )
+            stats[name].reproj_px.append(
+                float(np.linalg.norm(cam.project(P_sol) - y, axis=1).mean())
+            )
+            stats[name].violations += violates_limits(ch, r.x)
+    return {m: s.summary() for m, s in stats.items()}
+
+
+def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> dict:
+    """Both protocols for every method and database size."""
+    train, test = train_test_split(db)
+    rng = np.random.default_rng(cfg.seed)
+    X = db.pose_vectors[np.sort(rng.choice(test, min(cfg.n_test, len(test)), replace=False))]
+    t0 = time.perf_counter()
+    out: dict = {"table1": {}, "photo": {}, "details": {"table1": {}, "photo": {}}}
+    for size in cfg.sizes:
+        if cfg.log:
+            cfg.log(f"database {size}: fitting priors")
+        priors = fit_priors(cfg, ch, db, train, size, shipped_mfa)
+        starts = _start_poses(
+            cfg, ch, priors.get("MFA") if size == "full" else (shipped_mfa or priors.get("MFA"))
+        )
+        if cfg.log:
+            cfg.log(f"database {size}: Table 1 protocol on {len(X)} test poses")
+        t1 = table1(cfg, ch, X, priors, starts)
+        out["table1"][size] = {m: v["mean_cm"] for m, v in t1.items()}
+        out["details"]["table1"][size] = t1
+        if cfg.photo and size == "full":
+            if cfg.log:
+                cfg.log("photo case (full database)")
+            ph = photo_case(cfg, ch, X, priors, starts)
+            out["photo"] = {m: v["mean_cm"] for m, v in ph.items()}
+            out["details"]["photo"] = ph
+    full = out["table1"].get("full", {})
+    if "MFA" in full and "IK" in full and full["IK"] > 0:
+        out["mfa_ik_ratio_full"] = round(full["MFA"] / full["IK"], 3)
+    out["config"] = {
+        "n_test": len(X),
+        "test_subjects": sorted(set(db.subjects[test].tolist())),
+        "train_poses": int(len(train)),
+        "fps": db.fps,
+        "sigma3d_m": cfg.sigma3d,
+        "sigma2d_px": cfg.sigma2d,
+        "prior_weight": cfg.prior_weight,
+        "start": cfg.start,
+        "seed": cfg.seed,
+    }
+    out["seconds"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+def markdown(res: dict) -> str:
+    lines = [
+        "| method | 5k mean cm | full mean cm | full median cm | full ms | limit viol. | photo PA-MPJPE cm | photo reproj px |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    d = res["details"]
+    for m in METHODS:
+        if m not in res["table1"].get("full", {}) and m not in res["table1"].get("5k", {}):
+            continue
+        f = d["table1"].get("full", {}).get(m, {})
+        s5 = d["table1"].get("5k", {}).get(m, {})
+        ph = d.get("photo", {}).get(m, {})
+
+        def g(dct, k):
+            v = dct.get(k)
+            return "" if v is None else f"{v}"
+
+        lines.append(
+            f"| {m} | {g(s5, 'mean_cm')} | {g(f, 'mean_cm')} | {g(f, 'median_cm')} | "
+            f"{g(f, 'median_ms')} | {g(f, 'limit_violations')} | {g(ph, 'mean_cm')} | "
+            f"{g(ph, 'reprojection_px')} |"
+        )
+    return "\n".join(lines)
+
+
+def dumps(res: dict) -> str:
+    return json.dumps(res)
+
+
+__all__ = ["EvalConfig", "run", "markdown", "pa_mpjpe", "mpjpe", "statistics"]
