@@ -123,7 +123,7 @@ def test_hinge_moves_only_descendants(ch):
 def test_body_points(ch):
     pts = ch.named_points()
     assert set(LANDMARKS) <= set(pts)
-    for j, jt in enumerate(ch.joints):
+    for jt in ch.joints:
         assert jt.name in pts
         if np.linalg.norm(jt.bone) > 0:
             np.testing.assert_allclose(pts[f"{jt.name}.mid"].offset * 2, pts[f"{jt.name}.end"].offset)
