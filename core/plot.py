@@ -1,0 +1,144 @@
+"""Stick-figure pictures of poses (OpenCV, no GL): for reports, notes and tests.
+
+The application renders with pyrender; these PNGs are for looking at results
+from the command line (``posetrace sample --png``, hypotheses, sketches) on any
+machine, headless.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from core import kinematics as K
+from core.camera import PinholeCamera, look_at
+from core.skeleton import Character
+
+LEFT = (60, 90, 230)  # BGR: red-ish for the left side, blue-ish for the right
+RIGHT = (220, 120, 40)
+CENTRE = (60, 60, 60)
+
+
+def _side(name: str) -> tuple[int, int, int]:
+    if name.startswith("l") and not name.startswith("lower"):
+        return LEFT
+    if name.startswith("r") and name != "root":
+        return RIGHT
+    return CENTRE
+
+
+def view_camera(
+    P: np.ndarray, width: int, height: int, azimuth_deg: float = 25.0, elevation_deg: float = 10.0
+) -> PinholeCamera:
+    """A camera looking at the joints P (J,3) from the given direction, framing them."""
+    centre = 0.5 * (P.min(0) + P.max(0))
+    extent = float(np.linalg.norm(P.max(0) - P.min(0))) + 0.2
+    az, el = np.deg2rad(azimuth_deg), np.deg2rad(elevation_deg)
+    f = float(np.hypot(width, height))
+    dist = f * extent / (0.9 * min(width, height))
+    eye = centre + dist * np.array([np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)])
+    R, t = look_at(eye, centre)
+    return PinholeCamera(width=width, height=height, fx=f, R=R, t=t)
+
+
+def draw_pose(
+    img: np.ndarray,
+    ch: Character,
+    x: np.ndarray,
+    cam: PinholeCamera,
+    thickness: int = 2,
+    colour: tuple[int, int, int] | None = None,
+) -> np.ndarray:
+    """Draw the skeleton of pose x into img (BGR, modified in place) through cam."""
+    import cv2
+
+    P = K.joint_positions(ch, x)
+    uv = cam.project(P)
+    for j, jt in enumerate(ch.joints):
+        if jt.parent < 0:
+            continue
+        a, b = uv[jt.parent], uv[j]
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            continue
+        c = colour or _side(jt.name)
+        cv2.line(img, tuple(int(v) for v in a), tuple(int(v) for v in b), c, thickness, cv2.LINE_AA)
+    head = K.point_positions(ch, x, K.compile_points(ch, ["head.mid"]))
+    h = cam.project(head)[0]
+    r = max(3, int(0.09 * cam.fx / max(cam.depth_of(head)[0], 1e-3)))
+    cv2.circle(img, (int(h[0]), int(h[1])), r, colour or CENTRE, thickness, cv2.LINE_AA)
+    return img
+
+
+def _ground(img: np.ndarray, cam: PinholeCamera, y: float, centre: np.ndarray) -> None:
+    import cv2
+
+    for k in range(-4, 5):
+        for a, b in (((k * 0.5, -2.0), (k * 0.5, 2.0)), ((-2.0, k * 0.5), (2.0, k * 0.5))):
+            p = np.array(
+                [[centre[0] + a[0], y, centre[2] + a[1]], [centre[0] + b[0], y, centre[2] + b[1]]]
+            )
+            uv, _, ok = cam.project_with_jacobian(p)
+            if ok.all():
+                cv2.line(
+                    img,
+                    tuple(int(v) for v in uv[0]),
+                    tuple(int(v) for v in uv[1]),
+                    (215, 215, 215),
+                    1,
+                    cv2.LINE_AA,
+                )
+
+
+def pose_grid_png(
+    path: str | os.PathLike,
+    ch: Character,
+    X: Sequence[np.ndarray],
+    labels: Sequence[str] | None = None,
+    cols: int = 4,
+    cell: tuple[int, int] = (300, 360),
+    azimuth_deg: float = 25.0,
+    centre_root: bool = True,
+) -> None:
+    """A grid of poses, each framed on its own, with a floor grid under the feet."""
+    import cv2
+
+    X = [np.asarray(x, dtype=float) for x in X]
+    rows = (len(X) + cols - 1) // cols
+    w, h = cell
+    canvas = np.full((rows * h, cols * w, 3), 255, np.uint8)
+    for i, x in enumerate(X):
+        x = x.copy()
+        if centre_root:
+            x[0] = x[2] = 0.0
+        P = K.joint_positions(ch, x)
+        cam = view_camera(P, w, h, azimuth_deg)
+        tile = np.full((h, w, 3), 255, np.uint8)
+        _ground(tile, cam, float(P[:, 1].min()), P.mean(0))
+        draw_pose(tile, ch, x, cam)
+        if labels is not None:
+            cv2.putText(
+                tile,
+                str(labels[i]),
+                (6, 18),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.5,
+                (0, 0, 0),
+                1,
+                cv2.LINE_AA,
+            )
+        r, c = divmod(i, cols)
+        canvas[r * h : (r + 1) * h, c * w : (c + 1) * w] = tile
+    write_png(path, canvas)
+
+
+def write_png(path: str | os.PathLike, img: np.ndarray) -> None:
+    import cv2
+
+    from core.fileio import atomic_write_bytes
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise OSError(f"{path}: could not encode PNG")
+    atomic_write_bytes(path, buf.tobytes())
