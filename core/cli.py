@@ -21,7 +21,9 @@ from core.errors import PosetraceError
 COMMAND_MODULES: tuple[str, ...] = (
     "core.commands.data",
     "core.commands.kinematics",
+    "core.commands.solve",
     "core.commands.prior_bench",
+    "core.commands.train",
 )
 
 

@@ -63,6 +63,7 @@ class EvalConfig:
     start: str = "multistart"  # "multistart": best of the MFA component means; "rest"
     photo: bool = True
     gmm_components: int = 20
+    gmm_iterations: int = 100
     mfa_components: int = 70
     mfa_factors: int = 5
     lpca_neighbors: int = 100
@@ -169,8 +170,10 @@ def fit_priors(
     if "PPCA" in m:
         out["PPCA"] = cached("ppca", "95", lambda: PPCA(n_components=0.95).fit(Q))
     if "GMM" in m:
-        k = cfg.gmm_components
-        out["GMM"] = cached("gmm", f"k{k}", lambda: GMM(n_components=k, random_state=0).fit(Q))
+        k, it = cfg.gmm_components, cfg.gmm_iterations
+        out["GMM"] = cached(
+            "gmm", f"k{k}i{it}", lambda: GMM(n_components=k, max_iter=it, random_state=0).fit(Q)
+        )
     if "MFA" in m:
         if size == "full" and shipped_mfa is not None:
             out["MFA"] = shipped_mfa

@@ -232,10 +232,12 @@ def compile_points(ch: Character, points: Sequence[BodyPoint | str | tuple]) -> 
 
 
 def point_positions(ch: Character, x: np.ndarray, points: PointSet, fk: FKResult | None = None):
-    fk = forward(ch, x) if fk is None else fk
-    return fk.positions[points.joints] + np.einsum(
-        "mij,mj->mi", fk.rotations[points.joints], points.offsets
-    )
+    """World positions (M,3) of compiled body points (compiled FK unless ``fk`` given)."""
+    if fk is None:
+        P, W = world_transforms(ch, x)
+    else:
+        P, W = fk.positions, fk.rotations
+    return P[points.joints] + np.einsum("mij,mj->mi", W[points.joints], points.offsets)
 
 
 def rotation_axes(ch: Character, fk: FKResult) -> tuple[np.ndarray, np.ndarray]:

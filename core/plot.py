@@ -142,3 +142,72 @@ def write_png(path: str | os.PathLike, img: np.ndarray) -> None:
     if not ok:
         raise OSError(f"{path}: could not encode PNG")
     atomic_write_bytes(path, buf.tobytes())
+
+
+def solutions_png(
+    path: str | os.PathLike,
+    ch: Character,
+    poses: Sequence[np.ndarray],
+    cam: PinholeCamera | None = None,
+    targets: np.ndarray | None = None,
+    labels: Sequence[str] | None = None,
+    cell: tuple[int, int] = (360, 420),
+) -> None:
+    """Each pose in a column: top, seen through the photo camera (with the clicked 2D
+    targets as green dots); bottom, from the side (90 degrees round the body), where
+    depth differences show."""
+    import cv2
+
+    w, h = cell
+    n = len(poses)
+    canvas = np.full((2 * h, n * w, 3), 255, np.uint8)
+    for i, x in enumerate(poses):
+        x = np.asarray(x, dtype=float)
+        P = K.joint_positions(ch, x)
+        top = np.full((h, w, 3), 255, np.uint8)
+        if cam is not None:
+            # fit the photo camera's view into the cell: scale the image plane
+            s = min(w / cam.width, h / cam.height)
+            small = PinholeCamera(
+                width=w,
+                height=h,
+                fx=cam.fx * s,
+                fy=cam.fy * s,
+                cx=cam.cx * s,
+                cy=cam.cy * s,
+                R=cam.R,
+                t=cam.t,
+            )
+            draw_pose(top, ch, x, small)
+            if targets is not None:
+                for u, v in np.asarray(targets) * s:
+                    cv2.circle(top, (int(u), int(v)), 4, (40, 170, 40), -1, cv2.LINE_AA)
+        else:
+            draw_pose(top, ch, x, view_camera(P, w, h, 0.0))
+        # side view: the photo camera's viewing direction seen from 90 degrees
+        if cam is not None:
+            fwd = cam.R[2]
+            az = float(np.degrees(np.arctan2(fwd[0], fwd[2]))) + 90.0 + 180.0
+        else:
+            az = 90.0
+        side = np.full((h, w, 3), 255, np.uint8)
+        scam = view_camera(P, w, h, az, 5.0)
+        _ground(side, scam, float(P[:, 1].min()), P.mean(0))
+        draw_pose(side, ch, x, scam)
+        if labels is not None:
+            cv2.putText(
+                top,
+                str(labels[i]),
+                (6, 18),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.5,
+                (0, 0, 0),
+                1,
+                cv2.LINE_AA,
+            )
+        cv2.putText(
+            side, "side view", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (90, 90, 90), 1, cv2.LINE_AA
+        )
+        canvas[:h, i * w : (i + 1) * w] = top
+        canvas[h:, i * w : (i + 1) * w] = side
+    write_png(path, canvas)

@@ -21,6 +21,7 @@ the same 2D clicks), and returns the n best distinct local minima by energy.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Sequence
@@ -45,7 +46,7 @@ from core.prior_features import features_and_jacobian, layout_for
 from core.skeleton import Character
 
 #: Priors without a density: the solver only restricts poses to their subspace.
-ZERO_ENERGY = ("pca", "lpca")
+ZERO_ENERGY = ("pca",)
 
 # --- compiled constraint terms ------------------------------------------------------------
 
@@ -245,7 +246,9 @@ class SolveOptions:
     respect_limits: bool = True
     root_align_iterations: int = 4
     candidates: int = 3  # cold start: refine this many best-aligned starts
+    align_candidates: int = 10  # cold start: root-only Gauss-Newton for this many starts
     distinct_mpjpe: float = 0.05  # metres: hypotheses closer than this are the same minimum
+    backend: str = "lm"  # "lm": the hand-written bounded LM; "scipy": least_squares (trf)
 
 
 @dataclass
@@ -337,7 +340,7 @@ class Solver:
 
     @property
     def has_density(self) -> bool:
-        """False for no prior and for subspace-only baselines (PCA, LPCA)."""
+        """False for no prior and for the subspace-only PCA baseline."""
         return self.prior is not None and getattr(self.prior, "kind", "") not in ZERO_ENERGY
 
     def prior_energy(self, x: np.ndarray) -> float:
@@ -397,7 +400,7 @@ class Solver:
             x0 = np.asarray(x0, dtype=float)
             if x0.shape != (self.ch.n_pose,) or not np.all(np.isfinite(x0)):
                 raise ConstraintError(f"start pose must be {self.ch.n_pose} finite numbers")
-            res = self._lm(pb, cset, param, self._clip(x0), "warm")
+            res = self._refine(pb, cset, param, self._clip(x0), "warm")
             if hypotheses > 1:
                 hyps = self._hypotheses(pb, cset, param, [res], hypotheses, t0)
                 res = replace(hyps[0], hypotheses=hyps)
@@ -411,7 +414,7 @@ class Solver:
         )
         results = []
         for name, x in cands[:n_refine]:
-            results.append(self._lm(pb, cset, param, x, name))
+            results.append(self._refine(pb, cset, param, x, name))
             if time.perf_counter() - t0 > self.options.max_seconds:
                 break
         results.sort(key=lambda r: r.energy)
@@ -451,23 +454,31 @@ class Solver:
             qs = [(n, s[6:] if s.shape == (self.ch.n_pose,) else s) for n, s in qs]
         else:
             qs = self.start_poses()
-        cands = []
         w = cset.prior_weight
+        scored = []
         for name, q in qs:
-            x = np.concatenate([np.zeros(6), q])
-            x = self.align_root(pb, cset, x)
+            x = _closed_form_root(self.ch, cset, np.concatenate([np.zeros(6), q]))
             r, _ = pb.residuals(x, jac=False)
-            e = float(r @ r) + w * self.prior_energy(x)
-            cands.append((e, name, x))
+            scored.append((float(r @ r) + w * self.prior_energy(x), name, x))
+        scored.sort(key=lambda c: c[0])
+        # root-only Gauss-Newton on all constraints for the most promising ones
+        cands = []
+        for _, name, x in scored[: self.options.align_candidates]:
+            x = self.align_root(pb, cset, x, closed_form=False)
+            r, _ = pb.residuals(x, jac=False)
+            cands.append((float(r @ r) + w * self.prior_energy(x), name, x))
         cands.sort(key=lambda c: c[0])
-        return [(n, x) for _, n, x in cands]
+        return [(n, x) for _, n, x in cands] + [(n, x) for _, n, x in scored[len(cands) :]]
 
-    def align_root(self, pb: Problem, cset: ConstraintSet, x: np.ndarray) -> np.ndarray:
+    def align_root(
+        self, pb: Problem, cset: ConstraintSet, x: np.ndarray, closed_form: bool = True
+    ) -> np.ndarray:
         """Root translation/orientation that best fits the constraints for fixed q:
         closed form first (PnP on 2D points, Kabsch on 3D points), then a few root-only
         Gauss-Newton steps on all constraints."""
         x = x.copy()
-        x = _closed_form_root(self.ch, cset, x)
+        if closed_form:
+            x = _closed_form_root(self.ch, cset, x)
         for _ in range(self.options.root_align_iterations):
             r, J = pb.residuals(x)
             if r.size == 0:
@@ -485,6 +496,68 @@ class Solver:
             else:
                 break
         return x
+
+    # -- refinement -------------------------------------------------------------------
+    def _refine(self, pb, cset, param, x0, start) -> SolveResult:
+        if self.options.backend == "scipy":
+            return self._scipy(pb, cset, param, x0, start)
+        return self._lm(pb, cset, param, x0, start)
+
+    def _scipy(self, pb, cset, param, x0, start) -> SolveResult:
+        """The same energy through scipy.optimize.least_squares (trf, bounds): residuals
+        [r; sqrt(w (E_prior - c))] with c the prior's lower bound, so that the sum of
+        squares is the energy minus the constant w c."""
+        from scipy.optimize import least_squares
+
+        t0 = time.perf_counter()
+        w = cset.prior_weight
+        use_prior = self.has_density and w > 0
+        c = float(getattr(self.prior, "energy_lower_bound_", 0.0)) if use_prior else 0.0
+        bounded = self.options.respect_limits and param.subspace is None
+        n = param.n
+        lo = np.concatenate([np.full(6, -np.inf), self.ch.lower]) if bounded else -np.inf
+        hi = np.concatenate([np.full(6, np.inf), self.ch.upper]) if bounded else np.inf
+        cache: dict = {}
+
+        def parts(y):
+            key = y.tobytes()
+            if key not in cache:
+                cache.clear()
+                x = param.to_full(y)
+                r, Jx = pb.residuals(x)
+                J = param.chain(Jx)
+                if use_prior:
+                    Ep, gp, _ = self._prior_grad_hess(x)
+                    s = math.sqrt(max(w * (Ep - c), 1e-300))
+                    g = (
+                        gp
+                        if param.subspace is None
+                        else np.concatenate([gp[:6], param.B.T @ gp[6:]])
+                    )
+                    r = np.concatenate([r, [s]])
+                    J = np.vstack([J, (w * g / (2.0 * s))[None]])
+                cache[key] = (r, J)
+            return cache[key]
+
+        y0 = param.from_full(x0)
+        if bounded:
+            y0 = np.clip(y0, lo + 1e-12, hi - 1e-12)
+        sol = least_squares(
+            lambda y: parts(y)[0],
+            y0,
+            jac=lambda y: parts(y)[1],
+            bounds=(lo, hi),
+            method="trf",
+            x_scale="jac",
+            max_nfev=self.options.max_iterations,
+            ftol=1e-10,
+            xtol=1e-10,
+            gtol=1e-10,
+        )
+        del n
+        return self._result(
+            pb, cset, param, sol.x, int(sol.nfev), t0, sol.status > 0, sol.message, start
+        )
 
     # -- Levenberg-Marquardt ------------------------------------------------------------
     def _lm(self, pb: Problem, cset: ConstraintSet, param: _Param, x0: np.ndarray, start: str):
@@ -617,11 +690,17 @@ class Solver:
         """Distinct local minima, best first: refined starts plus depth-flipped limbs."""
         pool = list(results)
         best = min(pool, key=lambda r: r.energy)
-        for name, x in depth_flip_starts(self.ch, cset, best.x):
+        for name, targets in depth_flip_targets(self.ch, cset, best.x):
             if time.perf_counter() - t0 > 3 * self.options.max_seconds:
                 break
-            guided = self._lm(pb, cset, param, x, name)
-            pool.append(guided)
+            # pull the limb to its mirrored place (user constraints + guides), let go
+            guide = ConstraintSet(self.ch, cameras=cset.cameras, prior_weight=cset.prior_weight)
+            guide.extend(copy.copy(c) for c in cset.enabled())
+            for joint, p in targets.items():
+                guide.add(Point3D(point=joint, target=p, sigma=0.01, id=f"guide-{joint}"))
+            gpb = Problem.compile(self.ch, guide.enabled(), guide.cameras)
+            pulled = self._refine(gpb, guide, param, best.x, name)
+            pool.append(self._refine(pb, cset, param, pulled.x, name))
         pool.sort(key=lambda r: r.energy)
         chosen: list[SolveResult] = []
         Ps = []
@@ -694,39 +773,27 @@ def _closed_form_root(ch: Character, cset: ConstraintSet, x: np.ndarray) -> np.n
     return x
 
 
-def depth_flip_starts(ch: Character, cset: ConstraintSet, x: np.ndarray):
-    """Starts that mirror each limb's depth about its root joint along the camera's view
-    direction: the projection stays (under weak perspective) while the limb points the
-    other way in depth. Yields (name, x)."""
-    from core.mocap.retarget import project_joint
-    from core.rotations import rotvec_to_matrix
+def depth_flip_targets(ch: Character, cset: ConstraintSet, x: np.ndarray):
+    """Mirror-in-depth variants of each limb: yields (name, {joint: world target}).
+
+    Under weak perspective a bone keeps its projection when its depth offset along
+    the camera axis changes sign. For each limb (upper bone, lower bone) every
+    non-trivial combination of flipped bones gives the limb's middle and tip joints
+    new 3D positions; the caller pulls the pose there, then lets go.
+    """
     from core.skeleton import LIMBS
 
     cams = [cset.cameras[c.camera] for c in cset.enabled() if c.screen and c.camera]
     if not cams:
         return
-    cam = cams[0]
-    view = cam.R[2]  # world direction of the optical axis
-    for limb, (a, b, _tip) in LIMBS.items():
-        P = K.joint_positions(ch, x)
-        ia, ib = ch.joint_index(a), ch.joint_index(b)
-        xf = x.copy()
-        sl = ch.coords_of(a)
-        # reflect the root joint's local rotation so its bone direction mirrors in depth:
-        # world bone direction u -> u - 2 (u.view) view, solved by a rotation about the
-        # axis perpendicular to both
-        u = P[ib] - P[ia]
-        u /= np.linalg.norm(u)
-        v = u - 2.0 * (u @ view) * view
-        axis = np.cross(u, v)
-        s = np.linalg.norm(axis)
-        if s < 1e-6:
-            continue
-        ang = math.atan2(s, float(u @ v))
-        Rw = rotvec_to_matrix(axis / s * ang)
-        fk = K.forward(ch, x)
-        Wp = fk.rotations[ch.joints[ia].parent]
-        A_new = Wp.T @ Rw @ fk.rotations[ia]
-        xf[6 + sl.start : 6 + sl.stop] = project_joint(ch, ia, A_new[None])[0]
-        xf[6:] = np.clip(xf[6:], ch.lower, ch.upper)
-        yield f"flip-{limb}", xf
+    view = cams[0].R[2]  # world direction of the optical axis
+    P = K.joint_positions(ch, x)
+    for limb, (a, b, c) in LIMBS.items():
+        pa, pb, pc = (P[ch.joint_index(n)] for n in (a, b, c))
+        d1, d2 = pb - pa, pc - pb
+        for f1, f2, tag in ((True, True, "whole"), (True, False, "upper"), (False, True, "lower")):
+            e1 = d1 - 2 * (d1 @ view) * view if f1 else d1
+            e2 = d2 - 2 * (d2 @ view) * view if f2 else d2
+            if np.linalg.norm(e1 - d1) + np.linalg.norm(e2 - d2) < 0.05:
+                continue  # the limb lies in the image plane: nothing to flip
+            yield f"flip-{limb}-{tag}", {b: pa + e1, c: pa + e1 + e2}

@@ -3,15 +3,17 @@
 For each solve: find the ``n_neighbors`` database poses whose constrained body
 points best match the query, fit PCA to those poses, and optimise inside that
 subspace (no prior term). Matching uses features that ignore where the body stands
-and which way it faces: the pairwise distances between the constrained points
-(for 3D targets these come straight from the constraints; otherwise from the
-current pose estimate). Body points are matched through the nearest joint, so the
-database stores joint positions only.
+and which way it faces (the constrained points about their centroid, turned about
+the vertical to a canonical heading; for 3D targets these come straight from the
+constraints, otherwise from the current pose estimate). Body points are matched through the nearest joint, so the
+database stores joint positions only. Inside the local subspace the coefficients
+get the local PCA's Gaussian (as Chai & Hodgins weigh them), which keeps the
+optimiser from fitting the constraints with extreme coefficients.
 
 Cost. Building a k-d tree over N poses is O(N log N) and happens once per set of
 constrained points (cached); a query is O(log N) on average in low dimensions but
-tends to O(N) as the feature dimension (number of point pairs) grows: 6 points ->
-15 distances. ``posetrace eval`` reports the measured per-solve time for the
+tends to O(N) as the feature dimension grows (3 per constrained point: 18 for the
+six-point test). ``posetrace eval`` reports the measured per-solve time for the
 5,000-pose and the full database.
 """
 
@@ -54,22 +56,36 @@ class LPCA:
         self._trees: dict[tuple[int, ...], tuple[cKDTree, np.ndarray]] = {}
         return self
 
-    def _tree(self, joints: tuple[int, ...]):
+    @staticmethod
+    def features(P: np.ndarray) -> np.ndarray:
+        """(N, M, 3) point sets -> (N, 3M) features: positions about their centroid, turned
+        about the vertical so that the first two points' horizontal offset points along
+        +x. Independent of where the body stands and which way it faces, but not of how
+        it leans (gravity is known)."""
+        P = np.asarray(P, dtype=float)
+        C = P - P.mean(axis=1, keepdims=True)
+        d = C[:, 1] - C[:, 0]
+        ang = np.arctan2(d[:, 2], d[:, 0])
+        c, s = np.cos(ang), np.sin(ang)
+        x = c[:, None] * C[..., 0] + s[:, None] * C[..., 2]
+        z = -s[:, None] * C[..., 0] + c[:, None] * C[..., 2]
+        return np.stack([x, C[..., 1], z], axis=-1).reshape(len(P), -1)
+
+    def _tree(self, joints: tuple[int, ...]) -> cKDTree:
         if joints not in self._trees:
-            P = self.joints_[:, list(joints)]
-            ia, ib = np.triu_indices(len(joints), 1)
-            F = np.linalg.norm(P[:, ia] - P[:, ib], axis=-1)
-            self._trees[joints] = (cKDTree(F), (ia, ib))
+            F = np.empty((len(self.q_), 3 * len(joints)), dtype=np.float32)
+            for lo in range(0, len(self.q_), 65536):
+                F[lo : lo + 65536] = self.features(self.joints_[lo : lo + 65536, list(joints)])
+            self._trees[joints] = cKDTree(F)
         return self._trees[joints]
 
     def neighbours(self, joints: tuple[int, ...], positions: np.ndarray) -> np.ndarray:
-        """Indices of the database poses whose joints ``joints`` have pairwise distances
-        closest to those of ``positions`` (len(joints), 3)."""
+        """Indices of the database poses whose joints ``joints`` best match ``positions``
+        (len(joints), 3) in the :meth:`features` space."""
         if len(joints) < 2:
             return np.arange(min(self.n_neighbors, len(self.q_)))
-        tree, (ia, ib) = self._tree(joints)
-        f = np.linalg.norm(positions[ia] - positions[ib], axis=-1)
-        _, idx = tree.query(f, k=self.n_neighbors)
+        tree = self._tree(joints)
+        _, idx = tree.query(self.features(positions[None])[0], k=self.n_neighbors)
         return np.atleast_1d(idx)
 
     def local_subspace(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,7 +97,34 @@ class LPCA:
         else:
             m = int(self.n_components)
         m = max(1, min(m, self.max_components, len(idx) - 1))
+        self.local_variances_ = np.maximum(lam[:m], 1e-8)
         return mean, U[:m].T
+
+    # the local model's Gaussian over its coefficients (Chai & Hodgins 2005 weigh the
+    # local PCA coefficients the same way); defined on the subspace the solver uses
+    def energy(self, q: np.ndarray) -> float:
+        return self.energy_grad_hess(q)[0]
+
+    def energy_grad(self, q: np.ndarray):
+        return self.energy_grad_hess(q)[:2]
+
+    def energy_grad_hess(self, q: np.ndarray):
+        if self.subspace_ is None:  # before the first query: no local model yet
+            D = self.n_features_in_
+            return 0.0, np.zeros(D), np.zeros((D, D))
+        mean, B = self.subspace_
+        lam = self.local_variances_
+        z = B.T @ (np.asarray(q, dtype=float) - mean)
+        E = 0.5 * float(z @ (z / lam)) + 0.5 * float(np.sum(np.log(2 * np.pi * lam)))
+        g = B @ (z / lam)
+        H = (B / lam) @ B.T
+        return E, g, H
+
+    @property
+    def energy_lower_bound_(self) -> float:
+        if self.subspace_ is None:
+            return 0.0
+        return 0.5 * float(np.sum(np.log(2 * np.pi * self.local_variances_)))
 
     def prepare(self, solver, cset, x_estimate: np.ndarray) -> None:
         """Set ``subspace_`` for this query from the constraints (or the estimate)."""

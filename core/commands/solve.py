@@ -1,0 +1,169 @@
+"""``posetrace solve``, ``posetrace eval`` and ``posetrace bench solve``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(commands, bench) -> None:
+    p = commands.add_parser(
+        "solve",
+        help="solve a constraint set (JSON) for the most natural pose; write BVH/JSON",
+        description="Reads a constraint set (schema in the README), solves the MAP pose under "
+        "the prior and writes it as BVH (and optionally JSON with the pose vector, every "
+        "joint's world position in metres and the energies).",
+    )
+    p.add_argument("constraints", help="constraint set JSON")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.add_argument("-o", "--output", help="output BVH")
+    p.add_argument("--json", dest="json_out", help="write the result as JSON here ('-': stdout)")
+    p.add_argument("--hypotheses", type=int, default=1, help="return the n best distinct poses")
+    p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
+    p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
+    p.set_defaults(func=cmd_solve)
+
+    p = commands.add_parser(
+        "eval",
+        help="the paper's Table 1 and the photo case on held-out subjects",
+        description="Reconstruction errors of IK, PCA, PPCA, GMM, LPCA and MFA on poses of "
+        "subjects the priors were not trained on (see core.evaluate).",
+    )
+    p.add_argument("--data", help="pose database .npz or mocap path (default: ../shared/data/cmu)")
+    p.add_argument("--model", help="MFA prior for the full database (default: the shipped one)")
+    p.add_argument("--quick", action="store_true", help="few test poses, one database size")
+    p.add_argument("--sketch", action="store_true", help="the sketch evaluation")
+    p.add_argument("--n-test", type=int, help="number of test poses")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_eval)
+
+    p = bench.add_parser("solve", help="solve time with 6 and 14 constraints, warm and cold")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.add_argument("--n", type=int, default=60, help="test poses per case")
+    p.add_argument("--backend", choices=["lm", "scipy", "both"], default="lm")
+    p.set_defaults(func=cmd_bench_solve)
+
+
+def _prior(path: str | None):
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+
+    p = Path(path) if path else resource_path(DEFAULT_PRIOR)
+    return load_prior(p)
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from core.constraints import ConstraintSet
+    from core.export import write_character_bvh
+    from core.skeleton import default_character
+    from core.solver import Solver
+
+    ch = default_character()
+    cset = ConstraintSet.load(args.constraints, ch)
+    prior = _prior(args.model)
+    x0 = None
+    if args.start:
+        x0 = _read_start(Path(args.start), ch.n_pose)
+    res = Solver(ch, prior).solve(cset, x0=x0, hypotheses=args.hypotheses)
+    poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
+    if args.output:
+        write_character_bvh(args.output, ch, np.array(poses), fps=30.0, unit=args.unit)
+    out = res.to_dict(ch)
+    if args.json_out == "-":
+        print(json.dumps(out))
+    elif args.json_out:
+        from core.fileio import atomic_write_text
+
+        atomic_write_text(args.json_out, json.dumps(out, indent=1) + "\n")
+    if args.json_out != "-":
+        terms = ", ".join(f"{k} {v:.3g}" for k, v in res.energies.items())
+        print(
+            f"energy {res.energy:.4g} ({terms}); {res.iterations} iterations, "
+            f"{res.seconds * 1e3:.1f} ms, {'converged' if res.converged else res.reason}"
+            + (f"; {len(poses)} hypotheses" if len(poses) > 1 else ""),
+            file=sys.stderr if not args.output else sys.stdout,
+        )
+    return 0
+
+
+def _read_start(path: Path, n: int):
+    import numpy as np
+
+    from core.errors import ConstraintError
+
+    try:
+        d = json.loads(path.read_text())
+        v = d["pose"] if isinstance(d, dict) else d
+        x = np.asarray(v, dtype=float)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConstraintError(f"{path}: cannot read a start pose ({exc})") from None
+    if x.shape != (n,):
+        raise ConstraintError(f"{path}: a start pose has {n} numbers, got {x.size}")
+    return x
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from core.evaluate import EvalConfig, markdown, run
+
+    db = _eval_database(args.data)
+    from core.skeleton import default_character
+
+    ch = default_character()
+    mfa = _prior(args.model)
+    log = (lambda m: print(m, file=sys.stderr, flush=True)) if not args.json else None
+    if args.sketch:
+        from core.sketch_eval import run_sketch_eval
+
+        res = run_sketch_eval(
+            ch, db, mfa, quick=args.quick, n_test=args.n_test, seed=args.seed, log=log
+        )
+        print(json.dumps(res) if args.json else json.dumps(res, indent=1))
+        return 0
+    if args.quick:
+        cfg = EvalConfig(
+            n_test=args.n_test or 25,
+            sizes=("5k", "full"),
+            gmm_components=8,
+            gmm_iterations=30,
+            seed=args.seed,
+            log=log,
+        )
+    else:
+        cfg = EvalConfig(n_test=args.n_test or 200, seed=args.seed, log=log)
+    res = run(cfg, ch, db, mfa)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(markdown(res))
+        print(json.dumps({k: res[k] for k in ("table1", "photo") if k in res}))
+    return 0
+
+
+def _eval_database(path: str | None):
+    from core.dataset import load_or_build
+    from core.errors import DatasetError
+    from core.skeleton import default_character
+
+    if path is None:
+        here = Path(__file__).resolve().parents[2]
+        cand = here.parent / "shared" / "data" / "cmu"
+        if not cand.exists():
+            raise DatasetError(
+                f"no --data given and {cand} does not exist: pass a pose database or mocap path"
+            )
+        path = str(cand)
+    return load_or_build(path, default_character(), fps=30.0, progress=sys.stderr.isatty())
+
+
+def cmd_bench_solve(args: argparse.Namespace) -> int:
+    from core.bench_solve import bench_solve
+
+    out = bench_solve(_prior(args.model), n=args.n, backend=args.backend)
+    print(json.dumps(out) if args.json else json.dumps(out, indent=1))
+    return 0
