@@ -256,7 +256,7 @@ class Orientation2D(Constraint):
         n = float(np.linalg.norm(d))
         if n < 1e-12:
             raise ConstraintError(f"{self.label}: field 'direction': must not be zero")
-        self.direction = d / n
+        self.direction = d / n if abs(n - 1.0) > 1e-12 else d  # idempotent: JSON round trips
 
     def _fields_to_dict(self) -> dict:
         return {"direction": [float(v) for v in self.direction]}
@@ -462,6 +462,11 @@ class ConstraintSet:
         if not isinstance(raw, list):
             raise ConstraintError(f"{source}: field 'constraints' must be a list")
         items = [constraint_from_dict(c, f"{source}: constraints[{i}]") for i, c in enumerate(raw)]
+        for i, c in enumerate(items):
+            try:
+                c.validate(ch, cs.cameras)
+            except ConstraintError as exc:
+                raise ConstraintError(f"{source}: constraints[{i}]: {exc}") from None
         cs.extend(items)
         sk = d.get("sketches", [])
         if not isinstance(sk, list):

@@ -1,0 +1,246 @@
+"""The MAP solver: correctness of the minimum, bounds, caps, errors, hypotheses, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from core import kinematics as K
+from core.camera import PinholeCamera
+from core.cli import main
+from core.constraints import ConstraintSet, Point2D, Point3D
+from core.errors import ConstraintError
+from core.evaluate import TABLE1_POINTS, mpjpe
+from core.prior import load_prior
+from core.resources import DEFAULT_PRIOR, resource_path
+from core.skeleton import PHOTO_JOINTS, default_character
+from core.solver import SolveOptions, Solver
+
+
+@pytest.fixture(scope="module")
+def ch():
+    return default_character()
+
+
+@pytest.fixture(scope="module")
+def prior():
+    return load_prior(resource_path(DEFAULT_PRIOR))
+
+
+@pytest.fixture(scope="module")
+def poses(ch, prior):
+    """Natural poses: samples of the shipped prior, standing upright."""
+    rng = np.random.default_rng(0)
+    Q = prior.sample(12, random_state=rng)[:, : ch.n_coords]
+    X = np.tile(ch.neutral_pose(), (len(Q), 1))
+    X[:, 6:] = np.clip(Q, ch.lower, ch.upper)
+    X[:, 3:6] = rng.normal(0, 0.1, (len(Q), 3))
+    return X
+
+
+def cam():
+    return PinholeCamera.for_image(1280, 960, target=(0.0, 0.9, 0.0))
+
+
+def points3d(ch, x, names, sigma=0.003):
+    cs = ConstraintSet(ch)
+    pts = K.compile_points(ch, list(names))
+    for n, t in zip(names, K.point_positions(ch, x, pts), strict=True):
+        cs.add(Point3D(point=n, target=t, sigma=sigma))
+    return cs
+
+
+def points2d(ch, x, camera, names=PHOTO_JOINTS, sigma=1.0):
+    cs = ConstraintSet(ch, cameras={"photo": camera})
+    y = camera.project(K.point_positions(ch, x, K.compile_points(ch, list(names))))
+    for n, t in zip(names, y, strict=True):
+        cs.add(Point2D(point=n, target=t, camera="photo", sigma=sigma))
+    return cs, y
+
+
+def test_ik_recovers_a_pose_from_every_joint(ch, poses):
+    names = [j.name for j in ch.joints if j.name not in ("lhipjoint", "rhipjoint")] + [
+        "head.end",
+        "ltoes.end",
+        "rtoes.end",
+        "lfingers.end",
+        "rfingers.end",
+    ]
+    rng = np.random.default_rng(7)
+    for x in poses[:4]:
+        cs = points3d(ch, x, names, sigma=0.001)
+        start = x.copy()
+        start[3:] += rng.normal(0, 0.15, ch.n_pose - 3)  # near, not at, the answer
+        r = Solver(ch, None).solve(cs, x0=start)
+        assert r.converged
+        assert mpjpe(K.joint_positions(ch, r.x), K.joint_positions(ch, x)) < 1e-3
+
+
+def test_map_energy_is_the_sum_of_its_terms(ch, prior, poses):
+    cs = points3d(ch, poses[0], TABLE1_POINTS)
+    cs.set_prior_weight(0.8)
+    s = Solver(ch, prior)
+    r = s.solve(cs)
+    assert r.energy == pytest.approx(sum(r.energies.values()))
+    assert r.energies["prior"] == pytest.approx(0.8 * prior.energy(r.x[6:]))
+    E, terms = s.energy(cs, r.x)
+    assert E == pytest.approx(r.energy) and terms == pytest.approx(r.energies)
+
+
+def test_warm_start_never_increases_the_energy(ch, prior, poses):
+    s = Solver(ch, prior)
+    for x in poses[:6]:
+        cs = points3d(ch, x, TABLE1_POINTS)
+        E_gt, _ = s.energy(cs, x)
+        r = s.solve(cs, x0=x)
+        assert r.energy <= E_gt + 1e-9
+
+
+def test_cold_start_finds_at_least_the_ground_truths_energy(ch, prior, poses):
+    """MAP: from the component means the solver reaches an energy no worse than the
+    true pose's in (almost) every case."""
+    s = Solver(ch, prior)
+    wins = 0
+    for x in poses:
+        cs = points3d(ch, x, TABLE1_POINTS)
+        wins += s.solve(cs).energy <= s.energy(cs, x)[0] + 1e-6
+    assert wins >= len(poses) - 1
+
+
+def test_solution_respects_joint_limits(ch, prior, poses):
+    x = poses[1].copy()
+    cs = points3d(ch, x, TABLE1_POINTS)
+    # pull the left hand far behind the back and the left foot to the head
+    P = K.joint_positions(ch, x)
+    cs.add(Point3D(point="left_hand", target=P[0] + np.array([0.3, 0.0, -0.9]), sigma=0.001))
+    cs.add(Point3D(point="left_ankle", target=P[ch.joint_index("head")], sigma=0.001))
+    for prior_ in (None, prior):
+        r = Solver(ch, prior_).solve(cs)
+        assert np.all(r.x[6:] >= ch.lower - 1e-9) and np.all(r.x[6:] <= ch.upper + 1e-9)
+        assert np.all(np.isfinite(r.x))
+
+
+def test_contradictory_constraints_give_the_weighted_compromise(ch):
+    x0 = ch.neutral_pose()
+    cs = ConstraintSet(ch)
+    a, b = np.array([0.0, 0.9, 0.0]), np.array([0.3, 0.9, 0.0])
+    cs.add(Point3D(point="pelvis", target=a, sigma=0.01))
+    cs.add(Point3D(point="pelvis", target=b, sigma=0.02))
+    r = Solver(ch, None).solve(cs, x0=x0)
+    w = np.array([1 / 0.01**2, 1 / 0.02**2])
+    want = (w[0] * a + w[1] * b) / w.sum()
+    np.testing.assert_allclose(r.x[:3], want, atol=1e-6)
+    assert r.converged
+
+
+def test_caps_on_time_and_iterations(ch, prior, poses):
+    cs, _ = points2d(ch, poses[2], cam())
+    r = Solver(ch, prior, SolveOptions(max_iterations=2, candidates=1)).solve(cs)
+    assert r.iterations <= 2 and np.all(np.isfinite(r.x))
+    r = Solver(ch, prior, SolveOptions(max_seconds=1e-4, candidates=1)).solve(cs)
+    assert r.reason == "time limit" and np.all(np.isfinite(r.x))
+
+
+def test_far_away_targets_stay_finite(ch, prior):
+    cs = ConstraintSet(ch)
+    cs.add(Point3D(point="left_hand", target=(1e4, -3e4, 2e4)))
+    cs.add(Point3D(point="right_hand", target=(-1e4, 3e4, 2e4)))
+    r = Solver(ch, prior).solve(cs)
+    assert np.all(np.isfinite(r.x)) and np.isfinite(r.energy)
+
+
+def test_bad_calls_raise_constraint_errors(ch, prior):
+    s = Solver(ch, prior)
+    with pytest.raises(ConstraintError, match="empty"):
+        s.solve(ConstraintSet(ch))
+    cs = points3d(ch, ch.neutral_pose(), ["head"])
+    with pytest.raises(ConstraintError, match="hypotheses"):
+        s.solve(cs, hypotheses=0)
+    with pytest.raises(ConstraintError, match="start pose"):
+        s.solve(cs, x0=np.full(ch.n_pose, np.nan))
+    with pytest.raises(ConstraintError, match="start pose"):
+        s.solve(cs, x0=np.zeros(3))
+
+
+def test_hypotheses_are_distinct_ranked_and_all_fit_the_clicks(ch, prior, poses):
+    camera = cam()
+    x = poses[3]
+    cs, y = points2d(ch, x, camera)
+    r = Solver(ch, prior).solve(cs, hypotheses=3)
+    hyps = r.hypotheses
+    assert len(hyps) >= 2 and r.x is hyps[0].x
+    energies = [h.energy for h in hyps]
+    assert energies == sorted(energies)
+    pts = K.compile_points(ch, list(PHOTO_JOINTS))
+    Ps = [K.joint_positions(ch, h.x) for h in hyps]
+    for i in range(len(Ps)):
+        for j in range(i):
+            assert mpjpe(Ps[i], Ps[j]) > 0.05
+    # the best one fits the clicks closely; the others are real alternatives, not junk
+    err0 = np.abs(camera.project(K.point_positions(ch, hyps[0].x, pts)) - y).max()
+    assert err0 < 3.0
+    for h in hyps[1:]:
+        assert np.median(np.abs(camera.project(K.point_positions(ch, h.x, pts)) - y)) < 10.0
+
+
+def test_subspace_priors_keep_the_pose_in_their_subspace(ch, poses):
+    from core.prior.pca import PCA
+    from core.prior.ppca import PPCA
+
+    rng = np.random.default_rng(1)
+    Q = np.clip(poses[:, 6:] + rng.normal(0, 0.05, (12, ch.n_coords)), ch.lower, ch.upper)
+    Q = np.concatenate([Q, Q + rng.normal(0, 0.05, Q.shape)])
+    for prior_ in (PCA(n_components=5).fit(Q), PPCA(n_components=5).fit(Q)):
+        cs = points3d(ch, poses[4], TABLE1_POINTS)
+        r = Solver(ch, prior_).solve(cs, starts=[ch.neutral_pose()])
+        mean, B = prior_.subspace_
+        d = r.x[6:] - mean
+        assert np.linalg.norm(d - B @ (B.T @ d)) < 1e-8
+
+
+def test_lpca_solves(ch, poses):
+    from core.prior.lpca import LPCA
+
+    rng = np.random.default_rng(2)
+    X = np.repeat(poses, 20, axis=0)
+    X[:, 6:] += rng.normal(0, 0.03, X[:, 6:].shape)
+    lp = LPCA(n_neighbors=30).fit(X, ch)
+    r = Solver(ch, lp).solve(points3d(ch, poses[5], TABLE1_POINTS), starts=[ch.neutral_pose()])
+    assert np.isfinite(r.energy) and lp.subspace_ is not None
+
+
+def test_cli_solve_writes_bvh_and_json(ch, poses, tmp_path, capsys):
+    from core.mocap.bvh import read_bvh
+
+    cs, _ = points2d(ch, poses[0], cam())
+    f = tmp_path / "c.json"
+    cs.save(f)
+    out_bvh, out_json = tmp_path / "p.bvh", tmp_path / "p.json"
+    assert (
+        main(["solve", str(f), "-o", str(out_bvh), "--json", str(out_json), "--hypotheses", "2"])
+        == 0
+    )
+    d = json.loads(out_json.read_text())
+    assert len(d["pose"]) == ch.n_pose and set(d["joints"]) == set(ch.names)
+    assert d["energy"] == pytest.approx(sum(d["energies"].values()))
+    assert len(d["hypotheses"]) == 2
+    m = read_bvh(out_bvh)
+    assert m.frames.shape[0] == 2
+    # JSON on stdout
+    capsys.readouterr()
+    assert main(["solve", str(f), "--json", "-"]) == 0
+    assert "energies" in json.loads(capsys.readouterr().out)
+
+
+def test_cli_solve_bad_input_exits_2(tmp_path, capsys):
+    f = tmp_path / "bad.json"
+    f.write_text(
+        '{"format": "posetrace-constraints", "version": 1, "constraints": '
+        '[{"type": "point3d", "point": "head", "target": [0, "x", 0]}]}'
+    )
+    assert main(["solve", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.json" in err and "constraints[0]" in err and "Traceback" not in err
+    assert main(["solve", str(tmp_path / "missing.json")]) == 2
