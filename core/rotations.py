@@ -8,6 +8,8 @@ the SO(3) left Jacobian, which scipy does not provide.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _EPS = 1e-8
@@ -104,10 +106,23 @@ def euler_to_matrix(angles: np.ndarray, axes: str) -> np.ndarray:
 
 
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) -> (..., 3) rotation vectors with angle in [0, pi] (via scipy)."""
+    """(..., 3, 3) -> (..., 3) rotation vectors with angle in [0, pi].
+
+    One matrix away from pi takes a closed form (the solver calls this per cold-start
+    candidate, where scipy's per-call overhead is 100+ us); batches and angles near pi
+    go through scipy.
+    """
     from scipy.spatial.transform import Rotation
 
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+        if c > -0.99:
+            w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+            theta = math.acos(min(1.0, c))
+            s = math.sin(theta)
+            k = 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
+            return k * w
     shape = R.shape[:-2]
     rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec()
     return rv.reshape(shape + (3,))

@@ -456,8 +456,9 @@ class Solver:
             qs = self.start_poses()
         w = cset.prior_weight
         scored = []
+        aligner = _RootAligner(self.ch, cset)
         for name, q in qs:
-            x = _closed_form_root(self.ch, cset, np.concatenate([np.zeros(6), q]))
+            x = aligner(np.concatenate([np.zeros(6), q]))
             r, _ = pb.residuals(x, jac=False)
             scored.append((float(r @ r) + w * self.prior_energy(x), name, x))
         scored.sort(key=lambda c: c[0])
@@ -478,7 +479,7 @@ class Solver:
         Gauss-Newton steps on all constraints."""
         x = x.copy()
         if closed_form:
-            x = _closed_form_root(self.ch, cset, x)
+            x = _RootAligner(self.ch, cset)(x)
         for _ in range(self.options.root_align_iterations):
             r, J = pb.residuals(x)
             if r.size == 0:
@@ -719,58 +720,70 @@ class Solver:
 # --- root alignment in closed form -------------------------------------------------------
 
 
-def _closed_form_root(ch: Character, cset: ConstraintSet, x: np.ndarray) -> np.ndarray:
-    """Root from point constraints: PnP when >= 4 2D points share a camera, Kabsch when
-    >= 3 3D points, otherwise the pose stays where it is."""
-    import cv2
+class _RootAligner:
+    """Root from point constraints in closed form, compiled once per constraint set:
+    PnP (SQPnP) when >= 4 2D points share a camera, Kabsch when >= 3 3D points,
+    otherwise the pelvis 4 m in front of the camera of the first 2D constraint."""
 
-    from core.rotations import matrix_to_rotvec, rotvec_to_matrix
+    def __init__(self, ch: Character, cset: ConstraintSet):
+        self.ch = ch
+        cons = cset.enabled()
+        p3 = [c for c in cons if isinstance(c, (Point3D, Fixed))]
+        p2: dict[str, list[Point2D]] = {}
+        for c in cons:
+            if isinstance(c, Point2D):
+                p2.setdefault(c.camera, []).append(c)
+        self.mode = "none"
+        if len(p3) >= 3:
+            self.mode = "kabsch"
+            self.pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in p3])
+            self.B = np.array([c.target for c in p3], dtype=float)
+            return
+        cam_name, cs2 = max(p2.items(), key=lambda kv: len(kv[1]), default=(None, []))
+        if len(cs2) >= 4:
+            self.mode = "pnp"
+            self.cam = cset.cameras[cam_name]
+            self.pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in cs2])
+            self.B = np.array([c.target for c in cs2], dtype=np.float64)
+        if p2:
+            cam = cset.cameras[next(iter(p2))]
+            tgt = np.mean([c.target for c in next(iter(p2.values()))], axis=0)
+            o, d = cam.backproject(tgt)
+            self.fallback = o + d * 4.0
+        else:
+            self.fallback = None
 
-    cons = cset.enabled()
-    p3 = [c for c in cons if isinstance(c, (Point3D, Fixed))]
-    p2: dict[str, list[Point2D]] = {}
-    for c in cons:
-        if isinstance(c, Point2D):
-            p2.setdefault(c.camera, []).append(c)
-    x = x.copy()
-    x[:6] = 0.0
-    if len(p3) >= 3:
-        pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in p3])
-        A = K.point_positions(ch, x, pts)
-        B = np.array([c.target for c in p3])
-        ca, cb = A.mean(0), B.mean(0)
-        U, _, Vt = np.linalg.svd((A - ca).T @ (B - cb))
-        d = np.sign(np.linalg.det(Vt.T @ U.T))
-        R = Vt.T @ np.diag([1, 1, d]) @ U.T
-        x[3:6] = matrix_to_rotvec(R)
-        x[:3] = cb - R @ ca
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        import cv2
+
+        from core.rotations import matrix_to_rotvec, rotvec_to_matrix
+
+        x = x.copy()
+        x[:6] = 0.0
+        if self.mode == "kabsch":
+            A = K.point_positions(self.ch, x, self.pts)
+            ca, cb = A.mean(0), self.B.mean(0)
+            U, _, Vt = np.linalg.svd((A - ca).T @ (self.B - cb))
+            d = np.sign(np.linalg.det(Vt.T @ U.T))
+            R = Vt.T @ np.diag([1, 1, d]) @ U.T
+            x[3:6] = matrix_to_rotvec(R)
+            x[:3] = cb - R @ ca
+            return x
+        if self.mode == "pnp":
+            cam = self.cam
+            A = K.point_positions(self.ch, x, self.pts)  # body points, root at the origin
+            ok, rvec, tvec = cv2.solvePnP(A, self.B, cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
+            if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
+                Rc = rotvec_to_matrix(rvec.reshape(3))  # body -> camera
+                tc = tvec.reshape(3)
+                if (Rc @ A.T + tc[:, None])[2].min() > 0:
+                    # world = cam.R^T (camera - cam.t)
+                    x[3:6] = matrix_to_rotvec(cam.R.T @ Rc)
+                    x[:3] = cam.R.T @ (tc - cam.t)
+                    return x
+        if self.fallback is not None:
+            x[:3] = self.fallback
         return x
-    cam_name, cs2 = max(p2.items(), key=lambda kv: len(kv[1]), default=(None, []))
-    if len(cs2) >= 4:
-        cam = cset.cameras[cam_name]
-        pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in cs2])
-        A = K.point_positions(ch, x, pts)  # body points with the root at the origin
-        B = np.array([c.target for c in cs2], dtype=np.float64)
-        ok, rvec, tvec = cv2.solvePnP(
-            A.astype(np.float64), B, cam.K, None, flags=cv2.SOLVEPNP_SQPNP
-        )
-        if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
-            Rc = rotvec_to_matrix(rvec.reshape(3))  # body -> camera
-            tc = tvec.reshape(3)
-            # world = cam.R^T (camera - cam.t); root rotation R_w = cam.R^T Rc
-            Rw = cam.R.T @ Rc
-            tw = cam.R.T @ (tc - cam.t)
-            if (Rc @ A.T + tc[:, None])[2].min() > 0:
-                x[3:6] = matrix_to_rotvec(Rw)
-                x[:3] = tw
-                return x
-    # fall back: put the pelvis in front of the first screen camera, or at the origin
-    if p2:
-        cam = cset.cameras[next(iter(p2))]
-        tgt = np.mean([c.target for c in next(iter(p2.values()))], axis=0)
-        o, d = cam.backproject(tgt)
-        x[:3] = o + d * 4.0
-    return x
 
 
 def depth_flip_targets(ch: Character, cset: ConstraintSet, x: np.ndarray):
