@@ -68,6 +68,10 @@ class EvalConfig:
     mfa_factors: int = 5
     lpca_neighbors: int = 100
     max_seconds: float = 1.0
+    #: "subjects": held-out subjects (the real test); "frames": 5% random frames of all
+    #: subjects held out, neighbours of every test frame in training (a diagnostic of
+    #: how much the subject split costs; the paper's cross-validation did not say)
+    split: str = "subjects"
     log: Callable[[str], None] | None = None
 
 
@@ -175,12 +179,20 @@ def fit_priors(
             "gmm", f"k{k}i{it}", lambda: GMM(n_components=k, max_iter=it, random_state=0).fit(Q)
         )
     if "MFA" in m:
-        if size == "full" and shipped_mfa is not None:
+        if size == "full" and shipped_mfa is not None and cfg.split == "subjects":
             out["MFA"] = shipped_mfa
         else:
-            k, d = cfg.mfa_components, cfg.mfa_factors
+            from core.prior_features import layout_for, pose_features
+
+            layout = layout_for(ch, shipped_mfa.n_features_in_) if shipped_mfa else "q"
+            k = getattr(shipped_mfa, "n_components", cfg.mfa_components)
+            d = getattr(shipped_mfa, "n_factors", cfg.mfa_factors)
+            shared = getattr(shipped_mfa, "shared_psi", True)
+            F = pose_features(db.pose_vectors[idx], layout)
             out["MFA"] = cached(
-                "mfa", f"k{k}d{d}", lambda: MFA(n_components=k, n_factors=d, random_state=0).fit(Q)
+                "mfa",
+                f"k{k}d{d}{layout}{'s' if shared else 'c'}",
+                lambda: MFA(n_components=k, n_factors=d, shared_psi=shared, random_state=0).fit(F),
             )
     if "LPCA" in m:
         out["LPCA"] = LPCA(n_neighbors=cfg.lpca_neighbors).fit(db.pose_vectors[idx], ch)
@@ -264,7 +276,13 @@ def photo_case(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, star
 
 def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> dict:
     """Both protocols for every method and database size."""
-    train, test = train_test_split(db)
+    if cfg.split == "frames":
+        rng0 = np.random.default_rng(cfg.seed + 11)
+        perm = rng0.permutation(len(db))
+        n_te = len(db) // 20
+        train, test = np.sort(perm[n_te:]), np.sort(perm[:n_te])
+    else:
+        train, test = train_test_split(db)
     rng = np.random.default_rng(cfg.seed)
     X = db.pose_vectors[np.sort(rng.choice(test, min(cfg.n_test, len(test)), replace=False))]
     t0 = time.perf_counter()
@@ -292,13 +310,16 @@ def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> d
         out["mfa_ik_ratio_full"] = round(full["MFA"] / full["IK"], 3)
     out["config"] = {
         "n_test": len(X),
-        "test_subjects": sorted(set(db.subjects[test].tolist())),
+        "test_subjects": sorted(set(db.subjects[test].tolist()))
+        if cfg.split == "subjects"
+        else "5% random frames of every subject",
         "train_poses": int(len(train)),
         "fps": db.fps,
         "sigma3d_m": cfg.sigma3d,
         "sigma2d_px": cfg.sigma2d,
         "prior_weight": cfg.prior_weight,
         "start": cfg.start,
+        "split": cfg.split,
         "seed": cfg.seed,
     }
     out["seconds"] = round(time.perf_counter() - t0, 1)

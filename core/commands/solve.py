@@ -38,6 +38,19 @@ def register(commands, bench) -> None:
     p.add_argument("--n-test", type=int, help="number of test poses")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--split",
+        choices=["subjects", "frames"],
+        default="subjects",
+        help="subjects: held-out subjects (default); frames: random held-out frames (diagnostic)",
+    )
+    p.add_argument(
+        "--start",
+        choices=["multistart", "rest"],
+        default="multistart",
+        help="common initial pose of every method: best of the MFA component "
+        "means (default) or the T-pose",
+    )
     p.set_defaults(func=cmd_eval)
 
     p = bench.add_parser("solve", help="solve time with 6 and 14 constraints, warm and cold")
@@ -132,10 +145,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
             gmm_components=8,
             gmm_iterations=30,
             seed=args.seed,
+            split=args.split,
+            start=args.start,
             log=log,
         )
     else:
-        cfg = EvalConfig(n_test=args.n_test or 200, seed=args.seed, log=log)
+        cfg = EvalConfig(
+            n_test=args.n_test or 200, seed=args.seed, split=args.split, start=args.start, log=log
+        )
     res = run(cfg, ch, db, mfa)
     if args.json:
         print(json.dumps(res))
