@@ -1,0 +1,524 @@
+"""Training the pose prior on the training subjects: ``posetrace train`` and
+``posetrace train-grid``.
+
+A model is only as good as what it says about poses it has not seen, so every
+model here is fitted on the training subjects of :func:`core.dataset.train_test_split`
+and scored on the held-out ones, and the numbers travel with the model in a JSON
+sidecar (``model.npz`` -> ``model.json``) together with where the data came from.
+
+Model selection (:func:`grid`) ranks (K, d) by held-out log-likelihood per pose.
+That number is not comparable across feature layouts (``q`` has D numbers, ``q+up``
+D + 3), and per-component Psi changes it for reasons the solver does not care about
+(sharper densities along near-constant coordinates), so the grid can also run the
+paper's Table-1 reconstruction test (:mod:`core.evaluate`: six 3D points, IK against
+MFA on the same held-out poses), the criterion that decides those choices.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core import __version__
+from core.dataset import TEST_SUBJECTS, PoseDatabase, load_or_build, train_test_split
+from core.errors import DatasetError
+from core.fileio import atomic_write_text
+from core.prior.mfa import MFA
+from core.prior_features import pose_features
+from core.skeleton import Character
+
+LAYOUTS = ("q", "q+up")
+PSI_MODES = ("shared", "per-component")
+SIDECAR_VERSION = 1
+
+#: ``callback(iteration, loglik, seconds)`` as in :class:`core.prior.mfa.MFA`.
+IterationCallback = Callable[[int, float, float], Any]
+
+
+@dataclass
+class TrainConfig:
+    """What ``posetrace train`` fits (defaults: the paper's K = 70, d = 5)."""
+
+    n_components: int = 70
+    n_factors: int = 5
+    max_iter: int = 100
+    tol: float = 1e-3
+    features: str = "q"
+    shared_psi: bool = True
+    seed: int = 0
+    n_jobs: int | None = None
+    psi_floor: float = 1e-4
+
+    @property
+    def psi(self) -> str:
+        return PSI_MODES[0] if self.shared_psi else PSI_MODES[1]
+
+    def label(self) -> str:
+        floor = "" if self.psi_floor == 1e-4 else f"-floor{self.psi_floor:g}"
+        return f"K{self.n_components}-d{self.n_factors}-{self.features}-{self.psi}{floor}"
+
+
+@dataclass
+class TrainingData:
+    """A pose database split by subject, with the prior's inputs for one layout."""
+
+    source: str
+    db: PoseDatabase
+    train: np.ndarray  # indices into db
+    test: np.ndarray
+    features: str
+    X_train: np.ndarray = field(repr=False)
+    X_test: np.ndarray = field(repr=False)
+
+    def with_features(self, features: str) -> TrainingData:
+        if features == self.features:
+            return self
+        X = self.db.pose_vectors
+        return TrainingData(
+            self.source,
+            self.db,
+            self.train,
+            self.test,
+            features,
+            pose_features(X[self.train], features),
+            pose_features(X[self.test], features),
+        )
+
+
+def load_training_data(
+    source: str | os.PathLike,
+    ch: Character,
+    *,
+    fps: float | None = None,
+    features: str = "q",
+    test_subjects: Sequence[str] = TEST_SUBJECTS,
+    progress: bool = False,
+    warn: Callable[[str], None] | None = None,
+) -> TrainingData:
+    """Load a pose database (``.npz``) or build one from a mocap path (cached), check
+    it fits ``ch`` and holds only finite poses, and split it by subject."""
+    if features not in LAYOUTS:
+        raise DatasetError(f"--features must be one of {', '.join(LAYOUTS)}, got {features!r}")
+    p = Path(source)
+    if not p.exists():
+        raise DatasetError(f"{p}: no such file or folder")
+    db = load_or_build(p, ch, fps=30.0 if fps is None else fps, progress=progress)
+    if (
+        fps is not None
+        and p.suffix == ".npz"
+        and p.is_file()
+        and abs(db.fps - fps) > 1e-6
+        and warn is not None
+    ):
+        warn(f"{p}: the database was built at {db.fps:g} fps; --fps {fps:g} is ignored")
+    if db.poses.ndim != 2 or db.poses.shape[1] != ch.n_coords:
+        raise DatasetError(
+            f"{p}: poses have {db.poses.shape[-1]} joint coordinates, the character has "
+            f"{ch.n_coords}: rebuild the database for this character (posetrace data build)"
+        )
+    if list(map(str, db.coordinate_names)) != list(ch.coord_names):
+        raise DatasetError(
+            f"{p}: coordinate_names differ from the character's: rebuild the database for "
+            "this character (posetrace data build)"
+        )
+    X = db.pose_vectors
+    finite = np.isfinite(X).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise DatasetError(
+            f"{p}: pose {i} (clip {db.clip_names[db.clip[i]]}, frame {db.frame[i]}) "
+            "contains NaN or inf"
+        )
+    train, test = train_test_split(db, test_subjects)
+    if len(train) == 0:
+        raise DatasetError(
+            f"{p}: no training poses: every subject is a test subject "
+            f"({', '.join(sorted(set(db.subjects.tolist())))})"
+        )
+    return TrainingData(
+        str(source),
+        db,
+        train,
+        test,
+        features,
+        pose_features(X[train], features),
+        pose_features(X[test], features),
+    )
+
+
+def make_model(cfg: TrainConfig, callback: IterationCallback | None = None) -> MFA:
+    return MFA(
+        n_components=cfg.n_components,
+        n_factors=cfg.n_factors,
+        max_iter=cfg.max_iter,
+        tol=cfg.tol,
+        init="kmeans++",
+        shared_psi=cfg.shared_psi,
+        psi_floor=cfg.psi_floor,
+        n_jobs=cfg.n_jobs,
+        random_state=cfg.seed,
+        callback=callback,
+    )
+
+
+def fit(
+    data: TrainingData, cfg: TrainConfig, callback: IterationCallback | None = None
+) -> tuple[MFA, dict]:
+    """Fit an MFA on the training poses and describe it (the sidecar dictionary).
+
+    Ctrl-C during EM keeps the last completed iteration: the model comes back with
+    ``interrupted_`` True (and the sidecar says so). Ctrl-C before the first
+    iteration completed re-raises ``KeyboardInterrupt``: there is nothing to keep.
+    """
+    data = data.with_features(cfg.features)
+    n = len(data.X_train)
+    if n < cfg.n_components:
+        raise DatasetError(
+            f"{data.source}: {n} training poses (subjects outside the test split), fewer "
+            f"than the {cfg.n_components} components asked for"
+        )
+    per_iter: list[float] = []
+
+    def record(it: int, ll: float, seconds: float) -> Any:
+        per_iter.append(seconds)
+        return callback(it, ll, seconds) if callback is not None else None
+
+    model = make_model(cfg, record)
+    t0 = time.perf_counter()
+    try:
+        model.fit(data.X_train)
+    except KeyboardInterrupt:
+        if getattr(model, "n_iter_", 0) < 1:
+            raise
+    seconds = time.perf_counter() - t0
+    model.callback = callback
+    info = describe(model, data, cfg, seconds)
+    info["seconds_per_iteration"] = round(float(np.median(per_iter)), 3) if per_iter else None
+    return model, info
+
+
+def describe(model: MFA, data: TrainingData, cfg: TrainConfig, seconds: float) -> dict:
+    """The sidecar: where the data came from, the split, the options, the scores."""
+    db = data.db
+    subjects = db.subjects
+    history = list(getattr(model, "log_likelihood_history_", []))
+    info = {
+        "sidecar_version": SIDECAR_VERSION,
+        "kind": model.kind,
+        "data": {
+            "source": str(data.source),
+            "built_from": db.provenance.get("source"),
+            "frames": int(len(db)),
+            "fps": float(db.fps),
+            "clips": int(len(db.clip_names)),
+        },
+        "split": {
+            "train_poses": int(len(data.train)),
+            "test_poses": int(len(data.test)),
+            "train_subjects": sorted(set(subjects[data.train].tolist())),
+            "test_subjects": sorted(set(subjects[data.test].tolist())),
+        },
+        "n_components": int(cfg.n_components),
+        "n_factors": int(cfg.n_factors),
+        "features": cfg.features,
+        "n_features": int(model.n_features_in_),
+        "psi": cfg.psi,
+        "psi_floor": float(model.psi_floor),
+        "init": model.init,
+        "seed": cfg.seed,
+        "max_iter": int(cfg.max_iter),
+        "tol": float(cfg.tol),
+        "iterations": int(model.n_iter_),
+        "converged": bool(model.converged_),
+        "interrupted": bool(model.interrupted_),
+    }
+    info.update(scores(model, data))
+    info.update(
+        {
+            "train_loglik_history_last": round(history[-1], 4) if history else None,
+            "training_seconds": round(seconds, 1),  # k-means++ initialisation included
+            "seconds_per_iteration": None,  # median over iterations, filled by fit()
+            "date": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+            "posetrace_version": __version__,
+        }
+    )
+    return info
+
+
+def scores(model: MFA, data: TrainingData) -> dict:
+    """Log-likelihood per pose: training (mean) and held-out (mean, median, per subject).
+
+    The held-out mean is dominated by the worst poses (a coordinate whose residual
+    variance sits at ``psi_floor`` costs ``0.5 (x / sigma)^2`` nats when a test subject
+    does it differently), so the median and the per-subject means are kept too.
+    """
+    out: dict[str, Any] = {
+        "train_loglik_per_pose": round(float(model.score(data.X_train)), 4),
+        "heldout_loglik_per_pose": None,
+        "heldout_loglik_median": None,
+        "heldout_loglik_per_subject": {},
+    }
+    if len(data.X_test):
+        ll = model.score_samples(data.X_test)
+        subj = data.db.subjects[data.test]
+        out["heldout_loglik_per_pose"] = round(float(ll.mean()), 4)
+        out["heldout_loglik_median"] = round(float(np.median(ll)), 4)
+        out["heldout_loglik_per_subject"] = {
+            str(u): round(float(ll[subj == u].mean()), 3) for u in sorted(set(subj.tolist()))
+        }
+    return out
+
+
+def sidecar_path(model_path: str | os.PathLike) -> Path:
+    """``model.npz`` -> ``model.json`` (next to it)."""
+    return Path(model_path).with_suffix(".json")
+
+
+def save(model: MFA, info: dict, path: str | os.PathLike) -> Path:
+    """Write the model (atomic) and its sidecar (atomic); returns the sidecar path."""
+    path = Path(path)
+    model.save(path)
+    info = dict(info)
+    info["model_file"] = path.name
+    info["model_bytes"] = path.stat().st_size
+    info["model_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    side = sidecar_path(path)
+    atomic_write_text(side, json.dumps(info, indent=2) + "\n")
+    return side
+
+
+# --- model selection ------------------------------------------------------------------
+
+
+@dataclass
+class GridRow:
+    cfg: TrainConfig
+    info: dict
+    recon: dict | None = None  # {"MFA": cm, "IK": cm, "MFA_median": cm, ...}
+
+
+def grid_configs(
+    components: Sequence[int],
+    factors: Sequence[int],
+    features: Sequence[str] = ("q",),
+    psi: Sequence[str] = ("shared",),
+    psi_floors: Sequence[float] = (1e-4,),
+    *,
+    max_iter: int = 100,
+    seed: int = 0,
+    n_jobs: int | None = None,
+) -> list[TrainConfig]:
+    """Every combination, in a stable order."""
+    for f in features:
+        if f not in LAYOUTS:
+            raise DatasetError(f"--features must be among {', '.join(LAYOUTS)}, got {f!r}")
+    for s in psi:
+        if s not in PSI_MODES:
+            raise DatasetError(f"--psi must be among {', '.join(PSI_MODES)}, got {s!r}")
+    for v in psi_floors:
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise DatasetError(f"--psi-floor must be > 0, got {v!r}")
+    return [
+        TrainConfig(K, d, max_iter, 1e-3, f, s == "shared", seed, n_jobs, float(fl))
+        for f, s, fl, K, d in itertools.product(features, psi, psi_floors, components, factors)
+    ]
+
+
+def _same_config(info: dict, cfg: TrainConfig, data: TrainingData) -> bool:
+    return (
+        info.get("n_components") == cfg.n_components
+        and info.get("n_factors") == cfg.n_factors
+        and info.get("features") == cfg.features
+        and info.get("psi") == cfg.psi
+        and info.get("max_iter") == cfg.max_iter
+        and info.get("seed") == cfg.seed
+        and info.get("psi_floor") == cfg.psi_floor
+        and not info.get("interrupted", False)
+        and info.get("split", {}).get("train_poses") == len(data.train)
+        and info.get("data", {}).get("frames") == len(data.db)
+    )
+
+
+def grid(
+    data: TrainingData,
+    ch: Character,
+    configs: Sequence[TrainConfig],
+    out_dir: str | os.PathLike,
+    *,
+    recon_n: int = 0,
+    recon_seed: int = 0,
+    log: Callable[[str], None] | None = None,
+    callback_factory: Callable[[TrainConfig], IterationCallback | None] | None = None,
+) -> list[GridRow]:
+    """Fit (or reuse from ``out_dir``) every configuration; score held-out poses and,
+    with ``recon_n`` > 0, the Table-1 reconstruction error on ``recon_n`` test poses.
+
+    Each model and sidecar is kept in ``out_dir`` (``K70-d5-q-shared.npz`` ...), so an
+    interrupted grid resumes where it stopped and the table can be re-printed.
+    """
+    from core.prior import load_prior
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[GridRow] = []
+    for cfg in configs:
+        path = out / f"{cfg.label()}-it{cfg.max_iter}-s{cfg.seed}.npz"
+        side = sidecar_path(path)
+        info = None
+        model = None
+        if path.is_file() and side.is_file():
+            try:
+                info = json.loads(side.read_text())
+                if _same_config(info, cfg, data):
+                    model = load_prior(path)
+                else:
+                    info = None
+            except (OSError, ValueError, Exception):  # noqa: BLE001 - refit a broken entry
+                info = None
+        if model is None:
+            if log:
+                log(f"fitting {cfg.label()} ({cfg.max_iter} EM iterations max)")
+            cb = callback_factory(cfg) if callback_factory else None
+            model, info = fit(data, cfg, cb)
+            if model.interrupted_:
+                raise KeyboardInterrupt
+            save(model, info, path)
+            info = json.loads(side.read_text())
+        else:
+            if log:
+                log(f"reusing {path}")
+            if "heldout_loglik_median" not in info:  # a sidecar from an older version
+                info.update(scores(model, data.with_features(cfg.features)))
+                atomic_write_text(side, json.dumps(info, indent=2) + "\n")
+        rkey = f"v{RECON_VERSION}-n{recon_n}-s{recon_seed}"
+        recon = info.get("recon", {}).get(rkey) if recon_n else None
+        if recon_n and recon is None:
+            if log:
+                log(f"  Table-1 reconstruction on {recon_n} held-out poses")
+            recon = reconstruction(ch, data.db, model, recon_n, recon_seed)
+            info.setdefault("recon", {})[rkey] = recon
+            atomic_write_text(side, json.dumps(info, indent=2) + "\n")
+        rows.append(GridRow(cfg, info, recon))
+        if log:
+            r = f", recon MFA {recon['MFA']} cm / IK {recon['IK']} cm" if recon else ""
+            log(
+                f"  {cfg.label()}: held-out {info['heldout_loglik_per_pose']}, "
+                f"train {info['train_loglik_per_pose']}, {info['iterations']} it, "
+                f"{info['training_seconds']} s{r}"
+            )
+    return rows
+
+
+#: Key of cached reconstruction results in a sidecar (bump when the protocol changes).
+RECON_VERSION = 2
+
+
+def reconstruction(ch: Character, db: PoseDatabase, model: MFA, n_test: int, seed: int) -> dict:
+    """Table-1 protocol (:func:`core.evaluate.table1`: six 3D points, the same solver
+    for every method) on ``n_test`` held-out poses, chosen as :func:`core.evaluate.run`
+    chooses them: per-pose errors (cm) of IK and of the MAP pose under ``model``, both
+    started from the model's component means (as ``core.evaluate`` does), so models can
+    be compared pose by pose (paired differences)."""
+    from core.evaluate import EvalConfig, table1
+
+    cfg = EvalConfig(n_test=n_test, seed=seed, sizes=("full",), methods=("IK", "MFA"))
+    _, test = train_test_split(db)
+    rng = np.random.default_rng(cfg.seed)
+    X = db.pose_vectors[np.sort(rng.choice(test, min(cfg.n_test, len(test)), replace=False))]
+    D = ch.n_coords
+    starts = [np.concatenate([np.zeros(6), m[:D]]) for m in model.means_]
+    errs: dict[str, list[float]] = {"IK": [], "MFA": []}
+    ms: list[float] = []
+    for x in X:  # one pose at a time: the protocol's own code, per-pose errors kept
+        r = table1(cfg, ch, x[None], {"IK": None, "MFA": model}, starts)
+        errs["IK"].append(r["IK"]["mean_cm"])
+        errs["MFA"].append(r["MFA"]["mean_cm"])
+        ms.append(r["MFA"]["median_ms"])
+    ik, mfa = np.array(errs["IK"]), np.array(errs["MFA"])
+    return {
+        "n_test": int(len(X)),
+        "seed": int(seed),
+        "IK": round(float(ik.mean()), 3),
+        "MFA": round(float(mfa.mean()), 3),
+        "IK_median": round(float(np.median(ik)), 3),
+        "MFA_median": round(float(np.median(mfa)), 3),
+        "MFA_ms": round(float(np.median(ms)), 2),
+        "MFA_per_pose": [round(float(e), 3) for e in mfa],
+        "IK_per_pose": [round(float(e), 3) for e in ik],
+    }
+
+
+def paired_difference(a: dict, b: dict, key: str = "MFA") -> tuple[float, float] | None:
+    """Mean and standard error of ``a - b`` over the same test poses (cm)."""
+    ea, eb = a.get(f"{key}_per_pose"), b.get(f"{key}_per_pose")
+    if not ea or not eb or len(ea) != len(eb) or a.get("seed") != b.get("seed"):
+        return None
+    d = np.asarray(ea) - np.asarray(eb)
+    return float(d.mean()), float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else 0.0
+
+
+def grid_markdown(rows: Sequence[GridRow]) -> str:
+    """The grid as a markdown table (one row per model)."""
+    recon = any(r.recon for r in rows)
+    floors = len({r.cfg.psi_floor for r in rows}) > 1
+    head = (
+        "| K | d | features | Psi |"
+        + (" Psi floor |" if floors else "")
+        + " iters | conv. | train LL/pose | held-out LL/pose | held-out median | fit s "
+        "| s/iter | KB |"
+    )
+    sep = "|---" * (12 + floors) + "|"
+    ref = None
+    if recon:
+        head += " MFA cm | IK cm | MFA median cm | MFA - best (SE) cm |"
+        sep += "---|---|---|---|"
+        scored = [r for r in rows if r.recon]
+        ref = min(scored, key=lambda r: r.recon["MFA"]).recon if scored else None
+    lines = [head, sep]
+    for r in rows:
+        i = r.info
+        kb = i.get("model_bytes", 0) / 1024
+        line = (
+            f"| {i['n_components']} | {i['n_factors']} | {i['features']} | {i['psi']} "
+            + (f"| {i['psi_floor']:g} " if floors else "")
+            + f"| {i['iterations']} | {'yes' if i['converged'] else 'no'} "
+            f"| {i['train_loglik_per_pose']:.2f} | {_fmt(i['heldout_loglik_per_pose'])} "
+            f"| {_fmt(i.get('heldout_loglik_median'))} "
+            f"| {i['training_seconds']:.0f} | {_fmt(i['seconds_per_iteration'])} | {kb:.0f} |"
+        )
+        if recon:
+            rc = r.recon or {}
+            line += (
+                f" {_fmt(rc.get('MFA'), 3)} | {_fmt(rc.get('IK'), 3)} "
+                f"| {_fmt(rc.get('MFA_median'), 3)} | {_paired(rc, ref)} |"
+            )
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def _paired(rc: dict, ref: dict | None) -> str:
+    d = paired_difference(rc, ref) if rc and ref else None
+    if d is None:
+        return "-"
+    return "best" if rc is ref else f"{d[0]:+.3f} ({d[1]:.3f})"
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}"
+
+
+def grid_json(rows: Sequence[GridRow]) -> list[dict]:
+    return [{"config": asdict(r.cfg), "info": r.info, "recon": r.recon} for r in rows]
