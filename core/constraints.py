@@ -21,10 +21,10 @@ serialises to schema-versioned JSON (documented in the README).
 from __future__ import annotations
 
 import copy
-import itertools
 import json
 import math
 import os
+import uuid
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,11 +52,10 @@ DEFAULT_SIGMA = {
     "fixed": 0.01,
 }
 
-_ids = itertools.count(1)
-
-
 def _new_id(kind: str) -> str:
-    return f"{kind}-{next(_ids)}"
+    """A fresh id: random, so constraints made after loading a saved set (whose ids
+    came from another process) never collide with the loaded ones."""
+    return f"{kind}-{uuid.uuid4().hex[:10]}"
 
 
 # --- body points in JSON --------------------------------------------------------------

@@ -244,3 +244,15 @@ def test_remove_source_removes_what_a_sketch_produced(ch, cam):
     )
     gone = cs.remove_source("sketch-1")
     assert len(gone) == 2 and [c.point for c in cs] == ["head"]
+
+
+def test_new_constraints_after_loading_a_saved_set_get_fresh_ids(ch, tmp_path):
+    cs = ConstraintSet(ch)
+    for k in range(5):
+        cs.add(Point3D(point="head", target=(0, 1.6 + k, 0)))
+    f = tmp_path / "s.json"
+    cs.save(f)
+    back = ConstraintSet.load(f, ch)
+    for k in range(20):  # what a new process would create next
+        back.add(Point3D(point="pelvis", target=(0, 0.9, k)))
+    assert len(back) == 25 and len({c.id for c in back}) == 25
