@@ -23,6 +23,9 @@ def register(commands, bench) -> None:
     p.add_argument("--hypotheses", type=int, default=1, help="return the n best distinct poses")
     p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
     p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
+    p.add_argument(
+        "--png", help="picture of the pose(s): camera view with the 2D targets, and a side view"
+    )
     p.set_defaults(func=cmd_solve)
 
     p = commands.add_parser(
@@ -87,6 +90,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
     if args.output:
         write_character_bvh(args.output, ch, np.array(poses), fps=30.0, unit=args.unit)
+    if args.png:
+        _solutions_png(args.png, ch, cset, poses, res)
     out = res.to_dict(ch)
     if args.json_out == "-":
         print(json.dumps(out))
@@ -103,6 +108,24 @@ def cmd_solve(args: argparse.Namespace) -> int:
             file=sys.stderr if not args.output else sys.stdout,
         )
     return 0
+
+
+def _solutions_png(path: str, ch, cset, poses, res) -> None:
+    import numpy as np
+
+    from core.constraints import Point2D
+    from core.plot import solutions_png
+
+    cams = [c.camera for c in cset.enabled() if c.screen]
+    cam = cset.cameras[cams[0]] if cams else None
+    tg = (
+        [c.target for c in cset.enabled() if isinstance(c, Point2D) and c.camera == cams[0]]
+        if cams
+        else []
+    )
+    hyps = res.hypotheses or [res]
+    labels = [f"#{i + 1} E={h.energy:.1f}" for i, h in enumerate(hyps)]
+    solutions_png(path, ch, poses, cam, np.array(tg) if tg else None, labels)
 
 
 def _read_start(path: Path, n: int):
