@@ -64,6 +64,7 @@ class EvalConfig:
     photo: bool = True
     gmm_components: int = 20
     gmm_iterations: int = 100
+    gmm_max_poses: int | None = None  # fit the GMM on a random subset this large (quick runs)
     mfa_components: int = 70
     mfa_factors: int = 5
     lpca_neighbors: int = 100
@@ -174,9 +175,14 @@ def fit_priors(
     if "PPCA" in m:
         out["PPCA"] = cached("ppca", "95", lambda: PPCA(n_components=0.95).fit(Q))
     if "GMM" in m:
-        k, it = cfg.gmm_components, cfg.gmm_iterations
+        k, it, cap = cfg.gmm_components, cfg.gmm_iterations, cfg.gmm_max_poses
+        Qg = Q
+        if cap is not None and len(Q) > cap:
+            Qg = Q[np.sort(np.random.default_rng(cfg.seed + 3).choice(len(Q), cap, replace=False))]
         out["GMM"] = cached(
-            "gmm", f"k{k}i{it}", lambda: GMM(n_components=k, max_iter=it, random_state=0).fit(Q)
+            "gmm",
+            f"k{k}i{it}n{len(Qg)}",
+            lambda: GMM(n_components=k, max_iter=it, random_state=0).fit(Qg),
         )
     if "MFA" in m:
         if size == "full" and shipped_mfa is not None and cfg.split == "subjects":

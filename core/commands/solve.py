@@ -167,6 +167,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             sizes=("5k", "full"),
             gmm_components=8,
             gmm_iterations=30,
+            gmm_max_poses=20000,
             seed=args.seed,
             split=args.split,
             start=args.start,
