@@ -316,7 +316,7 @@ def grid_configs(
     psi_floors: Sequence[float] = (1e-4,),
     *,
     max_iter: int = 100,
-    seed: int = 0,
+    seeds: Sequence[int] = (0,),
     n_jobs: int | None = None,
 ) -> list[TrainConfig]:
     """Every combination, in a stable order."""
@@ -331,7 +331,9 @@ def grid_configs(
             raise DatasetError(f"--psi-floor must be > 0, got {v!r}")
     return [
         TrainConfig(K, d, max_iter, 1e-3, f, s == "shared", seed, n_jobs, float(fl))
-        for f, s, fl, K, d in itertools.product(features, psi, psi_floors, components, factors)
+        for f, s, fl, K, d, seed in itertools.product(
+            features, psi, psi_floors, components, factors, seeds
+        )
     ]
 
 
@@ -472,13 +474,15 @@ def grid_markdown(rows: Sequence[GridRow]) -> str:
     """The grid as a markdown table (one row per model)."""
     recon = any(r.recon for r in rows)
     floors = len({r.cfg.psi_floor for r in rows}) > 1
+    seeds = len({r.cfg.seed for r in rows}) > 1
     head = (
         "| K | d | features | Psi |"
         + (" Psi floor |" if floors else "")
+        + (" seed |" if seeds else "")
         + " iters | conv. | train LL/pose | held-out LL/pose | held-out median | fit s "
         "| s/iter | KB |"
     )
-    sep = "|---" * (12 + floors) + "|"
+    sep = "|---" * (12 + floors + seeds) + "|"
     ref = None
     if recon:
         head += " MFA cm | IK cm | MFA median cm | MFA - best (SE) cm |"
@@ -492,6 +496,7 @@ def grid_markdown(rows: Sequence[GridRow]) -> str:
         line = (
             f"| {i['n_components']} | {i['n_factors']} | {i['features']} | {i['psi']} "
             + (f"| {i['psi_floor']:g} " if floors else "")
+            + (f"| {i['seed']} " if seeds else "")
             + f"| {i['iterations']} | {'yes' if i['converged'] else 'no'} "
             f"| {i['train_loglik_per_pose']:.2f} | {_fmt(i['heldout_loglik_per_pose'])} "
             f"| {_fmt(i.get('heldout_loglik_median'))} "

@@ -39,6 +39,7 @@ def register(commands, bench) -> None:
         default=1e-4,
         help="lower bound of every Psi entry, radians^2 (default 1e-4)",
     )
+    p.add_argument("--note", help="free text kept in the sidecar (why this model, ...)")
     p.set_defaults(func=cmd_train)
 
     p = commands.add_parser(
@@ -51,7 +52,7 @@ def register(commands, bench) -> None:
     )
     p.add_argument("data", help="pose database .npz or a mocap path")
     p.add_argument("--out-dir", required=True, help="folder for the grid's models")
-    _model_options(p)
+    _model_options(p, multi_seed=True)
     p.add_argument("--components", type=int, nargs="+", default=[40, 70, 100])
     p.add_argument("--factors", type=int, nargs="+", default=[3, 5, 8])
     p.add_argument("--features", nargs="+", choices=["q", "q+up"], default=["q"])
@@ -79,7 +80,7 @@ def register(commands, bench) -> None:
     p.set_defaults(func=cmd_sample)
 
 
-def _model_options(p: argparse.ArgumentParser) -> None:
+def _model_options(p: argparse.ArgumentParser, multi_seed: bool = False) -> None:
     p.add_argument("--iters", type=int, default=100, help="maximum EM iterations (default 100)")
     p.add_argument(
         "--fps",
@@ -87,7 +88,10 @@ def _model_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="frame rate when building from a mocap path (default 30)",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    if multi_seed:
+        p.add_argument("--seed", type=int, nargs="+", default=[0], help="random seeds (default 0)")
+    else:
+        p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--jobs", type=int, default=None, help="E-step threads (default: all CPUs)")
 
 
@@ -179,6 +183,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 130
     finally:
         bar.close()
+    if args.note:
+        info["note"] = args.note
     side = T.save(model, info, out)
     held = info["heldout_loglik_per_pose"]
     _err(
@@ -209,7 +215,7 @@ def cmd_grid(args: argparse.Namespace) -> int:
         args.psi,
         args.psi_floor,
         max_iter=args.iters,
-        seed=args.seed,
+        seeds=args.seed,
         n_jobs=args.jobs,
     )
     data = T.load_training_data(
