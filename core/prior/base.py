@@ -20,7 +20,6 @@ import inspect
 import json
 import math
 import os
-import tempfile
 import zipfile
 from abc import ABC, abstractmethod
 from pathlib import Path
@@ -255,21 +254,12 @@ def load_prior(path: str | os.PathLike) -> PosePrior:
 
 
 def atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` to a temporary file in the same folder, fsync, then rename."""
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    """``np.savez`` through :func:`core.fileio.atomic_open` (temporary sibling, fsync,
+    rename, the usual permissions)."""
+    from core.fileio import atomic_open
+
+    with atomic_open(path, "wb") as f:
+        np.savez(f, **arrays)
 
 
 class ModelReader:
