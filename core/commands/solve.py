@@ -56,6 +56,14 @@ def register(commands, bench) -> None:
     )
     p.set_defaults(func=cmd_eval)
 
+    p = commands.add_parser("example", help="reproducible example pictures")
+    p.add_argument("what", choices=["hypotheses"], help="hypotheses: depth-ambiguity example")
+    p.add_argument("-o", "--output", required=True, help="output PNG")
+    p.add_argument("--data", help="pose database .npz or mocap path")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.add_argument("--seed", type=int, default=5)
+    p.set_defaults(func=cmd_example)
+
     p = bench.add_parser("solve", help="solve time with 6 and 14 constraints, warm and cold")
     p.add_argument("--json", action="store_true")
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
@@ -200,6 +208,17 @@ def _eval_database(path: str | None):
             )
         path = str(cand)
     return load_or_build(path, default_character(), fps=30.0, progress=sys.stderr.isatty())
+
+
+def cmd_example(args: argparse.Namespace) -> int:
+    from core.examples import hypotheses_example
+    from core.skeleton import default_character
+
+    out = hypotheses_example(
+        args.output, default_character(), _eval_database(args.data), _prior(args.model), args.seed
+    )
+    print(json.dumps(out))
+    return 0
 
 
 def cmd_bench_solve(args: argparse.Namespace) -> int:

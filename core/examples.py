@@ -1,0 +1,62 @@
+"""Reproducible example pictures: ``posetrace example hypotheses -o out.png``.
+
+The depth-ambiguity example: held-out poses are seen by random photo cameras, the
+14 joints a person would click become 2D constraints, and the solver returns its
+three best distinct minima; the picture shows the case (among ``n_candidates``)
+whose first two hypotheses differ most in 3D while both fit the clicks within 2 px.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import kinematics as K
+from core.constraints import ConstraintSet, Point2D
+from core.dataset import PoseDatabase, train_test_split
+from core.evaluate import mpjpe, random_camera
+from core.plot import solutions_png
+from core.skeleton import PHOTO_JOINTS, Character
+from core.solver import Solver
+
+
+def hypotheses_example(
+    path: str, ch: Character, db: PoseDatabase, prior, seed: int = 5, n_candidates: int = 40
+) -> dict:
+    _, test = train_test_split(db)
+    rng = np.random.default_rng(seed)
+    idx = rng.choice(test, min(n_candidates, len(test)), replace=False)
+    pts = K.compile_points(ch, list(PHOTO_JOINTS))
+    solver = Solver(ch, prior)
+    best = None
+    for i in idx:
+        x = db.pose_vectors[i]
+        cam = random_camera(rng, x, ch)
+        y = cam.project(K.point_positions(ch, x, pts))
+        cs = ConstraintSet(ch, cameras={"photo": cam})
+        for n, t in zip(PHOTO_JOINTS, y, strict=True):
+            cs.add(Point2D(point=n, target=t, camera="photo", sigma=1.0))
+        hyps = solver.solve(cs, hypotheses=3).hypotheses
+        if len(hyps) < 2:
+            continue
+        rep = [float(np.abs(cam.project(K.point_positions(ch, h.x, pts)) - y).max()) for h in hyps]
+        if rep[0] < 2 and rep[1] < 2:
+            d = mpjpe(K.joint_positions(ch, hyps[0].x), K.joint_positions(ch, hyps[1].x))
+            if best is None or d > best[0]:
+                best = (d, int(i), cam, y, hyps, x, rep)
+    if best is None:
+        raise RuntimeError("no candidate pose had two hypotheses fitting the clicks")
+    d, i, cam, y, hyps, x, rep = best
+    labels = ["ground truth (held out)"] + [
+        f"#{k + 1} E={h.energy:.1f} reproj {rep[k]:.1f}px" for k, h in enumerate(hyps)
+    ]
+    solutions_png(path, ch, [x] + [h.x for h in hyps], cam, y, labels)
+    G = K.joint_positions(ch, x)
+    return {
+        "clip": str(db.clip_names[db.clip[i]]),
+        "first_two_differ_cm": round(100 * d, 1),
+        "reprojection_max_px": [round(v, 2) for v in rep],
+        "energies": [round(h.energy, 2) for h in hyps],
+        "starts": [h.start for h in hyps],
+        "error_vs_truth_cm": [round(100 * mpjpe(K.joint_positions(ch, h.x), G), 1) for h in hyps],
+        "png": str(path),
+    }
