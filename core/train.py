@@ -12,6 +12,12 @@ D + 3), and per-component Psi changes it for reasons the solver does not care ab
 (sharper densities along near-constant coordinates), so the grid can also run the
 paper's Table-1 reconstruction test (:mod:`core.evaluate`: six 3D points, IK against
 MFA on the same held-out poses), the criterion that decides those choices.
+
+Choosing a model by its score on the test subjects makes the test numbers optimistic,
+so the grid can instead hold out *validation* subjects carved out of the training
+subjects (``validation_subjects``): the test subjects are then dropped altogether, the
+models are fitted on the remaining training subjects, and every held-out score (the
+log-likelihood and the reconstruction) is measured on the validation subjects' poses.
 """
 
 from __future__ import annotations
@@ -80,6 +86,16 @@ class TrainingData:
     features: str
     X_train: np.ndarray = field(repr=False)
     X_test: np.ndarray = field(repr=False)
+    #: Non-empty: ``test`` holds these subjects' poses (carved out of the training
+    #: subjects) and the test subjects' poses are in ``excluded`` (neither fitted nor
+    #: scored).
+    validation_subjects: tuple[str, ...] = ()
+    excluded: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+
+    @property
+    def heldout(self) -> str:
+        """What the held-out poses are: ``"test"`` or ``"validation"``."""
+        return "validation" if self.validation_subjects else "test"
 
     def with_features(self, features: str) -> TrainingData:
         if features == self.features:
@@ -93,6 +109,8 @@ class TrainingData:
             features,
             pose_features(X[self.train], features),
             pose_features(X[self.test], features),
+            self.validation_subjects,
+            self.excluded,
         )
 
 
@@ -103,11 +121,16 @@ def load_training_data(
     fps: float | None = None,
     features: str = "q",
     test_subjects: Sequence[str] = TEST_SUBJECTS,
+    validation_subjects: Sequence[str] = (),
     progress: bool = False,
     warn: Callable[[str], None] | None = None,
 ) -> TrainingData:
     """Load a pose database (``.npz``) or build one from a mocap path (cached), check
-    it fits ``ch`` and holds only finite poses, and split it by subject."""
+    it fits ``ch`` and holds only finite poses, and split it by subject.
+
+    With ``validation_subjects`` (training subjects of the database), the held-out
+    poses are theirs, the training poses those of the other training subjects, and the
+    test subjects' poses are left out of both (model selection never sees them)."""
     if features not in LAYOUTS:
         raise DatasetError(f"--features must be one of {', '.join(LAYOUTS)}, got {features!r}")
     p = Path(source)
@@ -146,6 +169,28 @@ def load_training_data(
             f"{p}: no training poses: every subject is a test subject "
             f"({', '.join(sorted(set(db.subjects.tolist())))})"
         )
+    val = tuple(dict.fromkeys(str(s) for s in validation_subjects))
+    excluded = np.zeros(0, dtype=np.intp)
+    if val:
+        present = set(db.subjects.tolist())
+        for s in val:
+            if s in {str(t) for t in test_subjects}:
+                raise DatasetError(
+                    f"--validation-subjects: {s} is a test subject "
+                    f"({' '.join(map(str, test_subjects))}); pick training subjects"
+                )
+            if s not in present:
+                raise DatasetError(
+                    f"{p}: --validation-subjects: no poses of subject {s!r} in the database "
+                    f"(training subjects: {' '.join(sorted(set(db.subjects[train].tolist())))})"
+                )
+        excluded = test
+        is_val = np.isin(db.subjects[train], sorted(val))
+        train, test = train[~is_val], train[is_val]
+        if len(train) == 0:
+            raise DatasetError(
+                f"{p}: no training poses left: every training subject is a validation subject"
+            )
     return TrainingData(
         str(source),
         db,
@@ -154,6 +199,8 @@ def load_training_data(
         features,
         pose_features(X[train], features),
         pose_features(X[test], features),
+        val,
+        excluded,
     )
 
 
@@ -185,7 +232,7 @@ def fit(
     n = len(data.X_train)
     if n < cfg.n_components:
         raise DatasetError(
-            f"{data.source}: {n} training poses (subjects outside the test split), fewer "
+            f"{data.source}: {n} training poses (subjects outside the {data.heldout} split), fewer "
             f"than the {cfg.n_components} components asked for"
         )
     per_iter: list[float] = []
@@ -211,7 +258,6 @@ def fit(
 def describe(model: MFA, data: TrainingData, cfg: TrainConfig, seconds: float) -> dict:
     """The sidecar: where the data came from, the split, the options, the scores."""
     db = data.db
-    subjects = db.subjects
     history = list(getattr(model, "log_likelihood_history_", []))
     info = {
         "sidecar_version": SIDECAR_VERSION,
@@ -223,12 +269,7 @@ def describe(model: MFA, data: TrainingData, cfg: TrainConfig, seconds: float) -
             "fps": float(db.fps),
             "clips": int(len(db.clip_names)),
         },
-        "split": {
-            "train_poses": int(len(data.train)),
-            "test_poses": int(len(data.test)),
-            "train_subjects": sorted(set(subjects[data.train].tolist())),
-            "test_subjects": sorted(set(subjects[data.test].tolist())),
-        },
+        "split": _split_info(data),
         "n_components": int(cfg.n_components),
         "n_factors": int(cfg.n_factors),
         "features": cfg.features,
@@ -256,8 +297,32 @@ def describe(model: MFA, data: TrainingData, cfg: TrainConfig, seconds: float) -
     return info
 
 
+def _split_info(data: TrainingData) -> dict:
+    """Who was fitted and who was scored. Validation mode: ``heldout`` is
+    ``"validation"``, the scored poses are the validation subjects' and the test
+    subjects' (``test_*``) were neither fitted nor scored."""
+    subj = data.db.subjects
+    if not data.validation_subjects:
+        return {
+            "train_poses": int(len(data.train)),
+            "test_poses": int(len(data.test)),
+            "train_subjects": sorted(set(subj[data.train].tolist())),
+            "test_subjects": sorted(set(subj[data.test].tolist())),
+        }
+    return {
+        "heldout": "validation",
+        "train_poses": int(len(data.train)),
+        "validation_poses": int(len(data.test)),
+        "train_subjects": sorted(set(subj[data.train].tolist())),
+        "validation_subjects": sorted(data.validation_subjects),
+        "test_poses_excluded": int(len(data.excluded)),
+        "test_subjects_excluded": sorted(set(subj[data.excluded].tolist())),
+    }
+
+
 def scores(model: MFA, data: TrainingData) -> dict:
-    """Log-likelihood per pose: training (mean) and held-out (mean, median, per subject).
+    """Log-likelihood per pose: training (mean) and held-out (mean, median, per subject);
+    held out = the test subjects, or the validation subjects in validation mode.
 
     The held-out mean is dominated by the worst poses (a coordinate whose residual
     variance sits at ``psi_floor`` costs ``0.5 (x / sigma)^2`` nats when a test subject
@@ -348,6 +413,7 @@ def _same_config(info: dict, cfg: TrainConfig, data: TrainingData) -> bool:
         and info.get("psi_floor") == cfg.psi_floor
         and not info.get("interrupted", False)
         and info.get("split", {}).get("train_poses") == len(data.train)
+        and info.get("split", {}).get("validation_subjects", []) == sorted(data.validation_subjects)
         and info.get("data", {}).get("frames") == len(data.db)
     )
 
@@ -364,7 +430,8 @@ def grid(
     callback_factory: Callable[[TrainConfig], IterationCallback | None] | None = None,
 ) -> list[GridRow]:
     """Fit (or reuse from ``out_dir``) every configuration; score held-out poses and,
-    with ``recon_n`` > 0, the Table-1 reconstruction error on ``recon_n`` test poses.
+    with ``recon_n`` > 0, the Table-1 reconstruction error on ``recon_n`` held-out poses
+    (the test subjects', or the validation subjects' if ``data`` has some).
 
     Each model and sidecar is kept in ``out_dir`` (``K70-d5-q-shared.npz`` ...), so an
     interrupted grid resumes where it stopped and the table can be re-printed.
@@ -404,11 +471,14 @@ def grid(
                 info.update(scores(model, data.with_features(cfg.features)))
                 atomic_write_text(side, json.dumps(info, indent=2) + "\n")
         rkey = f"v{RECON_VERSION}-n{recon_n}-s{recon_seed}"
+        if data.validation_subjects:
+            rkey += "-val" + "+".join(sorted(data.validation_subjects))
         recon = info.get("recon", {}).get(rkey) if recon_n else None
         if recon_n and recon is None:
             if log:
-                log(f"  Table-1 reconstruction on {recon_n} held-out poses")
-            recon = reconstruction(ch, data.db, model, recon_n, recon_seed)
+                n = min(recon_n, len(data.test))
+                log(f"  Table-1 reconstruction on {n} {data.heldout} poses")
+            recon = reconstruction(ch, data.db, model, recon_n, recon_seed, pool=data.test)
             info.setdefault("recon", {})[rkey] = recon
             atomic_write_text(side, json.dumps(info, indent=2) + "\n")
         rows.append(GridRow(cfg, info, recon))
@@ -426,16 +496,28 @@ def grid(
 RECON_VERSION = 2
 
 
-def reconstruction(ch: Character, db: PoseDatabase, model: MFA, n_test: int, seed: int) -> dict:
+def reconstruction(
+    ch: Character,
+    db: PoseDatabase,
+    model: MFA,
+    n_test: int,
+    seed: int,
+    pool: np.ndarray | None = None,
+) -> dict:
     """Table-1 protocol (:func:`core.evaluate.table1`: six 3D points, the same solver
     for every method) on ``n_test`` held-out poses, chosen as :func:`core.evaluate.run`
     chooses them: per-pose errors (cm) of IK and of the MAP pose under ``model``, both
     started from the model's component means (as ``core.evaluate`` does), so models can
-    be compared pose by pose (paired differences)."""
+    be compared pose by pose (paired differences).
+
+    ``pool``: indices of the poses to draw from (default: the test subjects'; the
+    validation subjects' for model selection without the test set)."""
     from core.evaluate import EvalConfig, table1
 
     cfg = EvalConfig(n_test=n_test, seed=seed, sizes=("full",), methods=("IK", "MFA"))
-    _, test = train_test_split(db)
+    test = train_test_split(db)[1] if pool is None else np.sort(np.asarray(pool, dtype=np.intp))
+    if len(test) == 0:
+        raise DatasetError("reconstruction: no held-out poses to test on")
     rng = np.random.default_rng(cfg.seed)
     X = db.pose_vectors[np.sort(rng.choice(test, min(cfg.n_test, len(test)), replace=False))]
     D = ch.n_coords
@@ -475,11 +557,13 @@ def grid_markdown(rows: Sequence[GridRow]) -> str:
     recon = any(r.recon for r in rows)
     floors = len({r.cfg.psi_floor for r in rows}) > 1
     seeds = len({r.cfg.seed for r in rows}) > 1
+    val = any(r.info.get("split", {}).get("heldout") == "validation" for r in rows)
+    held = "validation" if val else "held-out"
     head = (
         "| K | d | features | Psi |"
         + (" Psi floor |" if floors else "")
         + (" seed |" if seeds else "")
-        + " iters | conv. | train LL/pose | held-out LL/pose | held-out median | fit s "
+        + f" iters | conv. | train LL/pose | {held} LL/pose | {held} median | fit s "
         "| s/iter | KB |"
     )
     sep = "|---" * (12 + floors + seeds) + "|"

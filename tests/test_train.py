@@ -361,3 +361,76 @@ def test_grid_over_seeds_and_bad_grid_options(db_path, tmp_path, capsys):
     code, _, err = run(capsys, "train-grid", db_path, "--out-dir", tmp_path / "g",
                        "--psi-floor", 0)  # fmt: skip
     assert code == 2 and "--psi-floor must be" in err
+
+
+# --- grid with validation subjects (model selection without the test set) ----------------
+
+#: 05 is a training subject held out for validation; 02 is a test subject.
+VAL_CLIPS = (("01", 150), ("03", 150), ("05", 80), ("05", 40), ("02", 100))
+
+
+def test_grid_validation_subjects_hold_out_training_subjects_and_drop_test(
+    ch, tmp_path, capsys, monkeypatch
+):
+    import core.evaluate
+
+    db = make_db(ch, np.random.default_rng(11), clips=VAL_CLIPS)
+    p = tmp_path / "val.npz"
+    db.save(p)
+    seen: list[np.ndarray] = []
+
+    def fake_table1(cfg, ch, X, methods, starts):  # records which poses are reconstructed
+        seen.append(X[0].copy())
+        return {"IK": {"mean_cm": 2.0}, "MFA": {"mean_cm": 1.0, "median_ms": 1.0}}
+
+    monkeypatch.setattr(core.evaluate, "table1", fake_table1)
+    argv = ["train-grid", p, "--out-dir", tmp_path / "g", "--components", 2, "--factors", 2,
+            "--iters", 3, "--recon", 500, "--validation-subjects", "05"]  # fmt: skip
+    code, out, err = run(capsys, *argv)
+    assert code == 0, err
+    assert "| validation LL/pose |" in out.splitlines()[0]
+    (side,) = (tmp_path / "g").glob("*.json")
+    info = json.loads(side.read_text())
+    assert info["split"] == {
+        "heldout": "validation",
+        "train_poses": 300,
+        "validation_poses": 120,
+        "train_subjects": ["01", "03"],
+        "validation_subjects": ["05"],
+        "test_poses_excluded": 100,
+        "test_subjects_excluded": ["02"],
+    }
+    m = load_prior(side.with_suffix(".npz"))
+    db = PoseDatabase.load(p)  # as stored (float32)
+    val = db.pose_vectors[db.subjects == "05"]
+    assert info["heldout_loglik_per_pose"] == pytest.approx(
+        m.score(pose_features(val, "q")), abs=1e-3
+    )
+    assert list(info["heldout_loglik_per_subject"]) == ["05"]
+    # the reconstruction ran on every validation pose (500 asked, 120 exist), none other
+    (recon,) = info["recon"].values()
+    assert recon["n_test"] == 120 and len(seen) == 120
+    assert {tuple(r) for r in np.array(seen)} == {tuple(r) for r in val}
+    # a rerun reuses the model and the cached reconstruction; the plain grid does not
+    code, out2, err = run(capsys, *argv)
+    assert code == 0 and err.count("reusing") == 1 and len(seen) == 120 and out2 == out
+    code, _, err = run(capsys, *argv[:-2])
+    assert code == 0 and "reusing" not in err
+
+
+@pytest.mark.parametrize(
+    "subjects, message",
+    [
+        (["02"], "02 is a test subject"),
+        (["05", "99"], "no poses of subject '99'"),
+        (["01", "03", "05"], "no training poses left"),
+    ],
+)
+def test_grid_bad_validation_subjects_exit_2(ch, tmp_path, capsys, subjects, message):
+    p = tmp_path / "val.npz"
+    make_db(ch, np.random.default_rng(12), clips=VAL_CLIPS).save(p)
+    code, _, err = run(capsys, "train-grid", p, "--out-dir", tmp_path / "g", "--components", 2,
+                       "--factors", 2, "--iters", 2, "--validation-subjects", *subjects)  # fmt: skip
+    assert code == 2 and message in err
+    assert len(err.strip().splitlines()) == 1
+    assert not list((tmp_path / "g").glob("*.npz"))

@@ -48,7 +48,10 @@ def register(commands, bench) -> None:
         description="Fit every combination of --components x --factors x --features x --psi "
         "on the training subjects, score the held-out subjects (log-likelihood per pose) and, "
         "with --recon N, the Table-1 reconstruction error (cm) of IK and MFA on N held-out "
-        "poses. Models and sidecars are kept in --out-dir, so a rerun reuses them.",
+        "poses. With --validation-subjects the test subjects are left out altogether and the "
+        "held-out poses are those of the validation subjects (taken out of the training "
+        "subjects), so model selection never sees the test set. Models and sidecars are kept "
+        "in --out-dir, so a rerun reuses them.",
     )
     p.add_argument("data", help="pose database .npz or a mocap path")
     p.add_argument("--out-dir", required=True, help="folder for the grid's models")
@@ -60,6 +63,13 @@ def register(commands, bench) -> None:
     p.add_argument("--psi-floor", type=float, nargs="+", default=[1e-4])
     p.add_argument("--recon", type=int, default=0, metavar="N", help="Table-1 test on N poses")
     p.add_argument("--recon-seed", type=int, default=0)
+    p.add_argument(
+        "--validation-subjects",
+        nargs="+",
+        default=[],
+        metavar="S",
+        help="training subjects to hold out for validation (the test subjects are dropped)",
+    )
     p.add_argument("--json", dest="json_out", help="also write the rows as JSON here")
     p.set_defaults(func=cmd_grid)
 
@@ -219,8 +229,19 @@ def cmd_grid(args: argparse.Namespace) -> int:
         n_jobs=args.jobs,
     )
     data = T.load_training_data(
-        args.data, ch, fps=args.fps, features=configs[0].features, warn=_err
+        args.data,
+        ch,
+        fps=args.fps,
+        features=configs[0].features,
+        validation_subjects=args.validation_subjects,
+        warn=_err,
     )
+    if data.validation_subjects:
+        _err(
+            f"validation: {len(data.test)} poses of subjects {' '.join(data.validation_subjects)}; "
+            f"training on {len(data.train)} poses; {len(data.excluded)} test-subject poses "
+            "left out"
+        )
     rows = T.grid(
         data,
         ch,
