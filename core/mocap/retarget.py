@@ -55,7 +55,9 @@ def amc_to_poses(asf: AsfSkeleton, values: dict[str, np.ndarray], ch: Character)
     X = np.zeros((F, ch.n_pose))
     order = asf.root_order
     tcols = [order.index(c) for c in ("TX", "TY", "TZ")]
-    X[:, :3] = root[:, tcols] * asf.metres_per_unit
+    # the subject's root path, scaled to the character's legs: the feet stay on the
+    # floor and strides keep their proportion (raw, a short subject's feet would sink)
+    X[:, :3] = root[:, tcols] * asf.metres_per_unit * leg_scale(asf, ch)
     rdofs = [c.lower() for c in order if c.startswith("R")]
     rcols = [i for i, c in enumerate(order) if c.startswith("R")]
     X[:, 3:6] = Rotation.from_matrix(_dof_rotation(rdofs, root[:, rcols])).as_rotvec()
@@ -83,6 +85,34 @@ def amc_to_poses(asf: AsfSkeleton, values: dict[str, np.ndarray], ch: Character)
                 if name in bone.dofs:
                     X[:, s + k] = wrap_angle(vals[:, bone.dofs.index(name)])
     return X
+
+
+def leg_scale(asf: AsfSkeleton, ch: Character) -> float:
+    """Character leg length over the subject's (thigh + shin, mean of both sides)."""
+    try:
+        subj = np.mean(
+            [
+                (asf.bones[f"{s}femur"].length + asf.bones[f"{s}tibia"].length)
+                * asf.metres_per_unit
+                for s in "lr"
+            ]
+        )
+    except KeyError:
+        return 1.0
+    return float(character_leg_length(ch) / subj) if subj > 0 else 1.0
+
+
+def character_leg_length(ch: Character) -> float:
+    """Thigh + shin of the character (metres, mean of both sides)."""
+    return float(
+        np.mean(
+            [
+                np.linalg.norm(ch.joints[ch.joint_index(f"{s}tibia")].offset)
+                + np.linalg.norm(ch.joints[ch.joint_index(f"{s}foot")].offset)
+                for s in "lr"
+            ]
+        )
+    )
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -295,13 +325,21 @@ def bvh_to_poses(motion, ch: Character) -> tuple[np.ndarray, int]:
 
 
 def _unit_scale(motion, ch: Character, kind: str) -> float:
-    """Metres per BVH unit: posetrace exports say nothing, so infer cm/m from the
-    thigh length; CMU MotionBuilder files are in ASF units (0.056444 m)."""
-    from core.mocap.asf import INCH
-
-    if kind == "mb2":
-        return INCH / 0.45
+    """Metres per BVH unit for the root path. CMU MotionBuilder files hold a subject's
+    own proportions: scale by the legs (character thigh + shin over the subject's, as
+    for ASF/AMC, so the feet stay on the floor). posetrace exports say nothing of
+    their unit: infer cm/m/mm/inch from the thigh length."""
     sk = motion.skeleton
+    if kind == "mb2":
+        legs = []
+        for a, b in (("LeftLeg", "LeftFoot"), ("RightLeg", "RightFoot")):
+            legs.append(
+                np.linalg.norm(sk.offsets[sk.index(a)]) + np.linalg.norm(sk.offsets[sk.index(b)])
+            )
+        src_leg = float(np.mean(legs))
+        if src_leg <= 0:
+            raise MocapFormatError("zero-length legs: cannot scale the root path", motion.source)
+        return character_leg_length(ch) / src_leg
     j = ch.joint_index("ltibia")
     thigh_char = float(np.linalg.norm(ch.joints[j].offset))
     src = sk.index(ch.joints[j].bvh_name)
