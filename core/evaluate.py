@@ -334,8 +334,9 @@ def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> d
 
 def markdown(res: dict) -> str:
     lines = [
-        "| method | 5k mean cm | full mean cm | full median cm | full ms | limit viol. | photo PA-MPJPE cm | photo reproj px |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | 5k mean cm | full mean cm | full median cm | full ms | limit viol. "
+        "| photo PA-MPJPE cm | photo median cm | photo ms | photo limit viol. | photo reproj px |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     d = res["details"]
     for m in METHODS:
@@ -352,6 +353,7 @@ def markdown(res: dict) -> str:
         lines.append(
             f"| {m} | {g(s5, 'mean_cm')} | {g(f, 'mean_cm')} | {g(f, 'median_cm')} | "
             f"{g(f, 'median_ms')} | {g(f, 'limit_violations')} | {g(ph, 'mean_cm')} | "
+            f"{g(ph, 'median_cm')} | {g(ph, 'median_ms')} | {g(ph, 'limit_violations')} | "
             f"{g(ph, 'reprojection_px')} |"
         )
     return "\n".join(lines)

@@ -153,8 +153,11 @@ def _read_start(path: Path, n: int):
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from core.errors import DatasetError
     from core.evaluate import EvalConfig, markdown, run
 
+    if args.n_test is not None and args.n_test < 1:
+        raise DatasetError(f"--n-test must be >= 1, got {args.n_test}")
     db = _eval_database(args.data)
     from core.skeleton import default_character
 
@@ -171,7 +174,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         return 0
     if args.quick:
         cfg = EvalConfig(
-            n_test=args.n_test or 25,
+            n_test=25 if args.n_test is None else args.n_test,
             sizes=("5k", "full"),
             gmm_components=8,
             gmm_iterations=30,
@@ -183,7 +186,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
         )
     else:
         cfg = EvalConfig(
-            n_test=args.n_test or 200, seed=args.seed, split=args.split, start=args.start, log=log
+            n_test=200 if args.n_test is None else args.n_test,
+            seed=args.seed,
+            split=args.split,
+            start=args.start,
+            log=log,
         )
     res = run(cfg, ch, db, mfa)
     if args.json:

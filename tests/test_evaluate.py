@@ -1,0 +1,92 @@
+"""The evaluation protocols (core.evaluate) on a small synthetic database: the error
+measures, the Table-1 and photo protocols end to end, and the markdown report."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from core import evaluate as E
+from core import kinematics as K
+from core.dataset import PoseDatabase
+from core.prior import load_prior
+from core.resources import DEFAULT_PRIOR, resource_path
+from core.sample import sample_poses
+from core.skeleton import default_character
+
+
+@pytest.fixture(scope="module")
+def ch():
+    return default_character()
+
+
+def test_pa_mpjpe_ignores_a_similarity_transform(ch):
+    rng = np.random.default_rng(0)
+    x = sample_poses(load_prior(resource_path(DEFAULT_PRIOR)), ch, 2, random_state=1).X
+    P, Q = K.joint_positions(ch, x[0]), K.joint_positions(ch, x[1])
+    R = Rotation.random(random_state=3).as_matrix()
+    moved = 1.7 * P @ R.T + rng.normal(size=3)
+    assert E.pa_mpjpe(moved, P) < 1e-9
+    assert E.mpjpe(moved, P) > 0.1  # the plain error sees the transform
+    assert E.pa_mpjpe(Q, P) > 0.01  # and a different pose stays different
+    assert E.mpjpe(P, P) == 0.0
+
+
+def _database(ch, n: int = 400) -> PoseDatabase:
+    """Prior samples split into a training subject and test subject 02."""
+    s = sample_poses(load_prior(resource_path(DEFAULT_PRIOR)), ch, n, random_state=0)
+    half = n // 2
+    return PoseDatabase(
+        poses=s.X[:, 6:],
+        root=s.X[:, :6],
+        clip=np.r_[np.zeros(half, int), np.ones(n - half, int)],
+        frame=np.r_[np.arange(half), np.arange(n - half)],
+        clip_names=np.array(["99_01", "02_01"]),
+        clip_subjects=np.array(["99", "02"]),
+        clip_formats=np.array(["amc", "amc"]),
+        clip_source_fps=np.array([120.0, 120.0]),
+        fps=30.0,
+        coordinate_names=np.array(ch.coord_names, dtype=str),
+    )
+
+
+def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
+    monkeypatch.setenv("POSETRACE_CACHE", str(tmp_path))
+    cfg = E.EvalConfig(
+        n_test=3,
+        sizes=("full",),
+        methods=("IK", "PPCA", "MFA"),
+        mfa_components=3,
+        mfa_factors=2,
+    )
+    res = E.run(cfg, ch, _database(ch))
+    for protocol in ("photo",):
+        assert set(res[protocol]) == {"IK", "PPCA", "MFA"}
+    assert set(res["table1"]["full"]) == {"IK", "PPCA", "MFA"}
+    for m, v in res["details"]["table1"]["full"].items():
+        assert v["n"] == 3 and np.isfinite(v["mean_cm"]) and v["mean_cm"] >= 0, m
+        assert 0.0 <= v["limit_violations"] <= 1.0
+    for m, v in res["details"]["photo"].items():
+        # 14 exact clicks at 1 px sigma: every method reprojects within a few pixels
+        assert v["reprojection_px"] < 5.0, m
+    assert res["config"]["test_subjects"] == ["02"]
+    assert res["config"]["train_poses"] == 200
+    assert res["mfa_ik_ratio_full"] == pytest.approx(
+        res["table1"]["full"]["MFA"] / res["table1"]["full"]["IK"], abs=1e-3
+    )
+    md = E.markdown(res).splitlines()
+    assert md[0].startswith("| method |") and len(md) == 2 + 3
+    assert all(row.count("|") == md[0].count("|") for row in md)
+    # the fitted priors are cached: a second run refits nothing and gives the same numbers
+    again = E.run(cfg, ch, _database(ch))
+    assert again["table1"] == res["table1"]
+
+
+def test_eval_cli_rejects_a_bad_test_count_and_a_missing_database(tmp_path, capsys):
+    from core.cli import main
+
+    assert main(["eval", "--quick", "--n-test", "0"]) == 2
+    assert "--n-test must be >= 1" in capsys.readouterr().err
+    assert main(["eval", "--quick", "--data", str(tmp_path / "nope.npz")]) == 2
+    assert "nope.npz: no such file or folder" in capsys.readouterr().err
