@@ -33,6 +33,9 @@ from core.mocap.sources import SourceFile, iter_source_files
 from core.skeleton import Character
 
 FORMAT_VERSION = 1
+#: Bumped whenever converting the same files gives different poses, so cached databases
+#: are rebuilt (2: a subject's root path is scaled by its leg length).
+CONVERTER_VERSION = 2
 
 #: Held-out subjects of every evaluation (never trained on). Chosen for variety:
 #: 02 walk/run/jump/punch/swordplay, 13 jumps/reaching/everyday (a Daz BVH, so the
@@ -559,6 +562,7 @@ def build_database(
             "source": str(path),
             "fps": fps,
             "character": ch.provenance,
+            "converter_version": CONVERTER_VERSION,
             "clips_failed": len(rep.clips_failed),
         },
     )
@@ -579,7 +583,7 @@ def _cache_key(path: Path, fps: float | None, ch: Character) -> str:
     for p in files:
         st = p.stat()
         h.update(f"{p}:{st.st_size}:{st.st_mtime_ns};".encode())
-    h.update(f"fps={fps};v={FORMAT_VERSION};".encode())
+    h.update(f"fps={fps};v={FORMAT_VERSION};c={CONVERTER_VERSION};".encode())
     import json
 
     h.update(json.dumps(ch.to_dict(), sort_keys=True).encode())
