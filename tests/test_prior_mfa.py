@@ -248,6 +248,36 @@ def test_keyboard_interrupt_inside_e_step(known, monkeypatch):
     assert m.energy(Q[0]) == ref.energy(Q[0])
 
 
+@pytest.mark.parametrize("where", ["set_params", "history"])
+def test_keyboard_interrupt_while_an_iteration_is_being_stored(known, monkeypatch, where):
+    """Ctrl-C between storing an iteration's parameters and its bookkeeping (the
+    window where the model and n_iter_ could disagree) leaves them consistent."""
+    _, Q, _ = known
+    original = MFA._set_params
+    calls = []
+
+    def flaky(self, *args, **kwargs):
+        calls.append(1)
+        if where == "set_params" and len(calls) == 4:  # half-way into storing iteration 3
+            self.means_ = None
+            raise KeyboardInterrupt
+        original(self, *args, **kwargs)
+        if where == "history" and len(calls) == 4:  # params of 3 stored, history not yet
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(MFA, "_set_params", flaky)
+    m = MFA(3, 2, max_iter=50, tol=0, random_state=5, n_jobs=1)
+    with pytest.raises(KeyboardInterrupt):
+        m.fit(Q)
+    monkeypatch.setattr(MFA, "_set_params", original)
+    ref = MFA(3, 2, max_iter=3, tol=0, random_state=5, n_jobs=1).fit(Q)
+    assert m.interrupted_ and m.n_iter_ == 3 == len(m.log_likelihood_history_)
+    assert m.log_likelihood_history_ == ref.log_likelihood_history_
+    assert m.lower_bound_ == ref.lower_bound_
+    np.testing.assert_array_equal(m.means_, ref.means_)
+    assert m.energy(Q[0]) == ref.energy(Q[0])
+
+
 def test_callback_returning_false_stops(known):
     _, Q, _ = known
     m = MFA(3, 2, max_iter=50, tol=0, random_state=0, callback=lambda it, ll, s: it < 2).fit(Q)

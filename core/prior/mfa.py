@@ -409,25 +409,24 @@ class MFA(PosePrior):
             if n_jobs > 1 and threadpool_limits is not None
             else _nullcontext()
         )
-        done: _Params | None = None
+        # (params, iteration, log-likelihood, re-seeded) of the last completed iteration,
+        # replaced by one assignment so that Ctrl-C anywhere leaves a consistent model
+        state: tuple | None = None
         reseeds = np.zeros(K, dtype=np.int64)
         try:
             with limit:
-                done = self._initialise(Q, center, rng, n_jobs)
-                self._set_params(done, center)
+                state = (self._initialise(Q, center, rng, n_jobs), 0, None, 0)
+                self._commit_iteration(state, center)
                 prev = -np.inf
                 for it in range(1, int(self.max_iter) + 1):
                     t0 = time.perf_counter()
+                    done = state[0]
                     T = _Terms(done)
                     stats = self._e_step(Q, center, T, n_jobs, n_worst=K)
                     ll = stats.loglik / N
                     new, n_reseeded = self._m_step(stats, done, T, N, Q, center, rng, reseeds)
-                    done = new
-                    self._set_params(done, center)
-                    self.log_likelihood_history_.append(ll)
-                    self.reseed_history_.append(n_reseeded)
-                    self.n_iter_ = it
-                    self.lower_bound_ = ll
+                    state = (new, it, ll, n_reseeded)
+                    self._commit_iteration(state, center)
                     seconds = time.perf_counter() - t0
                     if self.verbose:
                         print(
@@ -445,10 +444,23 @@ class MFA(PosePrior):
                     prev = ll
         except KeyboardInterrupt:
             self.interrupted_ = True
-            if done is not None:
-                self._set_params(done, center)
+            if state is not None:
+                self._commit_iteration(state, center)
             raise
         return self
+
+    def _commit_iteration(self, state: tuple, center: np.ndarray) -> None:
+        """Make the fitted attributes those of ``state`` (idempotent, so it can be
+        repeated after an interrupt that cut it short)."""
+        params, it, ll, n_reseeded = state
+        self._set_params(params, center)
+        del self.log_likelihood_history_[max(it - 1, 0) :]
+        del self.reseed_history_[max(it - 1, 0) :]
+        if it > 0:
+            self.log_likelihood_history_.append(ll)
+            self.reseed_history_.append(n_reseeded)
+            self.lower_bound_ = ll
+        self.n_iter_ = it
 
     def _n_jobs(self, N: int) -> int:
         n = self.n_jobs if self.n_jobs is not None else (os.cpu_count() or 1)
