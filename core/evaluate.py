@@ -82,6 +82,7 @@ class MethodStats:
     times_ms: list[float] = field(default_factory=list)
     violations: int = 0
     reproj_px: list[float] = field(default_factory=list)
+    per_joint_cm: list[np.ndarray] = field(default_factory=list)
 
     def summary(self) -> dict:
         e = np.array(self.errors_cm)
@@ -94,6 +95,8 @@ class MethodStats:
         }
         if self.reproj_px:
             out["reprojection_px"] = round(float(np.mean(self.reproj_px)), 3)
+        if self.per_joint_cm:
+            out["per_joint_cm"] = [round(float(v), 2) for v in np.mean(self.per_joint_cm, 0)]
         return out
 
 
@@ -230,11 +233,37 @@ def table1(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) 
             t0 = time.perf_counter()
             r = solver.solve(cs, starts=starts)
             stats[name].times_ms.append((time.perf_counter() - t0) * 1e3)
-            stats[name].errors_cm.append(
-                100 * mpjpe(K.joint_positions(ch, r.x), K.joint_positions(ch, x))
-            )
+            err = np.linalg.norm(K.joint_positions(ch, r.x) - K.joint_positions(ch, x), axis=1)
+            stats[name].errors_cm.append(100 * float(err.mean()))
+            stats[name].per_joint_cm.append(100 * err)
             stats[name].violations += violates_limits(ch, r.x)
     return {m: s.summary() for m, s in stats.items()}
+
+
+def nearest_training_pose_cm(
+    ch: Character, train_poses: np.ndarray, test_poses: np.ndarray, chunk: int = 50_000
+) -> np.ndarray:
+    """For each test pose, the mean joint distance (cm) to the nearest training pose
+    (nearest in summed squared joint distance),
+    both compared in the pelvis frame (root translation and orientation removed): how
+    novel the test poses are, which bounds what a prior that memorises can reach."""
+    from scipy.spatial import cKDTree
+
+    def feats(Q: np.ndarray) -> np.ndarray:
+        X = np.zeros((len(Q), ch.n_pose))
+        X[:, 6:] = Q
+        return K.forward_batch(ch, X).reshape(len(Q), -1)
+
+    T = feats(np.asarray(test_poses, dtype=float))
+    best_l2 = np.full(len(T), np.inf)
+    best = np.full(len(T), np.inf)
+    for i in range(0, len(train_poses), chunk):  # bounded memory
+        F = feats(np.asarray(train_poses[i : i + chunk], dtype=float))
+        l2, j = cKDTree(F).query(T, k=1)
+        d = np.linalg.norm((F[j] - T).reshape(len(T), -1, 3), axis=2).mean(1)
+        better = l2 < best_l2
+        best_l2[better], best[better] = l2[better], d[better]
+    return 100 * best
 
 
 def random_camera(rng: np.random.Generator, x: np.ndarray, ch: Character) -> PinholeCamera:
@@ -311,6 +340,11 @@ def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> d
             ph = photo_case(cfg, ch, X, priors, starts)
             out["photo"] = {m: v["mean_cm"] for m, v in ph.items()}
             out["details"]["photo"] = ph
+    nn = nearest_training_pose_cm(ch, db.poses[train], X[:, 6:])
+    out["nearest_training_pose_cm"] = {
+        "mean": round(float(nn.mean()), 3),
+        "median": round(float(np.median(nn)), 3),
+    }
     full = out["table1"].get("full", {})
     if "MFA" in full and "IK" in full and full["IK"] > 0:
         out["mfa_ik_ratio_full"] = round(full["MFA"] / full["IK"], 3)
@@ -327,6 +361,7 @@ def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> d
         "start": cfg.start,
         "split": cfg.split,
         "seed": cfg.seed,
+        "joints": [j.name for j in ch.joints],
     }
     out["seconds"] = round(time.perf_counter() - t0, 1)
     return out

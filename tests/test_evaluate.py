@@ -71,6 +71,8 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
         # 14 exact clicks at 1 px sigma: every method reprojects within a few pixels
         assert v["reprojection_px"] < 5.0, m
     assert res["config"]["test_subjects"] == ["02"]
+    assert len(res["details"]["table1"]["full"]["MFA"]["per_joint_cm"]) == len(ch.joints)
+    assert res["nearest_training_pose_cm"]["mean"] > 0
     assert res["config"]["train_poses"] == 200
     assert res["mfa_ik_ratio_full"] == pytest.approx(
         res["table1"]["full"]["MFA"] / res["table1"]["full"]["IK"], abs=1e-3
@@ -90,3 +92,24 @@ def test_eval_cli_rejects_a_bad_test_count_and_a_missing_database(tmp_path, caps
     assert "--n-test must be >= 1" in capsys.readouterr().err
     assert main(["eval", "--quick", "--data", str(tmp_path / "nope.npz")]) == 2
     assert "nope.npz: no such file or folder" in capsys.readouterr().err
+
+
+def test_nearest_training_pose_matches_brute_force(ch):
+    s = sample_poses(load_prior(resource_path(DEFAULT_PRIOR)), ch, 60, random_state=4).X
+    train, test = s[:50, 6:], s[50:, 6:]
+
+    def joints(Q):
+        X = np.zeros((len(Q), ch.n_pose))
+        X[:, 6:] = Q
+        return K.forward_batch(ch, X)
+
+    Jt, Jq = joints(train), joints(test)
+    # the nearest training pose by summed squared joint distance, then its mean distance
+    brute = []
+    for q in Jq:
+        i = int(np.argmin(((Jt - q) ** 2).sum(axis=(1, 2))))
+        brute.append(100 * np.linalg.norm(Jt[i] - q, axis=1).mean())
+    got = E.nearest_training_pose_cm(ch, train, test, chunk=7)  # several chunks
+    np.testing.assert_allclose(got, brute, rtol=1e-9)
+    assert np.all(got > 0)
+    np.testing.assert_allclose(E.nearest_training_pose_cm(ch, train, train[:5]), 0, atol=1e-9)

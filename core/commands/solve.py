@@ -197,7 +197,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         print(json.dumps(res))
     else:
         print(markdown(res))
-        print(json.dumps({k: res[k] for k in ("table1", "photo") if k in res}))
+        keys = ("table1", "photo", "mfa_ik_ratio_full", "nearest_training_pose_cm")
+        print(json.dumps({k: res[k] for k in keys if k in res}))
     return 0
 
 
