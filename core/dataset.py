@@ -324,6 +324,8 @@ def train_test_split(
 class BuildReport:
     clips_read: int = 0
     clips_failed: list[tuple[str, str]] = field(default_factory=list)
+    #: unreadable ASF skeletons: not clips (their AMCs are in clips_failed)
+    skeletons_failed: list[tuple[str, str]] = field(default_factory=list)
     frames_stored: int = 0  # in the files that were read
     frames_kept: int = 0  # after resampling
     frames_implausible: int = 0  # dropped: see implausible_frames
@@ -335,6 +337,7 @@ class BuildReport:
             "clips_read": self.clips_read,
             "clips_failed": len(self.clips_failed),
             "failures": [{"clip": c, "reason": r} for c, r in self.clips_failed],
+            "skeletons_failed": [{"file": c, "reason": r} for c, r in self.skeletons_failed],
             "frames_stored": self.frames_stored,
             "frames_kept": self.frames_kept,
             "frames_implausible": self.frames_implausible,
@@ -519,7 +522,8 @@ def build_database(
     names, subjects, formats, src_fps = [], [], [], []
 
     def on_error(name: str, reason: str) -> None:
-        rep.clips_failed.append((name, reason))
+        failed = rep.skeletons_failed if name.lower().endswith(".asf") else rep.clips_failed
+        failed.append((name, reason))
         if log is not None:
             log(f"skipped {name}: {reason}")
 

@@ -209,6 +209,10 @@ def test_unreadable_asf_fails_its_clips_with_the_reason(tmp_path, files, ch):
     failed = dict(rep.clips_failed)
     assert "unknown dof 'rw'" in failed["77/77_01.amc"] and "77.asf" in failed["77/77_01.amc"]
     assert list(db.clip_names) == ["78/78_01.bvh"]
+    # the ASF is not a clip: one clip failed, and the skeleton is listed on its own
+    assert rep.as_dict()["clips_failed"] == 1 == db.provenance["clips_failed"]
+    assert [f for f, _ in rep.skeletons_failed] == ["77/77.asf"]
+    assert rep.as_dict()["skeletons_failed"][0]["file"] == "77/77.asf"
 
 
 def test_amc_picks_the_asf_of_its_subject(tmp_path, files, ch):

@@ -93,8 +93,13 @@ def cmd_build(args: argparse.Namespace) -> int:
     else:
         print(
             f"read {rep.clips_read} clips ({rep.frames_stored} frames stored), "
-            f"skipped {len(rep.clips_failed)}; kept {rep.frames_kept} poses at {args.fps} fps "
-            f"-> {args.output}"
+            f"skipped {len(rep.clips_failed)}"
+            + (
+                f" (and {len(rep.skeletons_failed)} unreadable ASF skeletons)"
+                if rep.skeletons_failed
+                else ""
+            )
+            + f"; kept {rep.frames_kept} poses at {args.fps} fps -> {args.output}"
         )
     return 0
 
