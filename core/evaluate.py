@@ -67,7 +67,7 @@ class EvalConfig:
     gmm_max_poses: int | None = None  # fit the GMM on a random subset this large (quick runs)
     mfa_components: int = 70
     mfa_factors: int = 5
-    lpca_neighbors: int = 100
+    lpca_neighbors: int = 300  # see core.prior.lpca.LPCA
     max_seconds: float = 1.0
     #: "subjects": held-out subjects (the real test); "frames": 5% random frames of all
     #: subjects held out, neighbours of every test frame in training (a diagnostic of

@@ -29,12 +29,20 @@ from core.prior.pca import principal_axes
 
 
 class LPCA:
-    """Query-time local PCA. ``fit(X)`` takes full pose vectors (N, 6+D)."""
+    """Query-time local PCA. ``fit(X)`` takes full pose vectors (N, 6+D).
+
+    Defaults chosen on the validation subjects (16 94 127 135; Table-1 protocol, 200
+    poses, 103,645 training poses), mean error cm for (neighbours, max components,
+    variance kept): (100, 12, 0.95) 5.86; (300, 12, 0.95) 5.65; (1000, 12, 0.95) 5.31;
+    (300, 20, 0.99) 4.37; (1000, 20, 0.99) 4.31; (3000, 20, 0.99) 4.36. A narrow local
+    model cannot even meet the constraints when the nearest poses are another
+    person's, so it keeps 99% of the local variance; 300 neighbours cost less than
+    1000 for the same error."""
 
     kind = "lpca"
 
     def __init__(
-        self, n_neighbors: int = 100, n_components: int | float = 0.95, max_components: int = 12
+        self, n_neighbors: int = 300, n_components: int | float = 0.99, max_components: int = 20
     ):
         self.n_neighbors = n_neighbors
         self.n_components = n_components
