@@ -52,6 +52,7 @@ DEFAULT_SIGMA = {
     "fixed": 0.01,
 }
 
+
 def _new_id(kind: str) -> str:
     """A fresh id: random, so constraints made after loading a saved set (whose ids
     came from another process) never collide with the loaded ones."""

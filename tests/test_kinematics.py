@@ -126,7 +126,9 @@ def test_body_points(ch):
     for jt in ch.joints:
         assert jt.name in pts
         if np.linalg.norm(jt.bone) > 0:
-            np.testing.assert_allclose(pts[f"{jt.name}.mid"].offset * 2, pts[f"{jt.name}.end"].offset)
+            np.testing.assert_allclose(
+                pts[f"{jt.name}.mid"].offset * 2, pts[f"{jt.name}.end"].offset
+            )
     bp = ch.body_point(("lradius", (0.01, 0.02, 0.03)))
     assert bp.joint == ch.joint_index("lradius")
     with pytest.raises(KeyError, match="unknown joint"):
