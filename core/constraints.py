@@ -128,7 +128,7 @@ class Constraint:
     screen: ClassVar[bool] = False  # needs a camera
     point_fields: ClassVar[tuple[str, ...]] = ()
 
-    sigma: float = 0.0
+    sigma: float | None = None  # None: DEFAULT_SIGMA of the type
     id: str = ""
     enabled: bool = True
     source: str | None = None
@@ -137,7 +137,7 @@ class Constraint:
     def __post_init__(self) -> None:
         if not self.id:
             self.id = _new_id(self.kind)
-        if not self.sigma:
+        if self.sigma is None:
             self.sigma = DEFAULT_SIGMA[self.kind]
 
     @property
@@ -150,15 +150,29 @@ class Constraint:
     def validate(self, ch: Character, cameras: Mapping[str, PinholeCamera]) -> None:
         """Raise :class:`ConstraintError` naming this constraint and the bad field."""
         where = self.label
+        if not isinstance(self.id, str) or not self.id:
+            raise ConstraintError(f"{where}: field 'id': expected a non-empty string")
+        if not isinstance(self.enabled, bool):
+            raise ConstraintError(
+                f"{where}: field 'enabled': expected true or false, got {self.enabled!r}"
+            )
+        if self.source is not None and not isinstance(self.source, str):
+            raise ConstraintError(f"{where}: field 'source': expected a sketch id or null")
+        if isinstance(self.sigma, bool):
+            raise ConstraintError(f"{where}: field 'sigma': expected a number, got {self.sigma!r}")
         _positive(self.sigma, f"{where}: field 'sigma'")
         for f in self.point_fields:
-            resolve_point(ch, getattr(self, f), f"{where}: field '{f}'")
+            resolve_point(ch, getattr(self, f), f"{where}: field '{self._json_field(f)}'")
         if self.screen:
             if self.camera not in cameras:
                 raise ConstraintError(
                     f"{where}: field 'camera': unknown camera {self.camera!r}"
                     f" (known: {', '.join(sorted(cameras)) or 'none'})"
                 )
+
+    def _json_field(self, f: str) -> str:
+        """The JSON field a dataclass field came from (for error messages)."""
+        return f
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {"type": self.kind, "id": self.id, "sigma": self.sigma}
@@ -249,6 +263,10 @@ class Orientation2D(Constraint):
     a: Any = "lradius"
     b: Any = "lradius.end"
     direction: Any = (1.0, 0.0)
+    _from_bone: bool = field(default=False, repr=False, compare=False)
+
+    def _json_field(self, f: str) -> str:
+        return "bone" if self._from_bone and f in ("a", "b") else f
 
     def validate(self, ch, cameras) -> None:
         super().validate(ch, cameras)
@@ -279,10 +297,14 @@ def constraint_from_dict(d: Mapping, where: str = "constraint") -> Constraint:
         )
     args = dict(d)
     args.pop("type")
-    if "bone" in args and cls is Orientation2D:
-        bone = str(args.pop("bone"))
-        args.setdefault("a", bone)
-        args.setdefault("b", f"{bone}.end")
+    from_bone = "bone" in args and cls is Orientation2D
+    if from_bone:
+        if "a" in args or "b" in args:
+            raise ConstraintError(f"{where} ({kind}): give either 'bone' or 'a' and 'b', not both")
+        bone = args.pop("bone")
+        if not isinstance(bone, str):
+            raise ConstraintError(f"{where} ({kind}): field 'bone': expected a joint name")
+        args["a"], args["b"] = bone, f"{bone}.end"
     allowed = {f for f in cls.__dataclass_fields__ if not f.startswith("_")}
     unknown = set(args) - allowed
     if unknown:
@@ -291,9 +313,12 @@ def constraint_from_dict(d: Mapping, where: str = "constraint") -> Constraint:
             f"{where} ({kind} {cid}): unknown field(s) {', '.join(sorted(unknown))}"
         )
     try:
-        return cls(**args)
+        c = cls(**args)
     except (TypeError, ValueError) as exc:
         raise ConstraintError(f"{where} ({kind}): {exc}") from None
+    if from_bone:
+        c._from_bone = True
+    return c
 
 
 # --- the set ------------------------------------------------------------------------
@@ -414,7 +439,7 @@ class ConstraintSet:
 
         bp = resolve_point(self.character, point, "fixed: field 'point'")
         pos = point_positions(self.character, x, compile_points(self.character, [bp]))[0]
-        return self.add(Fixed(point=point, target=pos, sigma=sigma or 0.0, **kw))
+        return self.add(Fixed(point=point, target=pos, sigma=sigma, **kw))
 
     # serialisation
     def to_dict(self) -> dict:
@@ -471,7 +496,13 @@ class ConstraintSet:
         sk = d.get("sketches", [])
         if not isinstance(sk, list):
             raise ConstraintError(f"{source}: field 'sketches' must be a list")
-        cs.sketches = copy.deepcopy(sk)
+        from core.errors import SketchError
+        from core.sketch import checked_records
+
+        try:
+            cs.sketches = checked_records(sk, cs)
+        except SketchError as exc:
+            raise ConstraintError(f"{source}: {exc}") from None
         return cs
 
     def save(self, path: str | os.PathLike) -> None:
@@ -485,6 +516,10 @@ class ConstraintSet:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
             raise ConstraintError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        except UnicodeDecodeError as exc:
+            raise ConstraintError(
+                f"{path}: not UTF-8 text (byte {exc.start}): a constraint set is a JSON file"
+            ) from None
         try:
             d = json.loads(text)
         except json.JSONDecodeError as exc:

@@ -142,6 +142,8 @@ def stats(path: str | os.PathLike, progress: bool = False) -> dict:
             info = _quick_info(f)
             if info is not None:
                 clips.append(info)
+    if not clips:
+        raise DatasetError(f"{path}: no motion clips (.amc with its .asf, or .bvh) found")
     return _summarise(clips)
 
 

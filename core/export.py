@@ -60,8 +60,13 @@ def convert_clip(
     fps: float | None = None,
     unit: str = "cm",
     ch: Character | None = None,
+    report: dict | None = None,
 ) -> int:
-    """Convert one AMC (with its ASF) or BVH clip to the character's BVH; frames written."""
+    """Convert one AMC (with its ASF) or BVH clip to the character's BVH; frames written.
+
+    ``report`` (a dict) receives the source frame count and rate, the reference frames
+    skipped at the start (a CMU converter's T-pose and blank frames) and the rate
+    written, for the user to see where frames went."""
     from core.dataset import AMC_FPS, _fps_override, resample_indices
     from core.mocap.amc import bind_amc, parse_amc
     from core.mocap.asf import parse_asf
@@ -70,6 +75,8 @@ def convert_clip(
     from core.skeleton import default_character
 
     ch = ch or default_character()
+    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be > 0, got {fps}")
     if not src.is_file():
         raise MocapFormatError("no such file", str(src))
     suffix = src.suffix.lower()
@@ -78,16 +85,24 @@ def convert_clip(
         skel = parse_asf(asf_path.read_text(errors="replace"), str(asf_path))
         amc = parse_amc(src.read_text(errors="replace"), str(src))
         X = amc_to_poses(skel, bind_amc(amc, skel), ch)
-        src_fps = AMC_FPS
+        src_fps, n_src, skipped = AMC_FPS, len(X), 0
     elif suffix == ".bvh":
         motion = read_bvh(src)
-        X, _ = bvh_to_poses(motion, ch)
-        src_fps = _fps_override(src.name) or motion.fps
+        X, skipped = bvh_to_poses(motion, ch)
+        src_fps, n_src = _fps_override(src.name) or motion.fps, motion.frames.shape[0]
     else:
         raise MocapFormatError("expected an .amc or .bvh file", str(src))
     keep = resample_indices(len(X), src_fps, fps)
     out_fps = fps if fps and fps < src_fps else src_fps
     write_character_bvh(dst, ch, X[keep], fps=out_fps, unit=unit)
+    if report is not None:
+        report.update(
+            source_frames=int(n_src),
+            source_fps=float(src_fps),
+            reference_frames_skipped=int(skipped),
+            frames=len(keep),
+            fps=float(out_fps),
+        )
     return len(keep)
 
 

@@ -133,14 +133,25 @@ def pose_grid_png(
     write_png(path, canvas)
 
 
+IMAGE_TYPES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+
+
 def write_png(path: str | os.PathLike, img: np.ndarray) -> None:
+    """Write ``img`` (BGR) atomically, encoded as the file name says (PNG unless the
+    name ends in another image type OpenCV writes; anything else is an error)."""
     import cv2
 
+    from core.errors import PosetraceError
     from core.fileio import atomic_write_bytes
 
-    ok, buf = cv2.imencode(".png", img)
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext not in IMAGE_TYPES:
+        raise PosetraceError(
+            f"{path}: unknown image type {ext or '(none)'!r}: use one of {', '.join(IMAGE_TYPES)}"
+        )
+    ok, buf = cv2.imencode(ext, img)
     if not ok:
-        raise OSError(f"{path}: could not encode PNG")
+        raise OSError(f"{path}: could not encode the image")
     atomic_write_bytes(path, buf.tobytes())
 
 

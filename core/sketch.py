@@ -481,6 +481,22 @@ def _checked_record(rec: Any, i: int, cset: ConstraintSet) -> dict:
     return r
 
 
+def checked_records(records: Any, cset: ConstraintSet) -> list[dict]:
+    """Checked copies of stored sketch records (what loading a constraint set does):
+    every field, and ids unique; raises SketchError naming the record and field."""
+    if not isinstance(records, list):
+        raise SketchError("field 'sketches' must be a list")
+    out = [_checked_record(r, i, cset) for i, r in enumerate(records)]
+    seen: set = set()
+    for i, r in enumerate(out):
+        if not isinstance(r["id"], str) or not r["id"]:
+            raise SketchError(f"sketches[{i}]: field 'id': expected a non-empty string")
+        if r["id"] in seen:
+            raise SketchError(f"sketches[{i}]: field 'id': {r['id']!r} is used twice")
+        seen.add(r["id"])
+    return out
+
+
 def rederive_sketches(cset: ConstraintSet, force: bool = False) -> list[str]:
     """Re-derive the constraints of sketches made by an older algorithm (all with
     ``force``) from their raw strokes; returns the ids re-derived.
@@ -523,6 +539,7 @@ __all__ = [
     "SPINE_JOINTS",
     "add_limb_sketch",
     "add_spine_sketch",
+    "checked_records",
     "get_sketch",
     "infer_limb",
     "rederive_sketches",

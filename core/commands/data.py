@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from core.commands import positive_float
 from core.errors import DatasetError
 
 
@@ -23,7 +24,9 @@ def register(commands, bench) -> None:
     p = sub.add_parser("build", help="convert every clip into a pose database (.npz)")
     p.add_argument("path", help="mocap file, folder or archive")
     p.add_argument("-o", "--output", required=True, help="output .npz")
-    p.add_argument("--fps", type=float, default=30.0, help="resample to this rate (default 30)")
+    p.add_argument(
+        "--fps", type=positive_float, default=30.0, help="resample to this rate (default 30)"
+    )
     p.add_argument("--character", help="character JSON (default: the shipped one)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_build)
@@ -36,14 +39,16 @@ def register(commands, bench) -> None:
     )
     p.add_argument("path", help="CMU mocap folder or archive with ASF/AMC files")
     p.add_argument("-o", "--output", required=True, help="output character JSON")
-    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--fps", type=positive_float, default=30.0)
     p.set_defaults(func=cmd_character)
 
     p = commands.add_parser("convert", help="convert one clip (AMC or BVH) to the character's BVH")
     p.add_argument("input", help="IN.amc (its ASF next to it, or --asf) or IN.bvh")
     p.add_argument("-o", "--output", required=True, help="OUT.bvh")
     p.add_argument("--asf", help="ASF skeleton for an AMC input")
-    p.add_argument("--fps", type=float, default=None, help="resample (default: keep all frames)")
+    p.add_argument(
+        "--fps", type=positive_float, default=None, help="resample (default: keep all frames)"
+    )
     p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
     p.set_defaults(func=cmd_convert)
 
@@ -116,10 +121,22 @@ def cmd_character(args: argparse.Namespace) -> int:
 def cmd_convert(args: argparse.Namespace) -> int:
     from core.export import convert_clip
 
+    rep: dict = {}
     n = convert_clip(
-        Path(args.input), Path(args.output), asf=args.asf, fps=args.fps, unit=args.unit
+        Path(args.input), Path(args.output), asf=args.asf, fps=args.fps, unit=args.unit, report=rep
     )
-    print(f"wrote {n} frames to {args.output}")
+    note = []
+    if rep["reference_frames_skipped"]:
+        k = rep["reference_frames_skipped"]
+        note.append(f"skipped {k} leading reference frame{'s' if k > 1 else ''} (T-pose / blank)")
+    if args.fps and args.fps > rep["source_fps"]:
+        note.append(f"--fps {args.fps:g} is above the source rate: kept every frame")
+    print(
+        f"wrote {n} frames at {rep['fps']:g} fps to {args.output} (source: "
+        f"{rep['source_frames']} frames at {rep['source_fps']:g} fps"
+        + "".join(f"; {t}" for t in note)
+        + ")"
+    )
     return 0
 
 

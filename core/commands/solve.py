@@ -84,16 +84,26 @@ def cmd_solve(args: argparse.Namespace) -> int:
     import numpy as np
 
     from core.constraints import ConstraintSet
+    from core.errors import ConstraintError, SketchError
     from core.export import write_character_bvh
     from core.skeleton import default_character
+    from core.sketch import rederive_sketches
     from core.solver import Solver
 
     ch = default_character()
     cset = ConstraintSet.load(args.constraints, ch)
+    try:  # sketches written by hand or by an older algorithm get their constraints
+        rederive_sketches(cset)
+    except SketchError as exc:
+        raise SketchError(f"{args.constraints}: {exc}") from None
     prior = _prior(args.model)
     x0 = None
     if args.start:
         x0 = _read_start(Path(args.start), ch.n_pose)
+    if not cset.enabled():
+        raise ConstraintError(
+            f"{args.constraints}: no enabled constraints (add at least one, or a sketch)"
+        )
     res = Solver(ch, prior).solve(cset, x0=x0, hypotheses=args.hypotheses)
     poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
     if args.output:

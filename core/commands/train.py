@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from core.commands import positive_float
+
 
 def register(commands, bench) -> None:
     p = commands.add_parser(
@@ -84,7 +86,9 @@ def register(commands, bench) -> None:
     p.add_argument("-o", "--output", required=True, help="output BVH")
     p.add_argument("--png", help="also draw the poses as a stick-figure grid")
     p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--fps", type=float, default=1.0, help="BVH frame rate (default 1: a pose/s)")
+    p.add_argument(
+        "--fps", type=positive_float, default=1.0, help="BVH frame rate (default 1: a pose/s)"
+    )
     p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
     p.add_argument("--no-clip", action="store_true", help="do not clip to the joint limits")
     p.set_defaults(func=cmd_sample)
@@ -94,7 +98,7 @@ def _model_options(p: argparse.ArgumentParser, multi_seed: bool = False) -> None
     p.add_argument("--iters", type=int, default=100, help="maximum EM iterations (default 100)")
     p.add_argument(
         "--fps",
-        type=float,
+        type=positive_float,
         default=None,
         help="frame rate when building from a mocap path (default 30)",
     )
