@@ -262,6 +262,8 @@ class SolveResult:
     reason: str
     start: str = ""
     hypotheses: list[SolveResult] = field(default_factory=list)
+    #: the time cap cut the search short (fewer starts or flips tried than planned)
+    time_limited: bool = False
 
     def to_dict(self, ch: Character | None = None) -> dict:
         d = {
@@ -273,6 +275,7 @@ class SolveResult:
             "converged": self.converged,
             "reason": self.reason,
             "start": self.start,
+            "time_limited": self.time_limited,
         }
         if ch is not None:
             P = K.joint_positions(ch, self.x)
@@ -323,6 +326,7 @@ class Solver:
         self.options = options or SolveOptions()
         self._problem: Problem | None = None
         self._problem_key: tuple | None = None
+        _compile_kernels(ch)  # JIT compilation must not count against a solve's time cap
 
     # -- energy pieces -------------------------------------------------------------------
     def problem(self, cset: ConstraintSet) -> Problem:
@@ -401,10 +405,13 @@ class Solver:
             if x0.shape != (self.ch.n_pose,) or not np.all(np.isfinite(x0)):
                 raise ConstraintError(f"start pose must be {self.ch.n_pose} finite numbers")
             res = self._refine(pb, cset, param, self._clip(x0), "warm")
+            limited = res.reason == "time limit"
             if hypotheses > 1:
                 hyps = self._hypotheses(pb, cset, param, [res], hypotheses, t0)
+                limited = limited or any(h.time_limited for h in hyps)
                 res = replace(hyps[0], hypotheses=hyps)
             res.seconds = time.perf_counter() - t0
+            res.time_limited = limited
             return res
         cands = self._cold_candidates(pb, cset, starts)
         n_refine = (
@@ -413,17 +420,21 @@ class Solver:
             else (self.options.candidates)
         )
         results = []
-        for name, x in cands[:n_refine]:
+        planned = cands[:n_refine]
+        for name, x in planned:
             results.append(self._refine(pb, cset, param, x, name))
             if time.perf_counter() - t0 > self.options.max_seconds:
                 break
+        limited = len(results) < len(planned) or any(r.reason == "time limit" for r in results)
         results.sort(key=lambda r: r.energy)
         if hypotheses > 1:
             hyps = self._hypotheses(pb, cset, param, results, hypotheses, t0)
+            limited = limited or any(h.time_limited for h in hyps)
             best = replace(hyps[0], hypotheses=hyps)
         else:
             best = results[0]
         best.seconds = time.perf_counter() - t0
+        best.time_limited = limited
         return best
 
     # -- starts ---------------------------------------------------------------------------
@@ -628,6 +639,7 @@ class Solver:
                 reason, converged = "gradient", True
                 break
             Hf = H[np.ix_(free, free)]
+            timed_out = False
             diag = np.diag(Hf).copy()
             diag = np.maximum(diag, 1e-9 * max(1.0, float(diag.max(initial=1.0))))
             accepted = False
@@ -657,10 +669,16 @@ class Solver:
                     break
                 lam *= nu
                 nu *= 2.0
-                if lam > 1e12 or time.perf_counter() - t0 > opt.max_seconds:
+                if time.perf_counter() - t0 > opt.max_seconds:
+                    timed_out = True
+                    break
+                if lam > 1e12:
                     break
             if not accepted:
-                reason, converged = "no further decrease", True
+                if timed_out:
+                    reason = "time limit"
+                else:
+                    reason, converged = "no further decrease", True
                 break
             dE = E - E_new
             small_step = np.linalg.norm(step) < opt.tol_step * (1.0 + np.linalg.norm(y))
@@ -693,6 +711,7 @@ class Solver:
         best = min(pool, key=lambda r: r.energy)
         for name, targets in depth_flip_targets(self.ch, cset, best.x):
             if time.perf_counter() - t0 > 3 * self.options.max_seconds:
+                best.time_limited = True
                 break
             # pull the limb to its mirrored place (user constraints + guides), let go
             guide = ConstraintSet(self.ch, cameras=cset.cameras, prior_weight=cset.prior_weight)
@@ -715,6 +734,21 @@ class Solver:
             if len(chosen) == n:
                 break
         return chosen
+
+
+_COMPILED = False
+
+
+def _compile_kernels(ch: Character) -> None:
+    """Run FK and the point Jacobian once per process, so numba's compilation (or the
+    loading of its cache) happens before any solve starts its clock."""
+    global _COMPILED
+    if _COMPILED:
+        return
+    x = ch.neutral_pose()
+    K.joint_positions(ch, x)
+    K.point_jacobian(ch, x, K.compile_points(ch, [ch.names[0]]))
+    _COMPILED = True
 
 
 # --- root alignment in closed form -------------------------------------------------------

@@ -244,3 +244,21 @@ def test_cli_solve_bad_input_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "bad.json" in err and "constraints[0]" in err and "Traceback" not in err
     assert main(["solve", str(tmp_path / "missing.json")]) == 2
+
+
+def test_time_cap_is_reported_not_called_converged(ch, prior, poses):
+    cs = points3d(ch, poses[0], TABLE1_POINTS)
+    capped = Solver(ch, prior, SolveOptions(max_seconds=1e-6)).solve(cs)
+    assert capped.time_limited and not capped.converged and capped.reason == "time limit"
+    assert capped.to_dict()["time_limited"] is True
+    free = Solver(ch, prior).solve(cs)
+    assert not free.time_limited and free.energy < capped.energy
+
+
+def test_cli_solve_options(ch, tmp_path, capsys, poses):
+    f = tmp_path / "c.json"
+    points3d(ch, poses[1], TABLE1_POINTS).save(f)
+    assert main(["solve", str(f), "--max-seconds", "0.000001"]) == 0
+    assert "stopped by the time cap" in capsys.readouterr().err
+    assert main(["solve", str(f), "--starts", "0"]) == 2
+    assert "--starts must be >= 1" in capsys.readouterr().err

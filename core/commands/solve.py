@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from core.commands import positive_float
+
 
 def register(commands, bench) -> None:
     p = commands.add_parser(
@@ -25,6 +27,19 @@ def register(commands, bench) -> None:
     p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
     p.add_argument(
         "--png", help="picture of the pose(s): camera view with the 2D targets, and a side view"
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=10,
+        help="cold start: refine this many of the best-aligned component means (default 10; "
+        "the interactive default is 3)",
+    )
+    p.add_argument(
+        "--max-seconds",
+        type=positive_float,
+        default=10.0,
+        help="time cap of the search (default 10; a solve normally takes well under 1 s)",
     )
     p.set_defaults(func=cmd_solve)
 
@@ -88,7 +103,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from core.export import write_character_bvh
     from core.skeleton import default_character
     from core.sketch import rederive_sketches
-    from core.solver import Solver
+    from core.solver import SolveOptions, Solver
 
     ch = default_character()
     cset = ConstraintSet.load(args.constraints, ch)
@@ -104,7 +119,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
         raise ConstraintError(
             f"{args.constraints}: no enabled constraints (add at least one, or a sketch)"
         )
-    res = Solver(ch, prior).solve(cset, x0=x0, hypotheses=args.hypotheses)
+    if args.starts < 1:
+        raise ConstraintError(f"--starts must be >= 1, got {args.starts}")
+    opts = SolveOptions(max_seconds=args.max_seconds, candidates=args.starts)
+    res = Solver(ch, prior, opts).solve(cset, x0=x0, hypotheses=args.hypotheses)
     poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
     if args.output:
         write_character_bvh(args.output, ch, np.array(poses), fps=30.0, unit=args.unit)
@@ -122,6 +140,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(
             f"energy {res.energy:.4g} ({terms}); {res.iterations} iterations, "
             f"{res.seconds * 1e3:.1f} ms, {'converged' if res.converged else res.reason}"
+            + ("; stopped by the time cap (--max-seconds)" if res.time_limited else "")
             + (f"; {len(poses)} hypotheses" if len(poses) > 1 else ""),
             file=sys.stderr if not args.output else sys.stdout,
         )
