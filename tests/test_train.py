@@ -100,7 +100,7 @@ def test_train_writes_model_and_sidecar(ch, db_path, tiny_model):
         "test_subjects": ["02"],
     }
     assert (info["n_components"], info["n_factors"]) == (3, 2)
-    assert info["features"] == "q" and info["psi"] == "shared"
+    assert info["features"] == "q" and info["psi"] == "per-component"  # the default
     assert info["iterations"] == m.n_iter_ <= 4
     assert info["interrupted"] is False and isinstance(info["converged"], bool)
     # the held-out score is the model's score of the test subjects' poses
@@ -112,6 +112,15 @@ def test_train_writes_model_and_sidecar(ch, db_path, tiny_model):
     assert info["posetrace_version"] and info["date"]
     assert info["model_bytes"] == tiny_model.stat().st_size
     assert info["model_sha256"] == hashlib.sha256(tiny_model.read_bytes()).hexdigest()
+
+
+def test_train_shared_psi_option(db_path, tmp_path, capsys):
+    out = tmp_path / "shared.npz"
+    code, _, err = run(capsys, "train", db_path, "-o", out, "--components", 2, "--factors", 2,
+                       "--iters", 2, "--psi", "shared")  # fmt: skip
+    assert code == 0, err
+    assert load_prior(out).shared_psi
+    assert json.loads(sidecar_path(out).read_text())["psi"] == "shared"
 
 
 def test_train_up_features_and_per_component_psi(ch, db_path, tmp_path, capsys):

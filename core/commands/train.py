@@ -22,8 +22,12 @@ def register(commands, bench) -> None:
     p.add_argument("data", help="pose database .npz (posetrace data build) or a mocap path")
     p.add_argument("-o", "--output", required=True, help="model .npz to write")
     _model_options(p)
-    p.add_argument("--components", type=int, default=70, help="K (default 70, the paper's)")
-    p.add_argument("--factors", type=int, default=5, help="d (default 5, the paper's)")
+    p.add_argument(
+        "--components", type=int, default=40, help="K (default 40, the shipped prior's; paper: 70)"
+    )
+    p.add_argument(
+        "--factors", type=int, default=8, help="d (default 8, the shipped prior's; paper: 5)"
+    )
     p.add_argument(
         "--features",
         choices=["q", "q+up"],
@@ -31,9 +35,18 @@ def register(commands, bench) -> None:
         help="q: joint coordinates; q+up: also the world up vector in the pelvis frame",
     )
     p.add_argument(
+        "--psi",
+        choices=["per-component", "shared"],
+        default="per-component",
+        help="one diagonal noise Psi per component (default, the shipped prior's) or one "
+        "shared by all (the paper's)",
+    )
+    p.add_argument(
         "--per-component-psi",
-        action="store_true",
-        help="one diagonal Psi per component (default: one shared, as in the paper)",
+        action="store_const",
+        const="per-component",
+        dest="psi",
+        help=argparse.SUPPRESS,  # the older spelling of --psi per-component
     )
     p.add_argument(
         "--psi-floor",
@@ -175,7 +188,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         n_factors=args.factors,
         max_iter=args.iters,
         features=args.features,
-        shared_psi=not args.per_component_psi,
+        shared_psi=args.psi == "shared",
         seed=args.seed,
         psi_floor=args.psi_floor,
         n_jobs=args.jobs,
