@@ -195,3 +195,23 @@ def test_atomic_write_onto_a_folder(tmp_path):
         atomic_write_text(tmp_path / "d", "x")
     assert exc.value.filename == str(tmp_path / "d")
     assert [p.name for p in tmp_path.iterdir()] == ["d"]  # no temporary left behind
+
+
+def test_a_pose_database_or_json_given_as_the_model(tmp_path, capsys):
+    from core.dataset import PoseDatabase
+
+    ch = default_character()
+    x = np.tile(ch.neutral_pose(), (3, 1))
+    db = PoseDatabase(
+        poses=x[:, 6:], root=x[:, :6], clip=np.zeros(3, int), frame=np.arange(3),
+        clip_names=np.array(["a"]), clip_subjects=np.array(["01"]),
+        clip_formats=np.array(["amc"]), clip_source_fps=np.array([120.0]), fps=30.0,
+        coordinate_names=np.array(ch.coord_names, dtype=str),
+    )  # fmt: skip
+    db.save(tmp_path / "poses.npz")
+    assert main(["sample", "--model", str(tmp_path / "poses.npz"), "-o", "s.bvh"]) == 2
+    assert "is a pose database, not a prior" in _err(capsys)
+    (tmp_path / "m.json").write_text("{}")
+    assert main(["sample", "--model", str(tmp_path / "m.json"), "-o", "s.bvh"]) == 2
+    err = _err(capsys)
+    assert "m.json: not an .npz model file" in err and "pickle" not in err

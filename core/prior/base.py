@@ -272,6 +272,19 @@ class ModelReader:
         self.path = str(path)
         try:
             with open(self.path, "rb") as fh:  # our handle: closed even if np.load fails
+                head = fh.read(4)
+                magic = b"PK\x03\x04"  # every .npz is a zip archive
+                if magic.startswith(head) and len(head) < 4:
+                    raise ModelFormatError(
+                        f"{self.path}: not a readable model file (truncated or corrupt?): "
+                        f"{len(head)} bytes"
+                    )
+                if head != magic:
+                    raise ModelFormatError(
+                        f"{self.path}: not an .npz model file (a prior is the .npz that "
+                        "'posetrace train' writes)"
+                    )
+                fh.seek(0)
                 npz = np.load(fh, allow_pickle=False)
                 if not isinstance(npz, np.lib.npyio.NpzFile):
                     raise ModelFormatError(f"{self.path}: not an .npz model file")
@@ -292,6 +305,11 @@ class ModelReader:
         return self.arrays[name]
 
     def kind(self) -> str:
+        if "kind" not in self.arrays and {"poses", "root", "clip"} <= set(self.arrays):
+            raise ModelFormatError(
+                f"{self.path}: this is a pose database, not a prior (train one with "
+                "'posetrace train' or omit --model for the shipped prior)"
+            )
         arr = self.raw("kind")
         if arr.dtype.kind != "U" or arr.shape != ():
             raise ModelFormatError(f"{self.path}: array 'kind' must be a single string")
