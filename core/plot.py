@@ -155,6 +155,35 @@ def write_png(path: str | os.PathLike, img: np.ndarray) -> None:
     atomic_write_bytes(path, buf.tobytes())
 
 
+def _photo_crop(ch, poses, cam: PinholeCamera, targets, w: int, h: int):
+    """A camera for the cell that shows the part of the photo holding every pose and
+    target (12% margin, aspect kept), and the pixel map (scale, offset) it applies."""
+    pts = [cam.project(K.joint_positions(ch, np.asarray(x, dtype=float))) for x in poses]
+    if targets is not None and len(targets):
+        pts.append(np.asarray(targets, dtype=float))
+    Q = np.vstack(pts)
+    Q = Q[np.all(np.isfinite(Q), axis=1)]
+    if not len(Q):
+        Q = np.array([[0.0, 0.0], [cam.width, cam.height]])
+    lo, hi = Q.min(0), Q.max(0)
+    size = max(float((hi - lo).max()), 1.0)
+    lo, hi = lo - 0.12 * size, hi + 0.12 * size
+    top = 26  # room for the label
+    s = min(w / (hi[0] - lo[0]), (h - top) / (hi[1] - lo[1]))
+    off = np.array([w, h - top]) / 2 + [0, top] - (lo + hi) / 2 * s
+    small = PinholeCamera(
+        width=w,
+        height=h,
+        fx=cam.fx * s,
+        fy=cam.fy * s,
+        cx=cam.cx * s + off[0],
+        cy=cam.cy * s + off[1],
+        R=cam.R,
+        t=cam.t,
+    )
+    return small, (s, off)
+
+
 def solutions_png(
     path: str | os.PathLike,
     ch: Character,
@@ -172,26 +201,20 @@ def solutions_png(
     w, h = cell
     n = len(poses)
     canvas = np.full((2 * h, n * w, 3), 255, np.uint8)
+    crop = _photo_crop(ch, poses, cam, targets, w, h) if cam is not None else None
     for i, x in enumerate(poses):
         x = np.asarray(x, dtype=float)
         P = K.joint_positions(ch, x)
         top = np.full((h, w, 3), 255, np.uint8)
         if cam is not None:
-            # fit the photo camera's view into the cell: scale the image plane
-            s = min(w / cam.width, h / cam.height)
-            small = PinholeCamera(
-                width=w,
-                height=h,
-                fx=cam.fx * s,
-                fy=cam.fy * s,
-                cx=cam.cx * s,
-                cy=cam.cy * s,
-                R=cam.R,
-                t=cam.t,
-            )
+            small, (s, off) = crop
             draw_pose(top, ch, x, small)
+            # the photo's frame, where it falls inside the crop
+            corners = np.array([[0.0, 0.0], [cam.width, cam.height]]) * s + off
+            (a, b), (c, d) = corners.round().astype(int)
+            cv2.rectangle(top, (a, b), (c, d), (200, 200, 200), 1, cv2.LINE_AA)
             if targets is not None:
-                for u, v in np.asarray(targets) * s:
+                for u, v in np.asarray(targets) * s + off:
                     cv2.circle(top, (int(u), int(v)), 4, (40, 170, 40), -1, cv2.LINE_AA)
         else:
             draw_pose(top, ch, x, view_camera(P, w, h, 0.0))
@@ -219,6 +242,11 @@ def solutions_png(
         cv2.putText(
             side, "side view", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (90, 90, 90), 1, cv2.LINE_AA
         )
+        for k, (text, colour) in enumerate((("left", LEFT), ("right", RIGHT))):
+            cv2.putText(
+                side, text, (w - 90 + 42 * k, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+                cv2.LINE_AA,
+            )  # fmt: skip
         canvas[:h, i * w : (i + 1) * w] = top
         canvas[h:, i * w : (i + 1) * w] = side
     write_png(path, canvas)

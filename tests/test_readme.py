@@ -30,7 +30,16 @@ def test_readme_constraint_example_loads_and_solves():
         "fixed",
     }
     r = Solver(ch, load_prior(resource_path(DEFAULT_PRIOR))).solve(cs)
-    assert r.energy == sum(r.energies.values()) or abs(r.energy - sum(r.energies.values())) < 1e-6
+    assert abs(r.energy - sum(r.energies.values())) < 1e-6
+    # the example was made from a natural standing pose: its solution stands on the
+    # floor (y = 0) with the pelvis at hip height, not lying in the air
+    from core import kinematics as K
+
+    P = K.joint_positions(ch, r.x)
+    assert abs(P[:, 1].min()) < 0.06
+    assert 0.75 < P[ch.joint_index("root"), 1] < 1.0
+    for c in cs:
+        assert r.energies[c.kind] < 1.0, c.kind  # every constraint met within its sigma
 
 
 def test_readme_has_exactly_the_two_setup_commands():
