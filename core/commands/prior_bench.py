@@ -11,7 +11,7 @@ def register(commands: argparse._SubParsersAction, bench: argparse._SubParsersAc
         "train",
         help="MFA training speed: seconds per EM iteration at several data sizes",
         description="Time EM iterations of the MFA prior on synthetic poses shaped like real "
-        "ones (D=42) and print JSON.",
+        "ones (D = the character's 38 coordinates) and print JSON.",
     )
     p.add_argument("--json", action="store_true", help="print compact one-line JSON only")
     p.add_argument(

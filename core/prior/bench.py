@@ -1,7 +1,8 @@
 """Training-speed benchmark of the MFA prior (``posetrace bench train``).
 
 Times EM iterations on synthetic poses drawn from a fitted-looking MFA with the
-shape of real data (D = 42 coordinates in radians, 70 components, 5 factors).
+shape of real data (the character's D = 38 joint coordinates in radians, the paper's
+70 components and 5 factors).
 Only the iterations are timed (the median over ``iters``); initialisation is
 reported separately. The target is linear in N and at most 10 s per iteration
 per million poses on the project's 2-core machine.
@@ -21,7 +22,7 @@ TARGET_SECONDS_PER_MILLION = 10.0
 
 
 def synthetic_poses(
-    n: int, n_features: int = 42, n_components: int = 70, n_factors: int = 5, seed: int = 0
+    n: int, n_features: int = 38, n_components: int = 70, n_factors: int = 5, seed: int = 0
 ) -> np.ndarray:
     """``n`` poses from a random MFA scaled like real joint coordinates (radians)."""
     rng = np.random.default_rng(seed)
@@ -45,13 +46,17 @@ def bench_train(
     n_components: int = 70,
     n_factors: int = 5,
     iters: int = 3,
-    n_features: int = 42,
+    n_features: int | None = None,
     n_jobs: int | None = None,
     chunk_size: int | None = None,
     seed: int = 0,
 ) -> dict:
     """Seconds per EM iteration for each data size; returns ``{"rows": [...], ...}``."""
     sizes = tuple(int(n) for n in sizes)
+    if n_features is None:  # the character's joint coordinates
+        from core.skeleton import default_character
+
+        n_features = default_character().n_coords
     Q_all = synthetic_poses(max(sizes), n_features, n_components, n_factors, seed)
     rows = []
     for n in sizes:
