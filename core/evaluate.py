@@ -81,6 +81,7 @@ class MethodStats:
     errors_cm: list[float] = field(default_factory=list)
     times_ms: list[float] = field(default_factory=list)
     violations: int = 0
+    time_limited: int = 0  # solves the time cap cut short (a loaded machine)
     reproj_px: list[float] = field(default_factory=list)
     per_joint_cm: list[np.ndarray] = field(default_factory=list)
 
@@ -91,6 +92,7 @@ class MethodStats:
             "median_cm": round(float(np.median(e)), 3),
             "median_ms": round(float(np.median(self.times_ms)), 2),
             "limit_violations": round(self.violations / max(1, len(e)), 4),
+            "time_limited": round(self.time_limited / max(1, len(e)), 4),
             "n": int(len(e)),
         }
         if self.reproj_px:
@@ -237,6 +239,7 @@ def table1(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) 
             stats[name].errors_cm.append(100 * float(err.mean()))
             stats[name].per_joint_cm.append(100 * err)
             stats[name].violations += violates_limits(ch, r.x)
+            stats[name].time_limited += r.time_limited
     return {m: s.summary() for m, s in stats.items()}
 
 
@@ -306,6 +309,7 @@ def photo_case(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, star
                 float(np.linalg.norm(cam.project(P_sol) - y, axis=1).mean())
             )
             stats[name].violations += violates_limits(ch, r.x)
+            stats[name].time_limited += r.time_limited
     return {m: s.summary() for m, s in stats.items()}
 
 

@@ -66,7 +66,7 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
     assert set(res["table1"]["full"]) == {"IK", "PPCA", "MFA"}
     for m, v in res["details"]["table1"]["full"].items():
         assert v["n"] == 3 and np.isfinite(v["mean_cm"]) and v["mean_cm"] >= 0, m
-        assert 0.0 <= v["limit_violations"] <= 1.0
+        assert 0.0 <= v["limit_violations"] <= 1.0 and 0.0 <= v["time_limited"] <= 1.0
     for m, v in res["details"]["photo"].items():
         # 14 exact clicks at 1 px sigma: every method reprojects within a few pixels
         assert v["reprojection_px"] < 5.0, m
