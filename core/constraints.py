@@ -86,7 +86,7 @@ def resolve_point(ch: Character, p: str | Mapping | tuple, where: str) -> BodyPo
 
 def _vec(value: Any, n: int, where: str) -> np.ndarray:
     try:
-        v = np.asarray(value, dtype=float).reshape(-1)
+        v = np.array(value, dtype=float).reshape(-1)  # a copy: never the caller's array
     except (TypeError, ValueError):
         raise ConstraintError(f"{where}: expected {n} numbers, got {value!r}") from None
     if v.shape != (n,):
@@ -160,7 +160,7 @@ class Constraint:
             raise ConstraintError(f"{where}: field 'source': expected a sketch id or null")
         if isinstance(self.sigma, bool):
             raise ConstraintError(f"{where}: field 'sigma': expected a number, got {self.sigma!r}")
-        _positive(self.sigma, f"{where}: field 'sigma'")
+        self.sigma = _positive(self.sigma, f"{where}: field 'sigma'")
         for f in self.point_fields:
             resolve_point(ch, getattr(self, f), f"{where}: field '{self._json_field(f)}'")
         if self.screen:

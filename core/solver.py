@@ -24,6 +24,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -325,15 +326,18 @@ class Solver:
         self.prior = prior
         self.options = options or SolveOptions()
         self._problem: Problem | None = None
-        self._problem_key: tuple | None = None
+        self._problem_ref: weakref.ref | None = None
+        self._problem_version = -1
         _compile_kernels(ch)  # JIT compilation must not count against a solve's time cap
 
     # -- energy pieces -------------------------------------------------------------------
     def problem(self, cset: ConstraintSet) -> Problem:
-        key = (id(cset), cset.version)
-        if self._problem is None or self._problem_key != key:
+        # the same live set at the same version (id() alone is reused once a set is freed)
+        same = self._problem_ref is not None and self._problem_ref() is cset
+        if self._problem is None or not same or self._problem_version != cset.version:
             self._problem = Problem.compile(self.ch, cset.enabled(), cset.cameras)
-            self._problem_key = key
+            self._problem_ref = weakref.ref(cset)
+            self._problem_version = cset.version
         return self._problem
 
     @property
@@ -463,6 +467,14 @@ class Solver:
         if starts is not None:
             qs = [(f"start{i}", np.asarray(s, dtype=float)) for i, s in enumerate(starts)]
             qs = [(n, s[6:] if s.shape == (self.ch.n_pose,) else s) for n, s in qs]
+            if not qs:
+                raise ConstraintError("starts: empty (give at least one start pose)")
+            for n, q in qs:
+                if q.shape != (self.ch.n_coords,) or not np.all(np.isfinite(q)):
+                    raise ConstraintError(
+                        f"{n}: a start pose must be {self.ch.n_coords} joint coordinates (or "
+                        f"{self.ch.n_pose} with the root), all finite"
+                    )
         else:
             qs = self.start_poses()
         w = cset.prior_weight

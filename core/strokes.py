@@ -41,6 +41,11 @@ _HOUGH_SEED = 0x5EED
 
 
 # ---------------------------------------------------------------------- validation & basics
+#: Strokes are screen pixels; beyond this the line fits lose precision (1e100 gave wrong
+#: directions, 1e154 NaN).
+MAX_COORD_PX = 1e7
+
+
 def _as_stroke(points: Any, name: str = "stroke", min_extent: float = MIN_EXTENT_PX) -> np.ndarray:
     """Validated (N, 2) float copy of ``points`` with consecutive duplicates removed."""
     try:
@@ -58,6 +63,12 @@ def _as_stroke(points: Any, name: str = "stroke", min_extent: float = MIN_EXTENT
     bad = ~np.all(np.isfinite(P), axis=1)
     if bad.any():
         raise SketchError(f"{name}: point {int(np.argmax(bad))} is NaN or infinite")
+    far = np.any(np.abs(P) > MAX_COORD_PX, axis=1)
+    if far.any():
+        raise SketchError(
+            f"{name}: point {int(np.argmax(far))} is {np.abs(P[far][0]).max():.3g} px from the "
+            f"origin (more than {MAX_COORD_PX:g}): not screen pixels"
+        )
     keep = np.ones(len(P), dtype=bool)
     keep[1:] = np.any(P[1:] != P[:-1], axis=1)
     P = P[keep]

@@ -256,3 +256,18 @@ def test_new_constraints_after_loading_a_saved_set_get_fresh_ids(ch, tmp_path):
     for k in range(20):  # what a new process would create next
         back.add(Point3D(point="pelvis", target=(0, 0.9, k)))
     assert len(back) == 25 and len({c.id for c in back}) == 25
+
+
+def test_sigma_is_stored_as_a_float_and_targets_are_copies():
+    ch = default_character()
+    cs = ConstraintSet(ch)
+    arr = np.array([0.0, 1.0, 0.0])
+    cid = cs.add(Point3D(point="head", target=arr, sigma="0.5"))
+    arr[0] = 5.0  # the caller's array is not the constraint's
+    assert cs[cid].target[0] == 0.0
+    assert isinstance(cs[cid].sigma, float) and cs[cid].sigma == 0.5
+    cs.update(cid, sigma=np.float32(0.25))
+    assert type(cs[cid].sigma) is float
+    json.dumps(cs.to_dict())  # saveable
+    with pytest.raises(ConstraintError, match="field 'sigma'"):
+        cs.update(cid, sigma="abc")

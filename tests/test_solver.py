@@ -262,3 +262,29 @@ def test_cli_solve_options(ch, tmp_path, capsys, poses):
     assert "stopped by the time cap" in capsys.readouterr().err
     assert main(["solve", str(f), "--starts", "0"]) == 2
     assert "--starts must be >= 1" in capsys.readouterr().err
+
+
+def test_a_new_set_at_a_reused_address_is_recompiled(ch):
+    """id() of a freed set is reused; the solver must not run the old constraints."""
+    s = Solver(ch)
+    pts = K.compile_points(ch, ["head"])
+    for target in [(0.0, 1.6, 0.0), (1.0, 1.6, 0.0), (-1.0, 1.5, 0.3)]:
+        cs = ConstraintSet(ch)
+        cs.add(Point3D(point="head", target=target, sigma=0.01))
+        x = s.solve(cs).x
+        np.testing.assert_allclose(K.point_positions(ch, x, pts)[0], target, atol=1e-3)
+        assert s.energy(cs, x)[0] < 1e-3
+        del cs
+
+
+def test_cold_starts_are_checked(ch):
+    cs = ConstraintSet(ch)
+    cs.add(Point3D(point="head", target=(0, 1.6, 0)))
+    bad = np.zeros(ch.n_coords)
+    bad[0] = np.nan
+    with pytest.raises(ConstraintError, match="start0: a start pose"):
+        Solver(ch).solve(cs, starts=[bad, np.zeros(ch.n_coords)])
+    with pytest.raises(ConstraintError, match="start1"):
+        Solver(ch).solve(cs, starts=[np.zeros(ch.n_coords), np.zeros(5)])
+    with pytest.raises(ConstraintError, match="starts: empty"):
+        Solver(ch).solve(cs, starts=[])

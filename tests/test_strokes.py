@@ -371,3 +371,13 @@ def test_spine_on_arc_uneven_sampling():
         got = spine_points(P, lengths)
         assert got.shape == (4, 2)
         assert np.hypot(*(got - expect).T).max() < 4.0
+
+
+def test_coordinates_far_beyond_any_screen_are_refused():
+    from core.strokes import limb_from_stroke
+
+    e = 1e100
+    with pytest.raises(SketchError, match="not screen pixels"):
+        limb_from_stroke([[0, 0], [e, 0], [e, e]])
+    r = limb_from_stroke([[0, 0], [1e6, 0], [1e6, 1e6]])  # large but fine
+    np.testing.assert_allclose(np.abs(r.directions[1]), [0, 1], atol=1e-6)
