@@ -513,7 +513,7 @@ class ConstraintSet:
     @classmethod
     def load(cls, path: str | os.PathLike, ch: Character) -> ConstraintSet:
         try:
-            text = Path(path).read_text(encoding="utf-8")
+            text = Path(path).read_text(encoding="utf-8-sig")  # a BOM is fine
         except OSError as exc:
             raise ConstraintError(f"{path}: cannot read ({exc.strerror or exc})") from None
         except UnicodeDecodeError as exc:

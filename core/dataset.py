@@ -34,8 +34,9 @@ from core.skeleton import Character
 
 FORMAT_VERSION = 1
 #: Bumped whenever converting the same files gives different poses, so cached databases
-#: are rebuilt (2: a subject's root path is scaled by its leg length).
-CONVERTER_VERSION = 2
+#: are rebuilt (2: a subject's root path is scaled by its leg length; 3: AMC rotations are
+#: read in the subject's own ASF axis frames, ASF pairing independent of archive order).
+CONVERTER_VERSION = 3
 
 #: Held-out subjects of every evaluation (never trained on). Chosen for variety:
 #: 02 walk/run/jump/punch/swordplay, 13 jumps/reaching/everyday (a Daz BVH, so the
@@ -408,9 +409,11 @@ def iter_converted(
 ):
     """Yield :class:`ConvertedClip` for every readable clip under ``path``.
 
-    AMC files are paired with the ASF of their folder (the one whose name matches
-    the AMC's subject prefix if there are several). An archive streams in member
-    order, so AMCs wait for their folder's ASF; any left without one are reported.
+    AMC files are paired with the ASF of their folder named like the AMC's subject
+    prefix (``02.asf`` for ``02_01.amc``); an AMC named otherwise takes its folder's
+    only ASF once the whole source has been read (so the pairing never depends on the
+    order of an archive's members; such AMCs are held in memory until then). Any left
+    without an ASF are reported.
     """
     from core.mocap.amc import bind_amc, parse_amc
     from core.mocap.asf import parse_asf
@@ -434,14 +437,15 @@ def iter_converted(
             f.relpath, f.label, subject_of(f.relpath), "amc", AMC_FPS, len(X), X, 0
         )
 
-    def pick_asf(f: SourceFile):
+    def pick_asf(f: SourceFile, final: bool = False):
+        """The ASF named like the AMC's subject prefix; only once the whole source has
+        been read (``final``), the folder's single ASF for an AMC named otherwise, so
+        the pairing never depends on the order of an archive's members."""
         cands = asfs.get(f.parent, {})
-        if not cands:
-            return None
         prefix = f.stem.split("_")[0]
         if prefix in cands:
             return cands[prefix]
-        if len(cands) == 1:
+        if final and len(cands) == 1:
             return next(iter(cands.values()))
         return None
 
@@ -478,7 +482,22 @@ def iter_converted(
                 yield clip
     for folder, files in pending.items():
         for g in files:
-            report(g.relpath, f"no ASF skeleton for this AMC in {folder or '.'}")
+            asf = pick_asf(g, final=True)
+            if isinstance(asf, str):
+                report(g.relpath, f"its ASF could not be read: {asf}")
+            elif asf is not None:
+                clip = convert_amc(g, asf)
+                if clip is not None:
+                    yield clip
+            elif len(asfs.get(folder, {})) > 1:
+                names = ", ".join(f"{k}.asf" for k in sorted(asfs[folder]))
+                report(
+                    g.relpath,
+                    f"several ASF skeletons in {folder or '.'} ({names}) and none named "
+                    f"like this AMC ({g.stem.split('_')[0]})",
+                )
+            else:
+                report(g.relpath, f"no ASF skeleton for this AMC in {folder or '.'}")
 
 
 def _convert_bvh(f: SourceFile, ch: Character, report) -> ConvertedClip | None:

@@ -481,3 +481,53 @@ def test_fuzzed_asf_and_amc_raise_only_mocap_format_errors(
         assert exc.line is None or 1 <= exc.line <= n_lines
         return
     assert X.shape == (amc.n_frames, ch.n_pose) and np.all(np.isfinite(X))
+
+
+def test_a_subject_with_other_dof_frames_converts_to_the_same_pose(ch, asf_text, asf):
+    """The AMC's rotations are about the subject's own bone axes: an ASF whose lfemur
+    axis frame differs (and whose AMC values say the same rotation in it) must give the
+    same character pose, not the values read in the character's frame."""
+    import warnings
+
+    from scipy.spatial.transform import Rotation
+
+    X = synth.random_poses(ch, np.random.default_rng(3), 6)
+    vals = synth.amc_values(ch, X)
+    jt = ch.joints[ch.joint_index("lfemur")]
+    C = jt.frame
+    C2 = C @ Rotation.from_euler("xyz", [20, -35, 50], degrees=True).as_matrix()
+    # the same local rotation A = C R C^T written in the new frame: R2 = C2^T A C2
+    names = [d for d in asf.bones["lfemur"].dofs]
+    R = Rotation.from_euler("ZYX", np.deg2rad(vals["lfemur"][:, ::-1])).as_matrix()
+    R2 = C2.T @ (C @ R @ C.T) @ C2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        e = Rotation.from_matrix(R2).as_euler("ZYX", degrees=True)[:, ::-1]
+    assert names == ["rx", "ry", "rz"]
+    vals["lfemur"] = e
+    old = " ".join(synth._num(v) for v in synth.frame_axis_degrees(C)) + "  XYZ"
+    new = " ".join(synth._num(v) for v in synth.frame_axis_degrees(C2)) + "  XYZ"
+    lines = asf_text.split("\n")
+    start = next(i for i, ln in enumerate(lines) if ln.strip() == "name lfemur")
+    k = next(i for i in range(start, len(lines)) if lines[i].strip().startswith("axis"))
+    assert lines[k].strip() == f"axis {old}"
+    lines[k] = lines[k].replace(old, new)
+    asf2 = parse_asf("\n".join(lines), "other.asf")
+    got = amc_to_poses(asf2, bind_amc(parse_amc(synth.format_amc(vals), "o.amc"), asf2), ch)
+    np.testing.assert_allclose(forward_batch(ch, got), forward_batch(ch, X), atol=1e-9)
+
+
+def test_single_line_units_and_byte_order_marks(ch, asf_text, asf):
+    import re
+
+    one = re.sub(r":units\n(  .*\n)+", ":units length 0.45 angle deg\n", asf_text, count=1)
+    assert one != asf_text
+    a1 = parse_asf(one, "one.asf")
+    assert a1.length_unit == 0.45 and a1.angle_degrees and a1.metres_per_unit == asf.metres_per_unit
+    with pytest.raises(MocapFormatError, match="name value pairs"):
+        parse_asf(asf_text.replace(":units\n", ":units length\n"), "bad.asf")
+    a2 = parse_asf("\ufeff" + asf_text, "bom.asf")
+    assert a2.name == asf.name and a2.bones.keys() == asf.bones.keys()
+    X = synth.random_poses(ch, np.random.default_rng(4), 3)
+    amc = synth.character_amc(ch, X)
+    np.testing.assert_array_equal(read_poses(asf, "\ufeff" + amc, ch), read_poses(asf, amc, ch))

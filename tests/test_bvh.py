@@ -652,3 +652,15 @@ def test_read_bvh_any_folder_and_zip(tmp_path):
             got[m.relpath] = m.num_frames
     assert got == {"pack.zip/inner/b.bvh": 2}  # members of the zip come first (sorted paths)
     assert [m.num_frames for m in read_bvh_any(tmp_path / "sub" / "a.bvh")] == [3]
+
+
+def test_a_byte_order_mark_is_ignored():
+    text = (
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n"
+        "  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3\n"
+    )
+    a = parse_bvh(text)
+    b = parse_bvh("\ufeff" + text)
+    c = parse_bvh(b"\xef\xbb\xbf" + text.encode())
+    np.testing.assert_array_equal(a.frames, b.frames)
+    np.testing.assert_array_equal(a.frames, c.frames)

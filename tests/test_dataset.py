@@ -226,6 +226,58 @@ def test_amc_picks_the_asf_of_its_subject(tmp_path, files, ch):
     assert list(db.clip_names) == ["77_01.amc"] and not rep.clips_failed
 
 
+@pytest.mark.parametrize("asf_first", ["matching", "other"])
+def test_asf_pairing_does_not_depend_on_archive_order(tmp_path, files, ch, asf_first):
+    """An AMC takes the ASF named like it even when another ASF of its folder comes
+    first in the archive (the other one reads the root channels in another order)."""
+    other = files["77/77.asf"].replace(b"order TX TY TZ RX RY RZ", b"order RX RY RZ TX TY TZ")
+    assert other != files["77/77.asf"]
+    members = [
+        ("s/66.asf", other),
+        ("s/77_01.amc", files["77/77_01.amc"]),
+        ("s/77.asf", files["77/77.asf"]),
+    ]
+    if asf_first == "matching":
+        members = [members[2], members[1], members[0]]
+    tar = tmp_path / "p.tar"
+    with tarfile.open(tar, "w") as tf:
+        for name, data in members:
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tf.addfile(info, io.BytesIO(data))
+    db, rep = build_database(tar, ch)
+    ref, _ = build_database(_folder(tmp_path, files), ch)
+    assert not rep.clips_failed
+    np.testing.assert_allclose(db.root, ref.root, atol=1e-12)
+    np.testing.assert_allclose(db.poses, ref.poses, atol=1e-12)
+
+
+def _folder(tmp_path, files):
+    d = tmp_path / "ref" / "77"
+    d.mkdir(parents=True)
+    (d / "77.asf").write_bytes(files["77/77.asf"])
+    (d / "77_01.amc").write_bytes(files["77/77_01.amc"])
+    return d
+
+
+def test_amc_named_otherwise_takes_the_folders_only_asf(tmp_path, files, ch):
+    (tmp_path / "take_01.amc").write_bytes(files["77/77_01.amc"])
+    (tmp_path / "skeleton.asf").write_bytes(files["77/77.asf"])
+    db, rep = build_database(tmp_path, ch)
+    assert list(db.clip_names) == ["take_01.amc"] and not rep.clips_failed
+    (tmp_path / "second.asf").write_bytes(files["77/77.asf"])
+    errors = []
+    clips = list(dataset.iter_converted(tmp_path, ch, on_error=lambda n, r: errors.append((n, r))))
+    assert clips == []
+    assert errors == [
+        (
+            "take_01.amc",
+            "several ASF skeletons in . (second.asf, skeleton.asf) and none named like this "
+            "AMC (take)",
+        )
+    ]
+
+
 # --------------------------------------------------------------------------- subjects, rates
 
 

@@ -306,3 +306,11 @@ def test_bad_inputs(cls):
     if cls in (GMM, MFA):
         with pytest.raises(PriorError, match="need at least 5 poses, got 4"):
             cls(n_components=5).fit(Q[:4])
+
+
+def test_pca_of_identical_poses_saves_and_loads(tmp_path):
+    m = PCA().fit(np.ones((10, 4)))
+    m.save(tmp_path / "c.npz")
+    back = load_prior(tmp_path / "c.npz")
+    assert back.total_variance_ == 0.0
+    np.testing.assert_array_equal(back.mean_, m.mean_)

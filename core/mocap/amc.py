@@ -40,6 +40,7 @@ def _is_int(s: str) -> bool:
 
 
 def parse_amc(text: str, source: str = "<amc>") -> AmcData:
+    text = text.removeprefix("\ufeff")  # a byte order mark (some editors)
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     degrees = True
     start = None

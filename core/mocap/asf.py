@@ -85,8 +85,25 @@ def _floats(tokens: list[str], n: int, source: str, line: int, what: str) -> np.
     return vals
 
 
+def _unit_entry(
+    tok: list[str], length_unit: float, angle_degrees: bool, source: str, lineno: int
+) -> tuple[float, bool]:
+    """One ``name value`` of the ``:units`` section (length, angle; mass and others are
+    not used)."""
+    if tok[0] == "length":
+        length_unit = float(_floats(tok[1:2], 1, source, lineno, "units length")[0])
+        if length_unit <= 0:
+            raise MocapFormatError("units length must be positive", source, lineno)
+    elif tok[0] == "angle":
+        if len(tok) < 2 or tok[1].lower() not in ("deg", "rad"):
+            raise MocapFormatError("units angle must be 'deg' or 'rad'", source, lineno)
+        angle_degrees = tok[1].lower() == "deg"
+    return length_unit, angle_degrees
+
+
 def parse_asf(text: str, source: str = "<asf>") -> AsfSkeleton:
     """Parse ASF text; every problem raises :class:`MocapFormatError` with the line."""
+    text = text.removeprefix("\ufeff")  # a byte order mark (some editors)
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     section = None
     name = ""
@@ -155,18 +172,24 @@ def parse_asf(text: str, source: str = "<asf>") -> AsfSkeleton:
             elif key == "hierarchy":
                 seen_hierarchy = True
             elif key == "units" and len(tok) > 1:
-                # single-line form ":units length 0.45"; the usual form lists them below
-                pass
+                # single-line form ":units length 0.45 angle deg"; the usual form lists
+                # them on the lines below (handled there)
+                rest = tok[1:]
+                if len(rest) % 2:
+                    raise MocapFormatError(
+                        "units: expected name value pairs (length 0.45 angle deg)",
+                        source,
+                        lineno,
+                    )
+                for k in range(0, len(rest), 2):
+                    length_unit, angle_degrees = _unit_entry(
+                        rest[k : k + 2], length_unit, angle_degrees, source, lineno
+                    )
             continue
         if section == "units":
-            if tok[0] == "length":
-                length_unit = float(_floats(tok[1:], 1, source, lineno, "units length")[0])
-                if length_unit <= 0:
-                    raise MocapFormatError("units length must be positive", source, lineno)
-            elif tok[0] == "angle":
-                if len(tok) < 2 or tok[1].lower() not in ("deg", "rad"):
-                    raise MocapFormatError("units angle must be 'deg' or 'rad'", source, lineno)
-                angle_degrees = tok[1].lower() == "deg"
+            length_unit, angle_degrees = _unit_entry(
+                tok, length_unit, angle_degrees, source, lineno
+            )
             continue
         if section == "root":
             key = tok[0].lower()

@@ -526,6 +526,7 @@ def parse_bvh(
         raise ValueError(f"extra_frames must be 'error', 'drop' or 'keep', not {extra_frames!r}")
     if isinstance(data, str):
         data = data.encode("utf-8")
+    data = data.removeprefix(b"\xef\xbb\xbf")  # a UTF-8 byte order mark (some editors)
     data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     cur = _Cursor(data, source)
     skeleton = _parse_hierarchy(cur)

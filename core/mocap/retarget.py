@@ -72,13 +72,18 @@ def amc_to_poses(asf: AsfSkeleton, values: dict[str, np.ndarray], ch: Character)
             )
         s = int(ch.coord_start[j]) + 6
         vals = values.get(jt.name)
-        if jt.kind == "ball":
-            # A = C R C^T (ASF) = exp(C v) Z (character)  ->  v = C^T rotvec(A Z^T)
+        # the subject's DOF frame; CMU's ASF files all share the character's
+        C = bone.axis_matrix(asf.angle_degrees)
+        same_frame = np.allclose(C, jt.frame, atol=1e-6)
+        if jt.kind == "ball" or (vals is not None and not same_frame):
+            # A = C R C^T (ASF) = exp(C' v) Z (character)  ->  v = C'^T rotvec(A Z^T);
+            # hinges and saddles of a subject whose axes differ go the same way
             if vals is None:
                 A = np.broadcast_to(np.eye(3), (F, 3, 3))
             else:
-                A = jt.frame @ _dof_rotation(bone.dofs, vals) @ jt.frame.T
-            X[:, s : s + 3] = project_joint(ch, j, A)
+                Cs = jt.frame if same_frame else C
+                A = Cs @ _dof_rotation(bone.dofs, vals) @ Cs.T
+            X[:, s : s + jt.n_coords] = project_joint(ch, j, A)
         elif vals is not None:
             for k, a in enumerate(jt.axes):
                 name = "r" + a

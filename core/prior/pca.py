@@ -161,7 +161,9 @@ class PCA(PosePrior):
         var = r.get("explained_variance", (m,))
         if (var < 0).any():
             raise r.fail("explained_variance", "must be >= 0")
-        total = r.get("total_variance", (), positive=True)
+        total = r.get("total_variance", ())
+        if total < 0:  # 0: PCA of identical poses, which fit allows
+            raise r.fail("total_variance", "must be >= 0")
         tol = r.get("residual_tolerance", ())
         if tol < 0:
             raise r.fail("residual_tolerance", "must be >= 0")
