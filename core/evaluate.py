@@ -62,6 +62,7 @@ class EvalConfig:
     prior_weight: float = 1.0
     start: str = "multistart"  # "multistart": best of the MFA component means; "rest"
     photo: bool = True
+    photo_hypotheses: int = 3  # also solve the photo case with this many hypotheses (MFA)
     gmm_components: int = 20
     gmm_iterations: int = 100
     gmm_max_poses: int | None = None  # fit the GMM on a random subset this large (quick runs)
@@ -285,19 +286,61 @@ def random_camera(rng: np.random.Generator, x: np.ndarray, ch: Character) -> Pin
     return PinholeCamera(width=w, height=h, fx=f, R=R, t=t)
 
 
-def photo_case(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
+def _photo_cameras(cfg: EvalConfig, ch: Character, X: np.ndarray) -> list[PinholeCamera]:
     rng = np.random.default_rng(cfg.seed + 7)
+    return [random_camera(rng, x, ch) for x in X]
+
+
+def _photo_clicks(cfg: EvalConfig, ch: Character, x: np.ndarray, cam, pts) -> ConstraintSet:
+    cs = ConstraintSet(ch, cameras={"photo": cam}, prior_weight=cfg.prior_weight)
+    y = cam.project(K.point_positions(ch, x, pts))
+    for n, t in zip(PHOTO_JOINTS, y, strict=True):
+        cs.add(Point2D(point=n, target=t, camera="photo", sigma=cfg.sigma2d))
+    return cs
+
+
+def photo_hypotheses(
+    cfg: EvalConfig, ch: Character, X: np.ndarray, prior, starts, n: int = 3
+) -> dict:
+    """The photo case with ``solve(..., hypotheses=n)``: how much closer the best of the
+    n depth hypotheses is than the first (what a user cycling through them gains), and
+    how often the first is already the best."""
+    pts = K.compile_points(ch, list(PHOTO_JOINTS))
+    solver = Solver(ch, prior, SolveOptions(max_seconds=cfg.max_seconds))
+    first, best, got, first_best, times = [], [], [], 0, []
+    for x, cam in zip(X, _photo_cameras(cfg, ch, X), strict=True):
+        cs = _photo_clicks(cfg, ch, x, cam, pts)
+        t0 = time.perf_counter()
+        r = solver.solve(cs, starts=starts, hypotheses=n)
+        times.append((time.perf_counter() - t0) * 1e3)
+        hyps = r.hypotheses or [r]
+        P = K.joint_positions(ch, x)
+        e = [100 * pa_mpjpe(K.joint_positions(ch, h.x), P) for h in hyps]
+        first.append(e[0])
+        best.append(min(e))
+        got.append(len(hyps))
+        first_best += int(np.argmin(e) == 0)
+    return {
+        "n": n,
+        "first_mean_cm": round(float(np.mean(first)), 3),
+        "best_of_n_mean_cm": round(float(np.mean(best)), 3),
+        "best_of_n_median_cm": round(float(np.median(best)), 3),
+        "first_is_best": round(first_best / len(X), 4),
+        "mean_hypotheses_found": round(float(np.mean(got)), 2),
+        "median_ms": round(float(np.median(times)), 1),
+    }
+
+
+def photo_case(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
     pts = K.compile_points(ch, list(PHOTO_JOINTS))
     stats = {m: MethodStats() for m in priors}
-    cams = [random_camera(rng, x, ch) for x in X]
+    cams = _photo_cameras(cfg, ch, X)
     opts = SolveOptions(max_seconds=cfg.max_seconds)
     for name, prior in priors.items():
         solver = Solver(ch, prior, opts)
         for x, cam in zip(X, cams, strict=True):
-            cs = ConstraintSet(ch, cameras={"photo": cam}, prior_weight=cfg.prior_weight)
+            cs = _photo_clicks(cfg, ch, x, cam, pts)
             y = cam.project(K.point_positions(ch, x, pts))
-            for n, t in zip(PHOTO_JOINTS, y, strict=True):
-                cs.add(Point2D(point=n, target=t, camera="photo", sigma=cfg.sigma2d))
             t0 = time.perf_counter()
             r = solver.solve(cs, starts=starts)
             stats[name].times_ms.append((time.perf_counter() - t0) * 1e3)
@@ -344,6 +387,12 @@ def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> d
             ph = photo_case(cfg, ch, X, priors, starts)
             out["photo"] = {m: v["mean_cm"] for m, v in ph.items()}
             out["details"]["photo"] = ph
+            if "MFA" in priors and cfg.photo_hypotheses > 1:
+                if cfg.log:
+                    cfg.log(f"photo case, MFA with {cfg.photo_hypotheses} hypotheses")
+                out["photo_hypotheses"] = {
+                    "MFA": photo_hypotheses(cfg, ch, X, priors["MFA"], starts, cfg.photo_hypotheses)
+                }
     nn = nearest_training_pose_cm(ch, db.poses[train], X[:, 6:])
     out["nearest_training_pose_cm"] = {
         "mean": round(float(nn.mean()), 3),

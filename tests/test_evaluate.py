@@ -73,6 +73,10 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
     assert res["config"]["test_subjects"] == ["02"]
     assert len(res["details"]["table1"]["full"]["MFA"]["per_joint_cm"]) == len(ch.joints)
     assert res["nearest_training_pose_cm"]["mean"] > 0
+    ph = res["photo_hypotheses"]["MFA"]
+    assert ph["n"] == 3 and 1 <= ph["mean_hypotheses_found"] <= 3
+    assert ph["best_of_n_mean_cm"] <= ph["first_mean_cm"] + 1e-9  # the best is never worse
+    assert 0 <= ph["first_is_best"] <= 1
     assert res["config"]["train_poses"] == 200
     assert res["mfa_ik_ratio_full"] == pytest.approx(
         res["table1"]["full"]["MFA"] / res["table1"]["full"]["IK"], abs=1e-3
