@@ -288,3 +288,17 @@ def test_cold_starts_are_checked(ch):
         Solver(ch).solve(cs, starts=[np.zeros(ch.n_coords), np.zeros(5)])
     with pytest.raises(ConstraintError, match="starts: empty"):
         Solver(ch).solve(cs, starts=[])
+
+
+def test_cli_searches_depth_flips_unless_told_not_to(ch, tmp_path, capsys, poses):
+    cs, _ = points2d(ch, poses[2], cam())
+    f = tmp_path / "photo.json"
+    cs.save(f)
+    assert main(["solve", str(f), "--json", "-"]) == 0
+    flips = json.loads(capsys.readouterr().out)
+    assert main(["solve", str(f), "--json", "-", "--no-flips"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert "hypotheses" not in flips and "hypotheses" not in plain  # one pose asked, one given
+    assert flips["energy"] <= plain["energy"] + 1e-9
+    assert main(["solve", str(f), "--hypotheses", "0"]) == 2
+    assert "--hypotheses must be >= 1" in capsys.readouterr().err

@@ -23,6 +23,11 @@ def register(commands, bench) -> None:
     p.add_argument("-o", "--output", help="output BVH")
     p.add_argument("--json", dest="json_out", help="write the result as JSON here ('-': stdout)")
     p.add_argument("--hypotheses", type=int, default=1, help="return the n best distinct poses")
+    p.add_argument(
+        "--no-flips",
+        action="store_true",
+        help="do not search depth-flipped limbs when asked for fewer than 3 poses (faster)",
+    )
     p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
     p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
     p.add_argument(
@@ -96,6 +101,8 @@ def _prior(path: str | None):
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     import numpy as np
 
     from core.constraints import ConstraintSet
@@ -122,7 +129,16 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise ConstraintError(f"--starts must be >= 1, got {args.starts}")
     opts = SolveOptions(max_seconds=args.max_seconds, candidates=args.starts)
-    res = Solver(ch, prior, opts).solve(cset, x0=x0, hypotheses=args.hypotheses)
+    if args.hypotheses < 1:
+        raise ConstraintError(f"--hypotheses must be >= 1, got {args.hypotheses}")
+    # search at least 3 hypotheses (depth flips of the limbs): the best of them has a
+    # lower energy than a plain solve more often than not (photo case: 3.58 against
+    # 4.37 cm PA-MPJPE, README); --no-flips for the plain solve
+    search = args.hypotheses if args.no_flips else max(args.hypotheses, 3)
+    res = Solver(ch, prior, opts).solve(cset, x0=x0, hypotheses=search)
+    if len(res.hypotheses) > args.hypotheses or args.hypotheses == 1:
+        keep = res.hypotheses[: args.hypotheses] if args.hypotheses > 1 else []
+        res = replace(res, hypotheses=keep)
     poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
     if args.output:
         write_character_bvh(args.output, ch, np.array(poses), fps=30.0, unit=args.unit)
