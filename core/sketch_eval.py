@@ -283,6 +283,16 @@ def _stats(v: list[float], nd: int = 2) -> dict:
     }
 
 
+class _BestOfHypotheses:
+    """A solver that searches ``n`` depth hypotheses and answers with the best."""
+
+    def __init__(self, solver: Solver, n: int):
+        self.solver, self.n = solver, n
+
+    def solve(self, cset, starts=None):
+        return self.solver.solve(cset, starts=starts, hypotheses=self.n)
+
+
 def run_sketch_eval(
     ch: Character,
     db: PoseDatabase,
@@ -311,7 +321,12 @@ def run_sketch_eval(
     srng = np.random.default_rng(seed + 23)
     starts = [np.concatenate([np.zeros(6), m[: ch.n_coords]]) for m in mfa.means_]
     opts = SolveOptions(max_seconds=max_seconds)
-    solvers = {"MFA": Solver(ch, mfa, opts), "IK": Solver(ch, None, opts)}
+    solvers = {
+        "MFA": Solver(ch, mfa, opts),
+        "IK": Solver(ch, None, opts),
+        # what posetrace solve does by default: also search depth-flipped limbs
+        "MFA_flips": _BestOfHypotheses(Solver(ch, mfa, opts), 3),
+    }
     keys = [(v, m) for v in variants for m in solvers]
     err: dict[tuple, list[float]] = {k: [] for k in keys}
     reproj: dict[tuple, list[float]] = {k: [] for k in keys}
@@ -383,7 +398,8 @@ def run_sketch_eval(
             "spine_sigma_px": spine_sigma_px or sigma_px or DEFAULT_SIGMA_PX,
             "variants_end_sigma_px": dict(variants),
             "noise": {k: v for k, v in noise.__dict__.items()},
-            "starts": "MFA component means (both methods)",
+            "starts": "MFA component means (every method); MFA_flips: best of 3 depth "
+            "hypotheses, as posetrace solve",
             "max_seconds": max_seconds,
             "seed": seed,
         },

@@ -521,7 +521,8 @@ def test_run_sketch_eval_on_a_tiny_database(ch, prior):
         np.array(ch.coord_names),
     )
     out = run_sketch_eval(ch, db, prior, n_test=2, seed=0, max_seconds=0.5)
-    assert set(out["sketch"]) == {"MFA", "IK"} and set(out["sketch_with_ends"]) == {"MFA", "IK"}
+    methods = {"MFA", "IK", "MFA_flips"}
+    assert set(out["sketch"]) == methods and set(out["sketch_with_ends"]) == methods
     assert out["config"]["n_test"] == 2 and out["config"]["test_subjects"] == [TEST_SUBJECTS[0]]
     assert out["details"]["limb_strokes"] == 8
     for v in ("sketch", "sketch_with_ends"):
