@@ -479,9 +479,15 @@ def example_png(
                     cv2.drawMarker(img, pt(p), red, cv2.MARKER_CROSS, 8, 2)
         return img
 
-    lo, hi = uv_true.min(0), uv_true.max(0)
-    span = float((hi - lo).max()) * 1.2
-    lo_full = 0.5 * (lo + hi) - span / 2
+    sols = {v: Solver(ch, mfa).solve(cset, starts=starts) for v, cset in csets.items()}
+    # the full panel holds the truth, every stroke and every solution, with a margin
+    seen = [uv_true, *info["strokes"].values()]
+    seen += [cam.project(K.joint_positions(ch, r.x)) for r in sols.values()]
+    allv = np.vstack([q for q in seen if len(q)])
+    allv = allv[np.all(np.isfinite(allv), axis=1)]
+    lo, hi = allv.min(0), allv.max(0)
+    span = float((hi - lo).max()) * 1.3 + 1e-9
+    lo_full = 0.5 * (lo + hi) - span / 2 - np.array([0.0, 0.05 * span])  # room for text
     allp = np.vstack([uv_true[[ch.joint_index(j) for j in LIMBS[limb]]], info["strokes"][limb]])
     lo2, hi2 = allp.min(0), allp.max(0)
     span2 = float((hi2 - lo2).max()) * 1.3
@@ -490,7 +496,7 @@ def example_png(
     az = math.degrees(math.atan2(-fwd[0], -fwd[2])) + 90.0
     rows, out = [], {}
     for v, cset in csets.items():
-        res = Solver(ch, mfa).solve(cset, starts=starts)
+        res = sols[v]
         P_sol = K.joint_positions(ch, res.x)
         uv_sol = cam.project(P_sol)
         full = panel(cset, uv_sol, lo_full, span, False)

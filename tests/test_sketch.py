@@ -529,3 +529,10 @@ def test_run_sketch_eval_on_a_tiny_database(ch, prior):
         assert all(math.isfinite(e) and e >= 0 for e in out[v].values())
     assert out["orientation_deg_median"] < 10.0
     json.dumps(out)
+
+
+def test_example_command_rejects_a_bad_image_name(tmp_path, capsys):
+    from core.cli import main
+
+    assert main(["example", "sketch", "-o", str(tmp_path / "s.txt"), "--data", "/nonexistent"]) == 2
+    assert "no such file" in capsys.readouterr().err

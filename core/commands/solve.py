@@ -77,11 +77,16 @@ def register(commands, bench) -> None:
     p.set_defaults(func=cmd_eval)
 
     p = commands.add_parser("example", help="reproducible example pictures")
-    p.add_argument("what", choices=["hypotheses"], help="hypotheses: depth-ambiguity example")
+    p.add_argument(
+        "what",
+        choices=["hypotheses", "sketch"],
+        help="hypotheses: the depth-ambiguity picture (notes/hypotheses_example.png, seed 5); "
+        "sketch: strokes, Hough segments and solutions (notes/sketch_example.png, seed 7)",
+    )
     p.add_argument("-o", "--output", required=True, help="output PNG")
     p.add_argument("--data", help="pose database .npz or mocap path")
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
-    p.add_argument("--seed", type=int, default=5)
+    p.add_argument("--seed", type=int, help="which held-out pose (default 5 / 7)")
     p.set_defaults(func=cmd_example)
 
     p = bench.add_parser("solve", help="solve time with 6 and 14 constraints, warm and cold")
@@ -267,9 +272,16 @@ def cmd_example(args: argparse.Namespace) -> int:
     from core.examples import hypotheses_example
     from core.skeleton import default_character
 
-    out = hypotheses_example(
-        args.output, default_character(), _eval_database(args.data), _prior(args.model), args.seed
-    )
+    ch, db, prior = default_character(), _eval_database(args.data), _prior(args.model)
+    if args.what == "sketch":
+        from core.sketch_eval import example_from_database
+
+        seed = 7 if args.seed is None else args.seed
+        out = example_from_database(args.output, ch, db, prior, seed=seed)
+        out = {k: v for k, v in out.items() if k not in ("joint_px", "orientation_deg")}
+        out["png"] = args.output
+    else:
+        out = hypotheses_example(args.output, ch, db, prior, 5 if args.seed is None else args.seed)
     print(json.dumps(out))
     return 0
 
