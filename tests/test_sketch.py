@@ -531,7 +531,7 @@ def test_run_sketch_eval_on_a_tiny_database(ch, prior):
     json.dumps(out)
 
 
-def test_example_command_rejects_a_bad_image_name(tmp_path, capsys):
+def test_example_command_names_a_missing_database(tmp_path, capsys):
     from core.cli import main
 
     assert main(["example", "sketch", "-o", str(tmp_path / "s.txt"), "--data", "/nonexistent"]) == 2
