@@ -70,6 +70,7 @@ class EvalConfig:
     mfa_factors: int = 5
     lpca_neighbors: int = 300  # see core.prior.lpca.LPCA
     max_seconds: float = 1.0
+    starts: int = 3  # cold starts refined (SolveOptions.candidates; the interactive default)
     #: "subjects": held-out subjects (the real test); "frames": 5% random frames of all
     #: subjects held out, neighbours of every test frame in training (a diagnostic of
     #: how much the subject split costs; the paper's cross-validation did not say)
@@ -223,10 +224,18 @@ def _start_poses(cfg: EvalConfig, ch: Character, mfa) -> list[np.ndarray]:
     return [np.concatenate([np.zeros(6), m[:D]]) for m in mfa.means_]
 
 
+def _options(cfg: EvalConfig) -> SolveOptions:
+    return SolveOptions(
+        max_seconds=cfg.max_seconds,
+        candidates=cfg.starts,
+        align_candidates=max(SolveOptions().align_candidates, cfg.starts),
+    )
+
+
 def table1(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
     pts = K.compile_points(ch, list(TABLE1_POINTS))
     stats = {m: MethodStats() for m in priors}
-    opts = SolveOptions(max_seconds=cfg.max_seconds)
+    opts = _options(cfg)
     for name, prior in priors.items():
         solver = Solver(ch, prior, opts)
         for x in X:
@@ -306,7 +315,7 @@ def photo_hypotheses(
     n depth hypotheses is than the first (what a user cycling through them gains), and
     how often the first is already the best."""
     pts = K.compile_points(ch, list(PHOTO_JOINTS))
-    solver = Solver(ch, prior, SolveOptions(max_seconds=cfg.max_seconds))
+    solver = Solver(ch, prior, _options(cfg))
     first, best, got, first_best, times = [], [], [], 0, []
     for x, cam in zip(X, _photo_cameras(cfg, ch, X), strict=True):
         cs = _photo_clicks(cfg, ch, x, cam, pts)
@@ -335,7 +344,7 @@ def photo_case(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, star
     pts = K.compile_points(ch, list(PHOTO_JOINTS))
     stats = {m: MethodStats() for m in priors}
     cams = _photo_cameras(cfg, ch, X)
-    opts = SolveOptions(max_seconds=cfg.max_seconds)
+    opts = _options(cfg)
     for name, prior in priors.items():
         solver = Solver(ch, prior, opts)
         for x, cam in zip(X, cams, strict=True):
@@ -412,6 +421,7 @@ def run(cfg: EvalConfig, ch: Character, db: PoseDatabase, shipped_mfa=None) -> d
         "sigma2d_px": cfg.sigma2d,
         "prior_weight": cfg.prior_weight,
         "start": cfg.start,
+        "starts_refined": cfg.starts,
         "split": cfg.split,
         "seed": cfg.seed,
         "joints": [j.name for j in ch.joints],

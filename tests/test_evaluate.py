@@ -70,7 +70,7 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
     for m, v in res["details"]["photo"].items():
         # 14 exact clicks at 1 px sigma: every method reprojects within a few pixels
         assert v["reprojection_px"] < 5.0, m
-    assert res["config"]["test_subjects"] == ["02"]
+    assert res["config"]["test_subjects"] == ["02"] and res["config"]["starts_refined"] == 3
     assert len(res["details"]["table1"]["full"]["MFA"]["per_joint_cm"]) == len(ch.joints)
     assert res["nearest_training_pose_cm"]["mean"] > 0
     ph = res["photo_hypotheses"]["MFA"]
@@ -94,6 +94,8 @@ def test_eval_cli_rejects_a_bad_test_count_and_a_missing_database(tmp_path, caps
 
     assert main(["eval", "--quick", "--n-test", "0"]) == 2
     assert "--n-test must be >= 1" in capsys.readouterr().err
+    assert main(["eval", "--quick", "--starts", "0"]) == 2
+    assert "--starts must be >= 1" in capsys.readouterr().err
     assert main(["eval", "--quick", "--data", str(tmp_path / "nope.npz")]) == 2
     assert "nope.npz: no such file or folder" in capsys.readouterr().err
 

@@ -68,6 +68,13 @@ def register(commands, bench) -> None:
         help="subjects: held-out subjects (default); frames: random held-out frames (diagnostic)",
     )
     p.add_argument(
+        "--starts",
+        type=int,
+        default=3,
+        help="cold starts refined per solve, every method (default 3, the interactive "
+        "default; posetrace solve uses 10)",
+    )
+    p.add_argument(
         "--start",
         choices=["multistart", "rest"],
         default="multistart",
@@ -208,6 +215,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.n_test is not None and args.n_test < 1:
         raise DatasetError(f"--n-test must be >= 1, got {args.n_test}")
+    if args.starts < 1:
+        raise DatasetError(f"--starts must be >= 1, got {args.starts}")
     db = _eval_database(args.data)
     from core.skeleton import default_character
 
@@ -232,11 +241,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
             seed=args.seed,
             split=args.split,
             start=args.start,
+            starts=args.starts,
             log=log,
         )
     else:
         cfg = EvalConfig(
             n_test=200 if args.n_test is None else args.n_test,
+            starts=args.starts,
             seed=args.seed,
             split=args.split,
             start=args.start,
