@@ -38,14 +38,21 @@ def _p95(v):
     return float(np.percentile(v, 95))
 
 
-def bench_solve(prior, n: int = 60, backend: str = "lm", seed: int = 0) -> dict:
+def bench_solve(
+    prior, n: int = 60, backend: str = "lm", seed: int = 0, starts: int | None = None
+) -> dict:
     ch = default_character()
     rng = np.random.default_rng(seed)
     X, cam = _cases(ch, prior, n, rng)
     out: dict = {}
     backends = ["lm", "scipy"] if backend == "both" else [backend]
     for be in backends:
-        solver = Solver(ch, prior, SolveOptions(backend=be))
+        opts = SolveOptions(backend=be)
+        if starts is not None:  # cold starts refined (default: SolveOptions.candidates)
+            opts = SolveOptions(
+                backend=be, candidates=starts, align_candidates=max(opts.align_candidates, starts)
+            )
+        solver = Solver(ch, prior, opts)
         res = {}
         for label, names, kind in (("6", TABLE1_POINTS, "3d"), ("14", PHOTO_JOINTS, "2d")):
             pts = K.compile_points(ch, list(names))

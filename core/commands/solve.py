@@ -101,6 +101,7 @@ def register(commands, bench) -> None:
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
     p.add_argument("--n", type=int, default=60, help="test poses per case")
     p.add_argument("--backend", choices=["lm", "scipy", "both"], default="lm")
+    p.add_argument("--starts", type=int, help="cold starts refined (default: the solver's)")
     p.set_defaults(func=cmd_bench_solve)
 
 
@@ -299,7 +300,10 @@ def cmd_example(args: argparse.Namespace) -> int:
 
 def cmd_bench_solve(args: argparse.Namespace) -> int:
     from core.bench_solve import bench_solve
+    from core.errors import ConstraintError
 
-    out = bench_solve(_prior(args.model), n=args.n, backend=args.backend)
+    if args.starts is not None and args.starts < 1:
+        raise ConstraintError(f"--starts must be >= 1, got {args.starts}")
+    out = bench_solve(_prior(args.model), n=args.n, backend=args.backend, starts=args.starts)
     print(json.dumps(out) if args.json else json.dumps(out, indent=1))
     return 0
