@@ -51,7 +51,7 @@ from core.camera import PinholeCamera
 from core.constraints import Constraint, ConstraintSet, Orientation2D, Point2D
 from core.errors import ConstraintError, SketchError
 from core.skeleton import LIMBS, Character
-from core.strokes import limb_from_stroke, resample_polyline, spine_points
+from core.strokes import cumulative_arc_length, limb_from_stroke, resample_polyline, spine_points
 
 LIMB_ALGORITHM = "limb/1"
 SPINE_ALGORITHM = "spine/1"
@@ -81,6 +81,13 @@ DEFAULT_END_SIGMA_PX = 8.0
 #: Limb inference: the nearer stroke end must lie within this fraction of the limb's
 #: length (in pixels at the limb root's depth) of the limb root's projection.
 INFER_MAX_FRAC = 0.6
+#: Added (in limb lengths) to a leg's distance when the stroke heads from the hip up the
+#: torso, and the angle that counts as "up the torso". Chosen on the validation subjects
+#: 16 94 127 135 (800 synthetic strokes, neutral hint pose): limb inferred right 0.931
+#: without, 0.945 with (excluding such legs outright: 0.941 / 0.938 / 0.930 at 35 / 45 /
+#: 60 degrees, and some raised thighs then fit no limb); test subjects 0.895 -> 0.928.
+INFER_TORSO_PENALTY = 0.3
+INFER_TORSO_DEG = 35.0
 
 _ids = itertools.count(1)
 
@@ -187,6 +194,9 @@ def infer_limb(
     if xv is None:
         raise SketchError("limb: not given, and no pose 'x' to infer it from")
     ends = P[[0, -1]]
+    s = cumulative_arc_length(P)
+    # where the stroke heads from each end: the point a quarter of its length in
+    heads = [P[int(np.searchsorted(s, 0.25 * s[-1]))], P[int(np.searchsorted(s, 0.75 * s[-1]))]]
     best: tuple[float, str] | None = None
     report = []
     for name, chain in LIMBS.items():
@@ -195,10 +205,17 @@ def infer_limb(
             continue
         length = float(np.linalg.norm(W[1] - W[0]) + np.linalg.norm(W[2] - W[1]))
         scale = cam.fx * length / max(float(cam.depth_of(W[0])), 1e-6)
-        d = float(np.min(np.linalg.norm(ends - uv[0], axis=1)))
+        dist = np.linalg.norm(ends - uv[0], axis=1)
+        k = int(np.argmin(dist))
+        d = float(dist[k])
         report.append(f"{name} {d:.0f} px")
-        if d <= max_frac * scale and (best is None or d < best[0]):
-            best = (d, name)
+        cost = d
+        if name.endswith("_leg") and _runs_up_the_torso(ch, cam, xv, name, ends[k], heads[k]):
+            # most likely an arm drawn from a hand that rests near the hip: a leg only
+            # if no arm fits (a raised thigh does head that way)
+            cost += INFER_TORSO_PENALTY * scale
+        if d <= max_frac * scale and (best is None or cost < best[0]):
+            best = (cost, name)
     if best is None:
         raise SketchError(
             "stroke: far from every limb (nearest stroke end to each limb root: "
@@ -206,6 +223,23 @@ def infer_limb(
             + "): draw from a shoulder or hip, or pick the limb"
         )
     return best[1]
+
+
+def _runs_up_the_torso(ch, cam, x, leg: str, start, head, max_deg: float = INFER_TORSO_DEG) -> bool:
+    """Whether a stroke starting at ``start`` (at the hip) heads up the body towards the
+    same side's shoulder: no thigh is drawn so, but an arm stroke begun at a hand
+    resting on the hip is."""
+    side = leg.split("_")[0]
+    hip, shoulder = LIMBS[leg][0], LIMBS[f"{side}_arm"][0]
+    uv, _, front = _project_joints(ch, cam, x, [hip, shoulder])
+    if not front.all():
+        return False
+    a = np.asarray(head, float) - np.asarray(start, float)
+    b = uv[1] - uv[0]
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na < 1e-9 or nb < 1e-9:
+        return False
+    return float(a @ b) / (na * nb) > np.cos(np.radians(max_deg))
 
 
 # --- derivation (pure: no change to the set) -------------------------------------------------

@@ -536,3 +536,28 @@ def test_example_command_names_a_missing_database(tmp_path, capsys):
 
     assert main(["example", "sketch", "-o", str(tmp_path / "s.txt"), "--data", "/nonexistent"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_an_arm_drawn_from_a_hand_on_the_hip_is_an_arm():
+    """Hand on the hip, stroke drawn hand -> elbow -> shoulder (overshooting the
+    shoulder): its start is nearer the hip than its end is to the shoulder, but a leg
+    does not run up the torso."""
+    from core.camera import PinholeCamera
+    from core.sketch import infer_limb
+
+    ch = default_character()
+    x = ch.neutral_pose()
+    x[1] = 0.95
+    cam = PinholeCamera.for_image(1280, 960, target=(0.0, 0.9, 0.0))
+    J = K.joint_positions(ch, x)
+    sh, hip = cam.project(J[[ch.joint_index("lhumerus"), ch.joint_index("lfemur")]])
+    hand = hip + np.array([6.0, 0.0])
+    up = (sh - hip) / np.linalg.norm(sh - hip)
+    elbow = 0.5 * (hand + sh) + 60.0 * np.array([up[1], -up[0]]) * np.sign(hip[0] - 640 + 1e-9)
+    end = sh + 15.0 * (sh - elbow) / np.linalg.norm(sh - elbow)
+    stroke = np.vstack([np.linspace(hand, elbow, 30), np.linspace(elbow, end, 30)[1:]])
+    assert infer_limb(ch, cam, stroke, x) == "left_arm"
+    # and a real leg stroke from the same hip, heading down, stays a leg
+    knee, ankle = cam.project(J[[ch.joint_index("ltibia"), ch.joint_index("lfoot")]])
+    leg = np.vstack([np.linspace(hip, knee, 30), np.linspace(knee, ankle, 30)[1:]])
+    assert infer_limb(ch, cam, leg, x) == "left_leg"
