@@ -185,10 +185,12 @@ def infer_limb(
     meant to move them.  Raises SketchError when the nearer end is farther than
     ``max_frac`` of that limb's length (in pixels at its root's depth) from its root.
 
+    A leg whose stroke heads from the hip up the torso pays a penalty
+    (:data:`INFER_TORSO_PENALTY`): that is an arm drawn from a hand resting on the hip.
     ``posetrace eval --sketch`` (200 held-out poses, noisy strokes, the current pose
-    being the neutral pose on the true root) measured 0.889 correct; most misses are an
-    arm whose hand ends near a hip.  The application should let the user pick the limb
-    (``limb=``) or correct it."""
+    being the neutral pose on the true root) measured 0.929 correct (0.889 without the
+    penalty); most misses left are left/right arms seen from the side.  The application
+    should let the user pick the limb (``limb=``) or correct it."""
     P = _points(stroke)
     xv = _pose(ch, x)
     if xv is None:
