@@ -29,6 +29,13 @@ def _side(name: str) -> tuple[int, int, int]:
     return CENTRE
 
 
+def _label(img: np.ndarray, text: str) -> None:
+    """A tile's caption, top left."""
+    import cv2
+
+    cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+
+
 def view_camera(
     P: np.ndarray, width: int, height: int, azimuth_deg: float = 25.0, elevation_deg: float = 10.0
 ) -> PinholeCamera:
@@ -102,7 +109,6 @@ def pose_grid_png(
     centre_root: bool = True,
 ) -> None:
     """A grid of poses, each framed on its own, with a floor grid under the feet."""
-    import cv2
 
     X = [np.asarray(x, dtype=float) for x in X]
     rows = (len(X) + cols - 1) // cols
@@ -118,16 +124,7 @@ def pose_grid_png(
         _ground(tile, cam, float(P[:, 1].min()), P.mean(0))
         draw_pose(tile, ch, x, cam)
         if labels is not None:
-            cv2.putText(
-                tile,
-                str(labels[i]),
-                (6, 18),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.5,
-                (0, 0, 0),
-                1,
-                cv2.LINE_AA,
-            )
+            _label(tile, str(labels[i]))
         r, c = divmod(i, cols)
         canvas[r * h : (r + 1) * h, c * w : (c + 1) * w] = tile
     write_png(path, canvas)
@@ -229,16 +226,7 @@ def solutions_png(
         _ground(side, scam, float(P[:, 1].min()), P.mean(0))
         draw_pose(side, ch, x, scam)
         if labels is not None:
-            cv2.putText(
-                top,
-                str(labels[i]),
-                (6, 18),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.5,
-                (0, 0, 0),
-                1,
-                cv2.LINE_AA,
-            )
+            _label(top, str(labels[i]))
         cv2.putText(
             side, "side view", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (90, 90, 90), 1, cv2.LINE_AA
         )

@@ -51,7 +51,13 @@ from core.camera import PinholeCamera
 from core.constraints import Constraint, ConstraintSet, Orientation2D, Point2D
 from core.errors import ConstraintError, SketchError
 from core.skeleton import LIMBS, Character
-from core.strokes import cumulative_arc_length, limb_from_stroke, resample_polyline, spine_points
+from core.strokes import (
+    check_points,
+    cumulative_arc_length,
+    limb_from_stroke,
+    resample_polyline,
+    spine_points,
+)
 
 LIMB_ALGORITHM = "limb/1"
 SPINE_ALGORITHM = "spine/1"
@@ -96,21 +102,9 @@ _ids = itertools.count(1)
 
 
 def _points(stroke: Any, name: str = "stroke") -> np.ndarray:
-    """(N, 2) finite float copy; the stroke code checks extent and distinct points."""
-    try:
-        P = np.array(stroke, dtype=float)
-    except (TypeError, ValueError):
-        raise SketchError(f"{name}: not an array of numbers of shape (N, 2)") from None
-    if P.size == 0:
-        raise SketchError(f"{name}: empty (no points)")
-    if P.ndim != 2 or P.shape[1] != 2:
-        raise SketchError(f"{name}: expected shape (N, 2), got {P.shape}")
-    if len(P) == 1:
-        raise SketchError(f"{name}: a single point, need a line")
-    bad = ~np.all(np.isfinite(P), axis=1)
-    if bad.any():
-        raise SketchError(f"{name}: point {int(np.argmax(bad))} is NaN or infinite")
-    return P
+    """(N, 2) finite float copy (:func:`core.strokes.check_points`); the stroke code
+    checks extent and distinct points."""
+    return check_points(stroke, name)
 
 
 def _camera(cset: ConstraintSet, camera: str) -> PinholeCamera:
@@ -157,6 +151,19 @@ def _project_joints(ch: Character, cam: PinholeCamera, x: np.ndarray, names: Seq
     return uv, P, in_front
 
 
+def _root_hint(ch: Character, cam: PinholeCamera, x: np.ndarray | None, joint: str):
+    """Pixel of the stroke's root joint in pose ``x`` (stored so a re-derivation orients
+    the stroke as when it was drawn), or None without a pose or behind the camera."""
+    if x is None:
+        return None
+    uv, _, in_front = _project_joints(ch, cam, x, [joint])
+    return [float(v) for v in uv[0]] if in_front[0] else None
+
+
+def _sketch_id(cset: ConstraintSet, sketch_id: str | None) -> str:
+    return _new_sketch_id(cset) if sketch_id is None else _check_new_id(cset, sketch_id)
+
+
 def _new_sketch_id(cset: ConstraintSet) -> str:
     used = {r.get("id") for r in cset.sketches if isinstance(r, dict)}
     used |= {c.source for c in cset if c.source}
@@ -201,8 +208,10 @@ def infer_limb(
     heads = [P[int(np.searchsorted(s, 0.25 * s[-1]))], P[int(np.searchsorted(s, 0.75 * s[-1]))]]
     best: tuple[float, str] | None = None
     report = []
+    J = K.joint_positions(ch, xv)  # one FK for every limb and the torso check
     for name, chain in LIMBS.items():
-        uv, W, in_front = _project_joints(ch, cam, xv, chain)
+        W = J[[ch.joint_index(n) for n in chain]]
+        uv, in_front = cam.project(W, return_in_front=True)
         if not in_front[0]:
             continue
         length = float(np.linalg.norm(W[1] - W[0]) + np.linalg.norm(W[2] - W[1]))
@@ -212,7 +221,7 @@ def infer_limb(
         d = float(dist[k])
         report.append(f"{name} {d:.0f} px")
         cost = d
-        if name.endswith("_leg") and _runs_up_the_torso(ch, cam, xv, name, ends[k], heads[k]):
+        if name.endswith("_leg") and _runs_up_the_torso(ch, cam, J, name, ends[k], heads[k]):
             # most likely an arm drawn from a hand that rests near the hip: a leg only
             # if no arm fits (a raised thigh does head that way)
             cost += INFER_TORSO_PENALTY * scale
@@ -227,13 +236,15 @@ def infer_limb(
     return best[1]
 
 
-def _runs_up_the_torso(ch, cam, x, leg: str, start, head, max_deg: float = INFER_TORSO_DEG) -> bool:
+def _runs_up_the_torso(ch, cam, J, leg: str, start, head, max_deg: float = INFER_TORSO_DEG) -> bool:
     """Whether a stroke starting at ``start`` (at the hip) heads up the body towards the
-    same side's shoulder: no thigh is drawn so, but an arm stroke begun at a hand
-    resting on the hip is."""
+    same side's shoulder (``J``: the pose's joint positions): no thigh is drawn so, but
+    an arm stroke begun at a hand resting on the hip is."""
     side = leg.split("_")[0]
     hip, shoulder = LIMBS[leg][0], LIMBS[f"{side}_arm"][0]
-    uv, _, front = _project_joints(ch, cam, x, [hip, shoulder])
+    uv, front = cam.project(
+        J[[ch.joint_index(hip), ch.joint_index(shoulder)]], return_in_front=True
+    )
     if not front.all():
         return False
     a = np.asarray(head, float) - np.asarray(start, float)
@@ -404,13 +415,9 @@ def add_limb_sketch(
     xv = _pose(ch, x)
     inferred = limb is None
     limb = infer_limb(ch, cam, P, xv) if inferred else _limb(limb)
-    hint = None
-    if xv is not None:
-        uv, _, in_front = _project_joints(ch, cam, xv, LIMBS[limb][:1])
-        if in_front[0]:
-            hint = [float(v) for v in uv[0]]
+    hint = _root_hint(ch, cam, xv, LIMBS[limb][0])
     rec = {
-        "id": _check_new_id(cset, sketch_id) if sketch_id is not None else _new_sketch_id(cset),
+        "id": _sketch_id(cset, sketch_id),
         "kind": "limb",
         "algorithm": LIMB_ALGORITHM,
         "camera": camera,
@@ -443,13 +450,9 @@ def add_spine_sketch(
     cam = _camera(cset, camera)
     P = _points(curve, "spine stroke")
     xv = _pose(ch, x)
-    hint = None
-    if xv is not None:
-        uv, _, in_front = _project_joints(ch, cam, xv, SPINE_JOINTS[:1])
-        if in_front[0]:
-            hint = [float(v) for v in uv[0]]
+    hint = _root_hint(ch, cam, xv, SPINE_JOINTS[0])
     rec = {
-        "id": _check_new_id(cset, sketch_id) if sketch_id is not None else _new_sketch_id(cset),
+        "id": _sketch_id(cset, sketch_id),
         "kind": "spine",
         "algorithm": SPINE_ALGORITHM,
         "camera": camera,

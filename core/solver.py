@@ -411,8 +411,8 @@ class Solver:
             res = self._refine(pb, cset, param, self._clip(x0), "warm")
             limited = res.reason == "time limit"
             if hypotheses > 1:
-                hyps = self._hypotheses(pb, cset, param, [res], hypotheses, t0)
-                limited = limited or any(h.time_limited for h in hyps)
+                hyps, cut = self._hypotheses(pb, cset, param, [res], hypotheses, t0)
+                limited = limited or cut
                 res = replace(hyps[0], hypotheses=hyps)
             res.seconds = time.perf_counter() - t0
             res.time_limited = limited
@@ -432,8 +432,8 @@ class Solver:
         limited = len(results) < len(planned) or any(r.reason == "time limit" for r in results)
         results.sort(key=lambda r: r.energy)
         if hypotheses > 1:
-            hyps = self._hypotheses(pb, cset, param, results, hypotheses, t0)
-            limited = limited or any(h.time_limited for h in hyps)
+            hyps, cut = self._hypotheses(pb, cset, param, results, hypotheses, t0)
+            limited = limited or cut
             best = replace(hyps[0], hypotheses=hyps)
         else:
             best = results[0]
@@ -717,13 +717,15 @@ class Solver:
         )
 
     # -- hypotheses -----------------------------------------------------------------------
-    def _hypotheses(self, pb, cset, param, results, n, t0) -> list[SolveResult]:
-        """Distinct local minima, best first: refined starts plus depth-flipped limbs."""
+    def _hypotheses(self, pb, cset, param, results, n, t0) -> tuple[list[SolveResult], bool]:
+        """Distinct local minima, best first (refined starts plus depth-flipped limbs),
+        and whether the time cap stopped the flip search early."""
         pool = list(results)
+        cut = False
         best = min(pool, key=lambda r: r.energy)
         for name, targets in depth_flip_targets(self.ch, cset, best.x):
             if time.perf_counter() - t0 > 3 * self.options.max_seconds:
-                best.time_limited = True
+                cut = True
                 break
             # pull the limb to its mirrored place (user constraints + guides), let go
             guide = ConstraintSet(self.ch, cameras=cset.cameras, prior_weight=cset.prior_weight)
@@ -745,7 +747,7 @@ class Solver:
                 Ps.append(P)
             if len(chosen) == n:
                 break
-        return chosen
+        return chosen, cut
 
 
 _COMPILED = False

@@ -46,18 +46,17 @@ _HOUGH_SEED = 0x5EED
 MAX_COORD_PX = 1e7
 
 
-def _as_stroke(points: Any, name: str = "stroke", min_extent: float = MIN_EXTENT_PX) -> np.ndarray:
-    """Validated (N, 2) float copy of ``points`` with consecutive duplicates removed."""
+def check_points(points: Any, name: str = "stroke") -> np.ndarray:
+    """(N, 2) float copy of screen points, as drawn: N >= 2, finite, within
+    :data:`MAX_COORD_PX`; anything else raises SketchError naming the point."""
     try:
         P = np.array(points, dtype=float)
     except (TypeError, ValueError):
         raise SketchError(f"{name}: not an array of numbers of shape (N, 2)") from None
-    if P.ndim != 2 or P.shape[1] != 2:
-        if P.size == 0:
-            raise SketchError(f"{name}: empty (no points)")
-        raise SketchError(f"{name}: expected shape (N, 2), got {P.shape}")
-    if len(P) == 0:
+    if P.size == 0:
         raise SketchError(f"{name}: empty (no points)")
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise SketchError(f"{name}: expected shape (N, 2), got {P.shape}")
     if len(P) == 1:
         raise SketchError(f"{name}: a single point, need a line")
     bad = ~np.all(np.isfinite(P), axis=1)
@@ -69,6 +68,12 @@ def _as_stroke(points: Any, name: str = "stroke", min_extent: float = MIN_EXTENT
             f"{name}: point {int(np.argmax(far))} is {np.abs(P[far][0]).max():.3g} px from the "
             f"origin (more than {MAX_COORD_PX:g}): not screen pixels"
         )
+    return P
+
+
+def _as_stroke(points: Any, name: str = "stroke", min_extent: float = MIN_EXTENT_PX) -> np.ndarray:
+    """Validated (N, 2) float copy of ``points`` with consecutive duplicates removed."""
+    P = check_points(points, name)
     keep = np.ones(len(P), dtype=bool)
     keep[1:] = np.any(P[1:] != P[:-1], axis=1)
     P = P[keep]

@@ -149,9 +149,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     # 4.37 cm PA-MPJPE, README); --no-flips for the plain solve
     search = args.hypotheses if args.no_flips else max(args.hypotheses, 3)
     res = Solver(ch, prior, opts).solve(cset, x0=x0, hypotheses=search)
-    if len(res.hypotheses) > args.hypotheses or args.hypotheses == 1:
-        keep = res.hypotheses[: args.hypotheses] if args.hypotheses > 1 else []
-        res = replace(res, hypotheses=keep)
+    res = replace(res, hypotheses=res.hypotheses[: args.hypotheses] if args.hypotheses > 1 else [])
     poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
     if args.output:
         write_character_bvh(args.output, ch, np.array(poses), fps=30.0, unit=args.unit)
