@@ -1,0 +1,34 @@
+"""Start the application: ``posetrace`` (no command) or ``posetrace open FILES...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def run(args: argparse.Namespace | None = None) -> int:
+    """Open the window on the shipped default prior (or ``--model``); image files are
+    added to a new session, a ``.json`` file is opened as a session."""
+    from PySide6.QtWidgets import QApplication
+
+    from app.main_window import MainWindow
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+    from core.skeleton import default_character
+
+    files = list(getattr(args, "files", None) or [])
+    model = getattr(args, "model", None)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setApplicationName("posetrace")
+    ch = default_character()
+    prior = load_prior(Path(model) if model else resource_path(DEFAULT_PRIOR))
+    win = MainWindow(ch, prior)
+    sessions = [f for f in files if f.lower().endswith(".json")]
+    images = [f for f in files if not f.lower().endswith(".json")]
+    if sessions:
+        win.open_session(sessions[0])
+    if images:
+        win.open_photos(images)
+    win.show()
+    return int(app.exec())

@@ -1,0 +1,592 @@
+"""The main window: the photo (with the clicks and sketches) beside the live 3D view,
+the constraint list, the session's photos.
+
+Everything the window does is a :class:`core.posing.Posing` or
+:class:`core.session.Session` call; the widgets only show the models and forward the
+user's input.  Solves while dragging run on the GUI thread (warm starts take a few
+milliseconds, ``posetrace bench solve``); the thorough search with cold starts and
+depth flips runs on a worker thread after each edit and is offered to the model, which
+drops it if the user has edited since.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QObject, QRunnable, Qt, QThreadPool, QTimer, Signal
+from PySide6.QtGui import QAction, QActionGroup, QImage, QKeySequence
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QDockWidget,
+    QFileDialog,
+    QHBoxLayout,
+    QHeaderView,
+    QInputDialog,
+    QLabel,
+    QListWidget,
+    QListWidgetItem,
+    QMainWindow,
+    QMessageBox,
+    QPushButton,
+    QSplitter,
+    QTableWidget,
+    QTableWidgetItem,
+    QToolBar,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.photo_view import TOOL_HINTS, PhotoView
+from app.view3d import View3D
+from core.errors import PosetraceError
+from core.posing import Posing, SearchRequest, search
+from core.session import Session
+from core.skeleton import Character
+
+IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
+AUTOSAVE_MS = 20_000
+
+
+class _SearchSignals(QObject):
+    done = Signal(object, object)  # (request, result or exception)
+
+
+class _SearchJob(QRunnable):
+    def __init__(self, ch: Character, prior: Any, request: SearchRequest) -> None:
+        super().__init__()
+        self.ch, self.prior, self.request = ch, prior, request
+        self.signals = _SearchSignals()
+
+    def run(self) -> None:
+        try:
+            out: Any = search(self.ch, self.prior, self.request)
+        except Exception as exc:  # reported on the GUI thread
+            out = exc
+        self.signals.done.emit(self.request, out)
+
+
+class MainWindow(QMainWindow):
+    """posetrace's window (see the module docstring)."""
+
+    def __init__(self, ch: Character, prior: Any, session: Session | None = None) -> None:
+        super().__init__()
+        self.character = ch
+        self.prior = prior
+        self.session = session or Session.new(ch)
+        self.index: int | None = None
+        self.posing = Posing.for_image(ch, prior, 1280, 960)
+        self.pool = QThreadPool(self)
+        self.pool.setMaxThreadCount(1)
+        self._pending: SearchRequest | None = None
+        self.searches_done = 0
+
+        self.photo = PhotoView(self.posing)
+        self.photo.on_edit_finished = self.start_search
+        self.view3d = View3D(self.posing)
+        split = QSplitter(Qt.Horizontal)
+        split.addWidget(self.photo)
+        split.addWidget(self.view3d)
+        split.setSizes([700, 500])
+        self.setCentralWidget(split)
+
+        self._build_actions()
+        self._build_docks()
+        self.photo.hint.connect(self.statusBar().showMessage)
+        self.photo.failed.connect(self.show_error)
+        self.photo.distance_requested.connect(self._ask_distance)
+        self.view3d.hint.connect(self.statusBar().showMessage)
+        self._connect_posing()
+        self.autosave_timer = QTimer(self)
+        self.autosave_timer.timeout.connect(self.autosave)
+        self.autosave_timer.start(AUTOSAVE_MS)
+        self.resize(1400, 860)
+        self._refresh_photos()
+        self._refresh_title()
+        self.statusBar().showMessage(TOOL_HINTS["drag"])
+        if self.session.items:
+            self.select_photo(self.session.current if self.session.current is not None else 0)
+
+    # ------------------------------------------------------------------ building
+    def _build_actions(self) -> None:
+        def act(text, slot, key=None, tip=None) -> QAction:
+            a = QAction(text, self)
+            if key:
+                a.setShortcut(QKeySequence(key))
+            a.setToolTip(tip or text)
+            a.triggered.connect(slot)
+            return a
+
+        self.actions: dict[str, QAction] = {
+            "open": act("Open photos…", self.open_photos, QKeySequence.Open),
+            "open_session": act("Open session…", self.open_session, "Ctrl+Shift+O"),
+            "save": act("Save session", self.save_session, QKeySequence.Save),
+            "save_as": act("Save session as…", lambda: self.save_session(ask=True), "Ctrl+Shift+S"),
+            "export": act("Export BVH…", self.export_bvh, "Ctrl+E"),
+            "load_cons": act("Load constraints…", self.load_constraints),
+            "save_cons": act("Save constraints…", self.save_constraints),
+            "undo": act("Undo", self.undo, QKeySequence.Undo),
+            "redo": act("Redo", self.redo, QKeySequence.Redo),
+            "next": act("Next alternative", lambda: self.cycle(1), "Tab", "Next depth alternative"),
+            "prev": act("Previous alternative", lambda: self.cycle(-1), "Shift+Tab"),
+            "resolve": act("Solve from scratch", self.solve_cold, "F5"),
+            "reset": act("Reset pose", self.reset_pose),
+            "focal": act("Focal length…", self.ask_focal),
+            "prior": act("Prior weight…", self.ask_prior_weight),
+            "clear": act("Clear constraints", self.clear_constraints),
+        }
+        tools = QActionGroup(self)
+        self.tool_actions: dict[str, QAction] = {}
+        for tool, label, key in (
+            ("drag", "Drag", "D"),
+            ("distance", "Distance", "I"),
+            ("direction", "Direction", "O"),
+            ("pin", "Pin", "P"),
+            ("limb", "Sketch limb", "L"),
+            ("spine", "Sketch spine", "S"),
+        ):
+            a = QAction(label, self, checkable=True)
+            a.setShortcut(QKeySequence(key))
+            a.setToolTip(f"{label} ({key}): {TOOL_HINTS[tool]}")
+            a.triggered.connect(lambda _=False, t=tool: self.set_tool(t))
+            tools.addAction(a)
+            self.tool_actions[tool] = a
+        self.tool_actions["drag"].setChecked(True)
+
+        bar = QToolBar("Main", self)
+        bar.setObjectName("main_toolbar")
+        for k in ("open", "save", "export"):
+            bar.addAction(self.actions[k])
+        bar.addSeparator()
+        for k in ("undo", "redo"):
+            bar.addAction(self.actions[k])
+        bar.addSeparator()
+        for a in self.tool_actions.values():
+            bar.addAction(a)
+        bar.addSeparator()
+        for k in ("prev", "next", "resolve"):
+            bar.addAction(self.actions[k])
+        self.addToolBar(bar)
+
+        m = self.menuBar()
+        f = m.addMenu("&File")
+        for k in (
+            "open",
+            "open_session",
+            "save",
+            "save_as",
+            None,
+            "load_cons",
+            "save_cons",
+            None,
+            "export",
+        ):
+            f.addSeparator() if k is None else f.addAction(self.actions[k])
+        e = m.addMenu("&Edit")
+        for k in ("undo", "redo", None, "clear"):
+            e.addSeparator() if k is None else e.addAction(self.actions[k])
+        t = m.addMenu("&Tools")
+        for a in self.tool_actions.values():
+            t.addAction(a)
+        p = m.addMenu("&Pose")
+        for k in ("next", "prev", "resolve", "reset", None, "focal", "prior"):
+            p.addSeparator() if k is None else p.addAction(self.actions[k])
+
+    def _build_docks(self) -> None:
+        # constraints
+        w = QWidget()
+        lay = QVBoxLayout(w)
+        self.table = QTableWidget(0, 4)
+        self.table.setHorizontalHeaderLabels(["on", "constraint", "body point(s)", "sigma"])
+        self.table.horizontalHeader().setSectionResizeMode(2, QHeaderView.Stretch)
+        self.table.setSelectionBehavior(QAbstractItemView.SelectRows)
+        self.table.verticalHeader().setVisible(False)
+        self.table.itemChanged.connect(self._table_item_changed)
+        lay.addWidget(self.table)
+        row = QHBoxLayout()
+        rm = QPushButton("Remove")
+        rm.clicked.connect(self.remove_selected)
+        row.addWidget(rm)
+        row.addStretch(1)
+        lay.addLayout(row)
+        self.energy_label = QLabel("no constraints yet")
+        self.energy_label.setWordWrap(True)
+        lay.addWidget(self.energy_label)
+        d = QDockWidget("Constraints", self)
+        d.setObjectName("constraints_dock")
+        d.setWidget(w)
+        w.setMinimumWidth(360)
+        self.addDockWidget(Qt.RightDockWidgetArea, d)
+        # photos of the session
+        self.photos = QListWidget()
+        self.photos.currentRowChanged.connect(self._photo_row_changed)
+        d2 = QDockWidget("Photos", self)
+        d2.setObjectName("photos_dock")
+        d2.setWidget(self.photos)
+        self.addDockWidget(Qt.LeftDockWidgetArea, d2)
+
+    # ------------------------------------------------------------------ model wiring
+    def _connect_posing(self) -> None:
+        self.posing.changed.connect(self._posing_changed)
+        self.photo.set_posing(self.posing)
+        self.view3d.set_posing(self.posing)
+        self._refresh_table()
+        self._refresh_status()
+
+    def _posing_changed(self, kind: str) -> None:
+        if kind == "constraints":
+            self._refresh_table()
+        self._refresh_status()
+        self.actions["undo"].setEnabled(self.posing.can_undo())
+        self.actions["redo"].setEnabled(self.posing.can_redo())
+
+    def _refresh_status(self) -> None:
+        p = self.posing
+        r = p.result
+        if r is None:
+            text = "Drag a body point onto the photo to start" if not p.cset.enabled() else ""
+        else:
+            terms = ", ".join(f"{k} {v:.3g}" for k, v in r.energies.items())
+            text = (
+                f"energy {r.energy:.4g} ({terms}); {r.iterations} iterations in "
+                f"{r.seconds * 1e3:.1f} ms, {'converged' if r.converged else r.reason}"
+            )
+        if len(p.hypotheses) > 1:
+            text += f"\nalternative {p.hypothesis_index + 1} of {len(p.hypotheses)} (Tab cycles)"
+        self.energy_label.setText(text)
+
+    def _refresh_table(self) -> None:
+        self.table.blockSignals(True)
+        cons = list(self.posing.cset)
+        self.table.setRowCount(len(cons))
+        for i, c in enumerate(cons):
+            on = QTableWidgetItem()
+            on.setFlags(Qt.ItemIsUserCheckable | Qt.ItemIsEnabled | Qt.ItemIsSelectable)
+            on.setCheckState(Qt.Checked if c.enabled else Qt.Unchecked)
+            on.setData(Qt.UserRole, c.id)
+            self.table.setItem(i, 0, on)
+            kind = c.kind + (f" ({c.source})" if c.source else "")
+            for col, text in ((1, kind), (2, " – ".join(str(p) for p in c.points()))):
+                it = QTableWidgetItem(text)
+                it.setFlags(Qt.ItemIsEnabled | Qt.ItemIsSelectable)
+                self.table.setItem(i, col, it)
+            sig = QTableWidgetItem(f"{float(c.sigma):.4g}")
+            sig.setFlags(Qt.ItemIsEnabled | Qt.ItemIsSelectable | Qt.ItemIsEditable)
+            sig.setToolTip("double-click to change: smaller = followed more strictly")
+            sig.setData(Qt.UserRole, c.id)
+            self.table.setItem(i, 3, sig)
+        self.table.resizeColumnsToContents()
+        self.table.blockSignals(False)
+
+    def _table_item_changed(self, item: QTableWidgetItem) -> None:
+        cid = item.data(Qt.UserRole)
+        if item.column() == 0:
+            self._guard(self.posing.set_enabled, cid, item.checkState() == Qt.Checked)
+            self.start_search()
+        elif item.column() == 3:
+            try:
+                value = float(item.text())
+            except ValueError:
+                self.show_error(PosetraceError(f"sigma: {item.text()!r} is not a number"))
+                self._refresh_table()
+                return
+            if self._guard(self.posing.set_sigma, cid, value) is None:
+                self._refresh_table()  # refused: show the value that stands
+            self.start_search()
+
+    def _guard(self, fn, *args, **kw):
+        try:
+            return fn(*args, **kw)
+        except PosetraceError as exc:
+            self.show_error(exc)
+        return None
+
+    def show_error(self, exc: BaseException) -> None:
+        """Tell the user what was refused; their work is unchanged."""
+        self.statusBar().showMessage(f"Not done: {exc}", 10_000)
+        self.last_error = str(exc)
+
+    # ------------------------------------------------------------------ actions
+    def set_tool(self, tool: str) -> None:
+        self.photo.set_tool(tool)
+        self.tool_actions[tool].setChecked(True)
+
+    def undo(self) -> None:
+        if self.posing.undo():
+            self._refresh_table()
+            self.start_search()
+
+    def redo(self) -> None:
+        if self.posing.redo():
+            self._refresh_table()
+            self.start_search()
+
+    def cycle(self, step: int) -> None:
+        self.posing.cycle_hypothesis(step)
+
+    def solve_cold(self) -> None:
+        self._guard(self.posing.solve, cold=True)
+        self.start_search()
+
+    def reset_pose(self) -> None:
+        self.posing.reset_pose()
+        self._guard(self.posing.solve)
+
+    def clear_constraints(self) -> None:
+        self.posing.clear()
+
+    def remove_selected(self) -> None:
+        rows = sorted({i.row() for i in self.table.selectedIndexes()}, reverse=True)
+        ids = [self.table.item(r, 0).data(Qt.UserRole) for r in rows]
+        for cid in ids:
+            if cid in self.posing.cset:
+                self._guard(self.posing.remove, cid)
+        self.start_search()
+
+    def keyPressEvent(self, event) -> None:
+        if event.key() in (Qt.Key_Delete, Qt.Key_Backspace) and self.table.hasFocus():
+            self.remove_selected()
+            return
+        super().keyPressEvent(event)
+
+    def ask_focal(self) -> None:
+        f, ok = QInputDialog.getDouble(
+            self, "Focal length", "Focal length (pixels):", self.posing.camera.focal, 10, 1e6, 1
+        )
+        if ok:
+            self._guard(self.posing.set_focal, f)
+            self.start_search()
+
+    def ask_prior_weight(self) -> None:
+        w, ok = QInputDialog.getDouble(
+            self,
+            "Prior weight",
+            "Weight of the pose prior (0: plain IK; larger: more natural, looser fit):",
+            self.posing.cset.prior_weight,
+            0.0,
+            100.0,
+            2,
+        )
+        if ok:
+            self._guard(self.posing.set_prior_weight, w)
+            self.start_search()
+
+    def _ask_distance(self, a: str, b: str) -> None:
+        px = self.posing.landmark_pixels()
+        now = float(((px[a] - px[b]) ** 2).sum() ** 0.5)
+        d, ok = QInputDialog.getDouble(
+            self, "Distance", f"Distance {a} – {b} in the photo (pixels):", round(now, 1), 0, 1e6, 1
+        )
+        if ok:
+            self._guard(self.posing.add_distance2d, a, b, d)
+            self.start_search()
+
+    # ------------------------------------------------------------------ background search
+    def start_search(self) -> None:
+        """After an edit: the thorough search on the worker thread (the latest wins)."""
+        req = self.posing.search_request()
+        if req is None:
+            return
+        self._pending = req
+        job = _SearchJob(self.character, self.prior, req)
+        job.signals.done.connect(self._search_done)
+        self.pool.start(job)
+
+    def _search_done(self, request: SearchRequest, out: Any) -> None:
+        self.searches_done += 1
+        if isinstance(out, Exception):
+            self.show_error(out)
+            return
+        if self.posing.offer(request, out):
+            self._refresh_status()
+        self._store_current()
+
+    def wait_for_search(self, msecs: int = 30_000) -> bool:
+        """Block until the worker is idle (tests, closing)."""
+        ok = self.pool.waitForDone(msecs)
+        from PySide6.QtCore import QCoreApplication
+
+        QCoreApplication.processEvents()
+        return ok
+
+    # ------------------------------------------------------------------ photos and session
+    def open_photos(self, paths: list[str] | None = None) -> None:
+        if paths is None:
+            paths, _ = QFileDialog.getOpenFileNames(self, "Open photos", "", IMAGE_FILTER)
+        if not paths:
+            return
+        try:
+            idx = self.session.add_images(paths)
+        except PosetraceError as exc:
+            self.show_error(exc)
+            QMessageBox.warning(self, "Cannot open", str(exc))
+            return
+        self._refresh_photos()
+        if idx:
+            self.select_photo(idx[0])
+
+    def select_photo(self, i: int) -> None:
+        if self.index == i:
+            return
+        self._store_current()
+        item = self.session.items[i]
+        try:
+            cset = self.session.constraint_set(i, self.character)
+        except PosetraceError as exc:
+            self.show_error(exc)
+            return
+        from core.posing import PHOTO
+
+        if PHOTO not in cset.cameras:
+            self.show_error(PosetraceError(f"{item.image}: no 'photo' camera"))
+            return
+        self.posing = Posing(self.character, self.prior, cset, item.pose)
+        self.index = i
+        self.session.select(i)
+        self._connect_posing()
+        path = self.session.resolve_image(i)
+        img = QImage(str(path))
+        if img.isNull():
+            self.statusBar().showMessage(
+                f"{path}: image missing or unreadable; the pose and clicks are kept"
+            )
+            img = None
+        self.photo.set_photo(img)
+        self.view3d.frame()
+        self.photos.blockSignals(True)
+        self.photos.setCurrentRow(i)
+        self.photos.blockSignals(False)
+        self._refresh_title()
+
+    def _photo_row_changed(self, row: int) -> None:
+        if 0 <= row < len(self.session.items):
+            self.select_photo(row)
+
+    def _store_current(self) -> None:
+        """Copy the current photo's constraints and pose into the session."""
+        if self.index is None:
+            return
+        p = self.posing
+        status = "posed" if p.result is not None else self.session.items[self.index].status
+        self._guard(
+            self.session.update_item,
+            self.index,
+            constraints=p.cset.to_dict(),
+            pose=[float(v) for v in p.x],
+            status=status,
+        )
+        self._refresh_photos()
+        self._refresh_title()
+
+    def _refresh_photos(self) -> None:
+        self.photos.blockSignals(True)
+        self.photos.clear()
+        for it in self.session.items:
+            mark = {"posed": "✓ ", "skipped": "– "}.get(it.status, "")
+            self.photos.addItem(QListWidgetItem(f"{mark}{Path(it.image).name}"))
+        if self.index is not None:
+            self.photos.setCurrentRow(self.index)
+        self.photos.blockSignals(False)
+
+    def _refresh_title(self) -> None:
+        name = self.session.path.name if self.session.path else "unsaved session"
+        dirty = " *" if self.session.dirty else ""
+        self.setWindowTitle(f"posetrace – {name}{dirty}")
+
+    def save_session(self, ask: bool = False) -> bool:
+        self._store_current()
+        path = self.session.path
+        if ask or path is None:
+            fn, _ = QFileDialog.getSaveFileName(
+                self, "Save session", "session.json", "Sessions (*.json)"
+            )
+            if not fn:
+                return False
+            path = Path(fn)
+        try:
+            self.session.save(path)
+        except (PosetraceError, OSError) as exc:
+            self.show_error(exc)
+            QMessageBox.warning(self, "Not saved", str(exc))
+            return False
+        self._refresh_title()
+        self.statusBar().showMessage(f"saved {path}", 5000)
+        return True
+
+    def open_session(self, path: str | None = None) -> None:
+        if path is None:
+            path, _ = QFileDialog.getOpenFileName(self, "Open session", "", "Sessions (*.json)")
+        if not path:
+            return
+        try:
+            s = Session.load(path, self.character)
+        except (PosetraceError, OSError) as exc:
+            self.show_error(exc)
+            QMessageBox.warning(self, "Cannot open", str(exc))
+            return
+        self._store_current()
+        self.session = s
+        self.index = None
+        self._refresh_photos()
+        if s.items:
+            self.select_photo(s.current if s.current is not None else 0)
+        self._refresh_title()
+
+    def autosave(self) -> None:
+        self._store_current()
+        if self.session.path is not None and self.session.dirty:
+            self._guard(self.session.autosave)
+
+    def export_bvh(self, path: str | None = None) -> None:
+        if path is None:
+            stem = (
+                Path(self.session.items[self.index].image).stem
+                if self.index is not None
+                else "pose"
+            )
+            path, _ = QFileDialog.getSaveFileName(self, "Export BVH", f"{stem}.bvh", "BVH (*.bvh)")
+        if not path:
+            return
+        try:
+            self.posing.export_bvh(path)
+        except (PosetraceError, OSError) as exc:
+            self.show_error(exc)
+            QMessageBox.warning(self, "Not exported", str(exc))
+            return
+        self.statusBar().showMessage(f"exported {path}", 5000)
+
+    def save_constraints(self, path: str | None = None) -> None:
+        if path is None:
+            path, _ = QFileDialog.getSaveFileName(
+                self, "Save constraints", "constraints.json", "JSON (*.json)"
+            )
+        if path:
+            self._guard(self.posing.save_constraints, path)
+
+    def load_constraints(self, path: str | None = None) -> None:
+        if path is None:
+            path, _ = QFileDialog.getOpenFileName(self, "Load constraints", "", "JSON (*.json)")
+        if path:
+            self._guard(self.posing.load_constraints, path)
+            self.start_search()
+
+    def closeEvent(self, event) -> None:
+        self.wait_for_search(5000)
+        self._store_current()
+        if self.session.dirty and self.session.items:
+            if self.session.path is not None:
+                self._guard(self.session.save)
+            else:
+                ans = QMessageBox.question(
+                    self,
+                    "Unsaved session",
+                    "Save the session before closing?",
+                    QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel,
+                )
+                if ans == QMessageBox.Cancel or (
+                    ans == QMessageBox.Save and not self.save_session()
+                ):
+                    event.ignore()
+                    return
+        self.view3d.close_renderer()
+        super().closeEvent(event)

@@ -1,0 +1,562 @@
+"""Posing one photo: the model behind the application's main window.
+
+A :class:`Posing` holds what the user is working on for one photo (the constraint set
+with its "photo" camera, the current pose, the alternative poses the depth search
+found) and offers every action of the window as a method: drag a body point, add a
+distance, a bone direction, a pin, a 3D point, sketch a limb or the spine, change a
+sigma, undo, cycle the hypotheses, export BVH.  It is plain Python (no Qt): the window
+calls these methods and redraws on :attr:`Posing.changed`; tests call them directly.
+
+Solving is incremental, as the paper's interface needs: every edit warm-starts the
+solver from the pose on screen (a few milliseconds, ``posetrace bench solve``), so the
+pose follows the mouse.  The thorough search (cold starts from the prior's component
+means plus depth-flipped limbs, ``posetrace solve``'s default) takes longer; the window
+runs :func:`search` on a worker thread after an edit and hands the result back through
+:meth:`Posing.offer`, which adopts it only if the constraints did not change meanwhile
+and it is clearly better.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from core import kinematics as K
+from core import sketch as sk
+from core.camera import PinholeCamera
+from core.constraints import (
+    Constraint,
+    ConstraintSet,
+    Distance2D,
+    Distance3D,
+    Orientation2D,
+    Point2D,
+    Point3D,
+)
+from core.errors import ConstraintError
+from core.events import Signal
+from core.skeleton import LANDMARKS, Character
+from core.solver import SolveOptions, Solver, SolveResult
+
+PHOTO = "photo"
+
+#: Limb sketches pin their ends by default: measured clearly better than the paper's
+#: orientation-only limbs (``posetrace eval --sketch``: MFA 6.57 vs 8.28 cm).
+SKETCH_END_SIGMA_PX = 4.0
+
+#: Along each limb, the landmark a bone-direction drag from a landmark points to.
+NEXT_LANDMARK: dict[str, str] = {
+    "pelvis": "chest",
+    "chest": "neck_base",
+    "neck_base": "neck",
+    "neck": "head",
+    "head": "head_top",
+    **{
+        f"{s}_{a}": f"{s}_{b}"
+        for s in ("left", "right")
+        for a, b in (
+            ("shoulder", "elbow"),
+            ("elbow", "wrist"),
+            ("wrist", "hand"),
+            ("hip", "knee"),
+            ("knee", "ankle"),
+            ("ankle", "toe"),
+        )
+    },
+}
+
+#: Energy drop (relative) a background search must bring before it replaces the pose
+#: on screen: a sudden jump to a barely better pose is worse than none.
+ADOPT_RELATIVE_GAIN = 1e-3
+
+#: 2D points (a 3D point counts twice) before the background search runs (see
+#: :meth:`Posing.determined`).
+MIN_POINTS_FOR_SEARCH = 4
+
+
+@dataclass
+class _State:
+    """What undo restores: the constraint set as JSON and the pose."""
+
+    constraints: dict
+    x: np.ndarray
+    label: str
+
+
+@dataclass
+class SearchRequest:
+    """A snapshot for :func:`search`, safe to hand to another thread."""
+
+    constraints: dict
+    x: np.ndarray
+    version: int
+    hypotheses: int
+    starts: int
+    max_seconds: float
+
+
+class Posing:
+    """The editing model of one photo (see the module docstring)."""
+
+    def __init__(
+        self,
+        ch: Character,
+        prior: Any,
+        cset: ConstraintSet,
+        x: np.ndarray | None = None,
+        options: SolveOptions | None = None,
+    ) -> None:
+        if PHOTO not in cset.cameras:
+            raise ConstraintError(f"the constraint set has no {PHOTO!r} camera")
+        self.character = ch
+        self.prior = prior
+        self.options = options or SolveOptions()
+        self.solver = Solver(ch, prior, self.options)
+        self.cset = cset
+        self.x = self._checked_pose(x) if x is not None else self.standing_pose()
+        self.result: SolveResult | None = None
+        self.hypotheses: list[SolveResult] = []
+        self.hypothesis_index = 0
+        #: bumped on every edit that changes what a solve would return
+        self.edits = 0
+        self.changed = Signal()  # emit(kind): "constraints", "pose", "camera", "hypotheses"
+        self._undo: list[_State] = []
+        self._redo: list[_State] = []
+        self._drag: tuple[str, str] | None = None  # (landmark, constraint id)
+        self._drag_state: _State | None = None
+        self._points = {n: K.compile_points(ch, [n]) for n in LANDMARKS}
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def for_image(cls, ch: Character, prior: Any, width: int, height: int, **kw: Any) -> Posing:
+        """A new photo: its default camera (focal = diagonal, framing a standing person)
+        and the character standing in front of it."""
+        cset = ConstraintSet(ch, {PHOTO: default_camera(ch, width, height)})
+        return cls(ch, prior, cset, _standing(ch), **kw)
+
+    def standing_pose(self) -> np.ndarray:
+        return _standing(self.character)
+
+    @property
+    def camera(self) -> PinholeCamera:
+        return self.cset.cameras[PHOTO]
+
+    # ------------------------------------------------------------------ queries
+    def joint_positions(self, x: np.ndarray | None = None) -> np.ndarray:
+        return K.joint_positions(self.character, self.x if x is None else x)
+
+    def landmark_position(self, name: str, x: np.ndarray | None = None) -> np.ndarray:
+        pts = self._points.get(name)
+        if pts is None:
+            raise ConstraintError(f"unknown body point {name!r}")
+        return K.point_positions(self.character, self.x if x is None else x, pts)[0]
+
+    def landmark_pixels(self, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Every landmark's pixel in the photo for pose ``x`` (default: on screen)."""
+        xv = self.x if x is None else x
+        fk = K.forward(self.character, xv)
+        cam = self.camera
+        return {
+            n: cam.project(K.point_positions(self.character, xv, p, fk)[0])
+            for n, p in self._points.items()
+        }
+
+    def pick(self, pixel: Sequence[float], radius: float) -> str | None:
+        """The landmark nearest ``pixel`` within ``radius`` pixels, or None.  A landmark
+        with a 2D target is also picked at its target (where the user left it)."""
+        p = np.asarray(pixel, dtype=float)
+        best, dist = None, float(radius)
+        places = list(self.landmark_pixels().items())
+        places += [(c.point, np.asarray(c.target)) for c in self._point2d().values()]
+        for name, uv in places:
+            d = float(np.linalg.norm(uv - p))
+            if d <= dist and name in LANDMARKS:
+                best, dist = name, d
+        return best
+
+    def _point2d(self) -> dict[str, Point2D]:
+        """The user's own 2D point constraints by landmark (not those of sketches)."""
+        return {
+            c.point: c
+            for c in self.cset
+            if isinstance(c, Point2D)
+            and c.source is None
+            and isinstance(c.point, str)
+            and c.camera == PHOTO
+        }
+
+    def constraint_on(self, landmark: str) -> str | None:
+        c = self._point2d().get(landmark)
+        return c.id if c else None
+
+    @property
+    def energy(self) -> float | None:
+        return None if self.result is None else self.result.energy
+
+    # ------------------------------------------------------------------ undo
+    def _snapshot(self, label: str) -> _State:
+        return _State(self.cset.to_dict(), self.x.copy(), label)
+
+    def _record(self, label: str) -> None:
+        self._undo.append(self._snapshot(label))
+        del self._undo[:-200]
+        self._redo.clear()
+
+    def _restore(self, st: _State) -> None:
+        self.cset = ConstraintSet.from_dict(st.constraints, self.character, "undo")
+        self.x = st.x.copy()
+        self._touched()
+        self.result = None
+        self.changed.emit("constraints")
+        self.changed.emit("pose")
+
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    def can_redo(self) -> bool:
+        return bool(self._redo)
+
+    def undo_label(self) -> str:
+        return self._undo[-1].label if self._undo else ""
+
+    def undo(self) -> bool:
+        if not self._undo:
+            return False
+        st = self._undo.pop()
+        self._redo.append(self._snapshot(st.label))
+        self._restore(st)
+        return True
+
+    def redo(self) -> bool:
+        if not self._redo:
+            return False
+        st = self._redo.pop()
+        self._undo.append(self._snapshot(st.label))
+        self._restore(st)
+        return True
+
+    def _edit(self, label: str, fn, *, solve: bool = True):
+        """Run one edit with undo; a failing edit leaves everything as it was."""
+        before = self._snapshot(label)
+        try:
+            out = fn()
+        except Exception:
+            self.cset = ConstraintSet.from_dict(before.constraints, self.character, "undo")
+            raise
+        self._undo.append(before)
+        del self._undo[:-200]
+        self._redo.clear()
+        self._touched()
+        self.changed.emit("constraints")
+        if solve:
+            self.solve()
+        return out
+
+    def _touched(self) -> None:
+        self.edits += 1
+        self.hypotheses = []
+        self.hypothesis_index = 0
+
+    # ------------------------------------------------------------------ edits
+    def set_point2d(self, landmark: str, pixel: Sequence[float], sigma: float | None = None) -> str:
+        """Put ``landmark`` at ``pixel`` (adds the constraint or moves its target)."""
+        cid = self.constraint_on(landmark)
+
+        def do() -> str:
+            if cid is None:
+                return self.cset.add(
+                    Point2D(point=landmark, target=tuple(pixel), camera=PHOTO, sigma=sigma)
+                )
+            fields: dict[str, Any] = {"target": tuple(pixel)}
+            if sigma is not None:
+                fields["sigma"] = sigma
+            self.cset.update(cid, **fields)
+            return cid
+
+        return self._edit(f"move {landmark}", do)
+
+    def begin_drag(self, landmark: str) -> None:
+        """Start dragging a body point: one undo step for the whole drag."""
+        if landmark not in LANDMARKS:
+            raise ConstraintError(f"unknown body point {landmark!r}")
+        self._drag_state = self._snapshot(f"drag {landmark}")
+        cid = self.constraint_on(landmark)
+        if cid is None:
+            uv = self.landmark_pixels()[landmark]
+            cid = self.cset.add(Point2D(point=landmark, target=tuple(uv), camera=PHOTO))
+            self._touched()
+            self.changed.emit("constraints")
+        self._drag = (landmark, cid)
+
+    def drag_to(self, pixel: Sequence[float]) -> SolveResult | None:
+        """Move the dragged point's target and warm-solve: the pose follows the mouse."""
+        if self._drag is None:
+            raise ConstraintError("no drag in progress (call begin_drag first)")
+        self.cset.update(self._drag[1], target=tuple(pixel))
+        self._touched()
+        self.changed.emit("constraints")
+        return self.solve()
+
+    def end_drag(self) -> None:
+        if self._drag is None:
+            return
+        if self._drag_state is not None:
+            self._undo.append(self._drag_state)
+            del self._undo[:-200]
+            self._redo.clear()
+        self._drag = None
+        self._drag_state = None
+
+    @property
+    def dragging(self) -> str | None:
+        return self._drag[0] if self._drag else None
+
+    def add_distance2d(self, a: str, b: str, pixels: float | None = None) -> str:
+        """Keep the image distance between two body points (default: as it is now)."""
+        if pixels is None:
+            px = self.landmark_pixels()
+            pixels = float(np.linalg.norm(px[a] - px[b]))
+        return self._edit(
+            f"distance {a}-{b}",
+            lambda: self.cset.add(Distance2D(a=a, b=b, distance=pixels, camera=PHOTO)),
+        )
+
+    def add_distance3d(self, a: str, b: str, metres: float | None = None) -> str:
+        """Keep the 3D distance between two body points (default: as it is now)."""
+        if metres is None:
+            metres = float(np.linalg.norm(self.landmark_position(a) - self.landmark_position(b)))
+        return self._edit(
+            f"3D distance {a}-{b}",
+            lambda: self.cset.add(Distance3D(a=a, b=b, distance=metres)),
+        )
+
+    def add_direction(self, a: str, start: Sequence[float], end: Sequence[float]) -> str:
+        """The bone from landmark ``a`` to the next one along the limb should point from
+        pixel ``start`` to pixel ``end`` (a drag along the bone in the photo)."""
+        b = NEXT_LANDMARK.get(a)
+        if b is None:
+            raise ConstraintError(f"{a!r} starts no bone to give a direction to")
+        d = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
+        return self._edit(
+            f"direction {a}-{b}",
+            lambda: self.cset.add(Orientation2D(a=a, b=b, direction=tuple(d), camera=PHOTO)),
+        )
+
+    def pin(self, landmark: str) -> str:
+        """Keep a body point where it is in 3D (the paper's fixed constraint)."""
+        return self._edit(f"pin {landmark}", lambda: self.cset.add_fixed(landmark, self.x))
+
+    def add_point3d(self, landmark: str, target: Sequence[float]) -> str:
+        return self._edit(
+            f"3D point {landmark}",
+            lambda: self.cset.add(Point3D(point=landmark, target=tuple(target))),
+        )
+
+    def sketch_limb(self, stroke: Any, limb: str | None = None) -> str:
+        """A limb stroke (root end first or not: the pose on screen decides); the limb
+        is inferred from the pose when ``limb`` is None."""
+        return self._edit(
+            "sketch limb",
+            lambda: sk.add_limb_sketch(
+                self.cset, stroke, PHOTO, limb, x=self.x, end_sigma_px=SKETCH_END_SIGMA_PX
+            ),
+        )
+
+    def sketch_spine(self, curve: Any) -> str:
+        return self._edit(
+            "sketch spine", lambda: sk.add_spine_sketch(self.cset, curve, PHOTO, self.x)
+        )
+
+    def set_sketch_limb(self, sketch_id: str, limb: str) -> str:
+        """Re-assign a limb sketch to another limb (when the inference picked wrong)."""
+
+        def do() -> str:
+            rec = sk.get_sketch(self.cset, sketch_id)
+            if rec.get("kind") != "limb":
+                raise ConstraintError(f"sketch {sketch_id!r} is not a limb sketch")
+            sk.remove_sketch(self.cset, sketch_id)
+            return sk.add_limb_sketch(
+                self.cset,
+                rec["stroke"],
+                rec.get("camera", PHOTO),
+                limb,
+                x=self.x,
+                sigma_px=rec.get("sigma_px"),
+                sigma_dir=rec.get("sigma_dir"),
+                end_sigma_px=rec.get("end_sigma_px"),
+                sketch_id=sketch_id,
+            )
+
+        return self._edit(f"limb of {sketch_id}", do)
+
+    def remove(self, cid: str) -> None:
+        """Remove a constraint; a sketch's constraint removes the whole sketch."""
+        c = self.cset[cid]
+        if c.source is not None and any(r.get("id") == c.source for r in self.cset.sketches):
+            self._edit(f"remove {c.source}", lambda: sk.remove_sketch(self.cset, c.source))
+        else:
+            self._edit(f"remove {c.label}", lambda: self.cset.remove(cid))
+
+    def set_sigma(self, cid: str, sigma: float) -> Constraint:
+        return self._edit("sigma", lambda: self.cset.update(cid, sigma=sigma))
+
+    def set_enabled(self, cid: str, enabled: bool) -> Constraint:
+        return self._edit(
+            "enable" if enabled else "disable", lambda: self.cset.update(cid, enabled=enabled)
+        )
+
+    def set_prior_weight(self, w: float) -> None:
+        self._edit("prior weight", lambda: self.cset.set_prior_weight(w))
+
+    def set_focal(self, focal: float) -> None:
+        """Change the photo's focal length (pixels); the pose is solved again."""
+
+        def do() -> None:
+            self.cset.set_camera(PHOTO, self.camera.with_focal(focal))
+
+        self._edit("focal length", do)
+        self.changed.emit("camera")
+
+    def clear(self) -> None:
+        self._edit("clear", self.cset.clear, solve=False)
+        self.result = None
+
+    def reset_pose(self) -> None:
+        """Back to the standing pose (the constraints stay)."""
+        self._record("reset pose")
+        self.x = self.standing_pose()
+        self._touched()
+        self.result = None
+        self.changed.emit("pose")
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, cold: bool = False) -> SolveResult | None:
+        """Warm-start from the pose on screen (or a cold multi-start); None when there
+        is nothing to solve for."""
+        if not self.cset.enabled():
+            self.result = None
+            return None
+        res = self.solver.solve(self.cset, x0=None if cold else self.x)
+        self._adopt(res)
+        return res
+
+    def _adopt(self, res: SolveResult) -> None:
+        self.x = res.x.copy()
+        self.result = res
+        self.changed.emit("pose")
+
+    def determined(self) -> bool:
+        """Whether the constraints pin the figure down enough for a search from the
+        prior's component means to make sense: with one or two clicks the root's depth
+        and most joints are free, and a cold start would put the figure anywhere along
+        the rays (a jump the user did not ask for)."""
+        cons = self.cset.enabled()
+        n2d = sum(1 for c in cons if isinstance(c, Point2D))
+        n3d = sum(1 for c in cons if isinstance(c, Point3D))  # fixed pins included
+        return n2d + 2 * n3d >= MIN_POINTS_FOR_SEARCH
+
+    def search_request(
+        self, hypotheses: int = 3, starts: int = 10, max_seconds: float = 5.0
+    ) -> SearchRequest | None:
+        """A snapshot for the thorough search (:func:`search`), None if there is nothing
+        to solve or too little to search with (:meth:`determined`)."""
+        if not self.cset.enabled() or not self.determined():
+            return None
+        return SearchRequest(
+            self.cset.to_dict(), self.x.copy(), self.edits, hypotheses, starts, max_seconds
+        )
+
+    def offer(self, request: SearchRequest, result: SolveResult) -> bool:
+        """Take a search result computed for ``request``: keep its hypotheses for
+        cycling, and put its best pose on screen if it is clearly better than the one
+        there.  Stale results (the user edited since) are dropped.  Returns whether the
+        result was taken."""
+        if request.version != self.edits:
+            return False
+        hyps = result.hypotheses or [result]
+        here = self.solver.energy(self.cset, self.x)[0] if self.cset.enabled() else np.inf
+        best = hyps[0]
+        if best.energy < here - ADOPT_RELATIVE_GAIN * max(1.0, abs(here)):
+            self._adopt(replace(best, hypotheses=[]))
+        current = self.x
+        # the pose on screen is hypothesis 0 unless the search found it too
+        if all(_mpjpe(self.character, h.x, current) > self.options.distinct_mpjpe for h in hyps):
+            hyps = [self.result or best] + hyps
+            hyps = sorted(hyps, key=lambda h: h.energy)
+        self.hypotheses = list(hyps)
+        self.hypothesis_index = int(
+            np.argmin([_mpjpe(self.character, h.x, current) for h in self.hypotheses])
+        )
+        self.changed.emit("hypotheses")
+        return True
+
+    def cycle_hypothesis(self, step: int = 1) -> int:
+        """Show the next (or previous) alternative pose; returns its index."""
+        if len(self.hypotheses) < 2:
+            return self.hypothesis_index
+        self.hypothesis_index = (self.hypothesis_index + step) % len(self.hypotheses)
+        self._record("alternative pose")
+        h = self.hypotheses[self.hypothesis_index]
+        self.x = h.x.copy()
+        self.result = h
+        self.changed.emit("pose")
+        self.changed.emit("hypotheses")
+        return self.hypothesis_index
+
+    # ------------------------------------------------------------------ files
+    def export_bvh(self, path: str | os.PathLike, unit: str = "cm") -> None:
+        from core.export import write_character_bvh
+
+        write_character_bvh(path, self.character, self.x[None, :], fps=30.0, unit=unit)
+
+    def save_constraints(self, path: str | os.PathLike) -> None:
+        self.cset.save(path)
+
+    def load_constraints(self, path: str | os.PathLike) -> None:
+        """Replace the constraints by a saved set (its cameras included); undoable."""
+        new = ConstraintSet.load(path, self.character)
+        sk.rederive_sketches(new)
+        if PHOTO not in new.cameras:
+            new.set_camera(PHOTO, self.camera)
+
+        def do() -> None:
+            self.cset = new
+
+        self._edit("load constraints", do)
+        self.changed.emit("camera")
+
+    def _checked_pose(self, x: Any) -> np.ndarray:
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (self.character.n_pose,) or not np.all(np.isfinite(x)):
+            raise ConstraintError(f"pose: expected {self.character.n_pose} finite numbers")
+        return x.copy()
+
+
+def default_camera(ch: Character, width: int, height: int) -> PinholeCamera:
+    """A photo's default camera (focal = image diagonal, DESIGN), aimed so that the
+    character standing in its neutral pose fills the height of the photo: the figure
+    the user starts dragging from sits on the photo, not below it."""
+    P = K.joint_positions(ch, _standing(ch))
+    centre = 0.5 * (P.min(0) + P.max(0))
+    return PinholeCamera.for_image(width, height, target=centre)
+
+
+def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
+    """The thorough search for a snapshot (runs on a worker thread: its own solver and
+    constraint set, nothing shared with the window but the read-only prior)."""
+    cset = ConstraintSet.from_dict(copy.deepcopy(request.constraints), ch, "search")
+    opts = SolveOptions(max_seconds=request.max_seconds, candidates=request.starts)
+    return Solver(ch, prior, opts).solve(cset, hypotheses=max(request.hypotheses, 1))
+
+
+def _standing(ch: Character) -> np.ndarray:
+    return ch.neutral_pose()
+
+
+def _mpjpe(ch: Character, a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(K.joint_positions(ch, a) - K.joint_positions(ch, b), axis=1).mean())
