@@ -1,0 +1,211 @@
+"""core.posing: every action of the window as a plain call (no Qt)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from core.errors import ConstraintError
+from core.posing import PHOTO, Posing, default_camera, search
+from core.prior import load_prior
+from core.resources import DEFAULT_PRIOR, resource_path
+from core.sample import sample_poses
+from core.skeleton import PHOTO_JOINTS, default_character
+
+
+@pytest.fixture(scope="module")
+def ch():
+    return default_character()
+
+
+@pytest.fixture(scope="module")
+def prior():
+    return load_prior(resource_path(DEFAULT_PRIOR))
+
+
+@pytest.fixture
+def posing(ch, prior):
+    return Posing.for_image(ch, prior, 960, 1280)
+
+
+def _truth(ch, prior, posing, seed=3):
+    """A natural pose standing where the default camera looks, and its clicks."""
+    x = sample_poses(prior, ch, 1, random_state=seed).X[0].copy()
+    x[[0, 2]] = posing.standing_pose()[[0, 2]]
+    return x, posing.landmark_pixels(x)
+
+
+def test_default_camera_frames_the_standing_figure(ch, posing):
+    uv = np.array(list(posing.landmark_pixels().values()))
+    cam = posing.camera
+    assert cam == default_camera(ch, 960, 1280)
+    assert cam.focal == pytest.approx(np.hypot(960, 1280))
+    assert uv[:, 1].min() > 0.05 * cam.height and uv[:, 1].max() < 0.95 * cam.height
+    assert abs(uv[:, 0].mean() - cam.width / 2) < 0.1 * cam.width
+
+
+def test_drag_moves_the_point_and_is_one_undo_step(posing):
+    events = []
+    posing.changed.connect(events.append)
+    start = posing.landmark_pixels()["left_wrist"].copy()
+    posing.begin_drag("left_wrist")
+    for k in range(1, 8):
+        posing.drag_to(start + [0, -20.0 * k])
+    posing.end_drag()
+    assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - (start + [0, -140])) < 1.0
+    assert len(posing.cset) == 1 and "pose" in events and "constraints" in events
+    assert posing.undo_label() == "drag left_wrist"
+    assert posing.undo() and len(posing.cset) == 0
+    assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - start) < 1e-6
+    assert posing.redo() and len(posing.cset) == 1
+    assert not posing.can_redo()
+
+
+def test_drag_without_begin_is_an_error(posing):
+    with pytest.raises(ConstraintError, match="begin_drag"):
+        posing.drag_to((1.0, 2.0))
+    with pytest.raises(ConstraintError, match="unknown body point"):
+        posing.begin_drag("left_tail")
+
+
+def test_clicks_of_a_real_pose_are_matched(ch, prior, posing):
+    x, px = _truth(ch, prior, posing)
+    for name in PHOTO_JOINTS:
+        posing.set_point2d(name, px[name])
+    got = posing.landmark_pixels()
+    err = max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS)
+    assert err < 3.0, err
+    assert posing.result is not None
+    assert posing.determined()
+
+
+def test_every_constraint_type_is_one_call(ch, posing):
+    a = posing.set_point2d("head", (480.0, 200.0))
+    assert posing.set_point2d("head", (485.0, 205.0)) == a  # moves, does not add
+    posing.add_distance2d("left_wrist", "right_wrist", 150.0)
+    posing.add_distance3d("left_ankle", "right_ankle")  # as it is now
+    posing.add_direction("left_elbow", (0, 0), (0, 10))
+    fixed = posing.pin("right_ankle")
+    knee = posing.landmark_position("left_knee") + [0.05, 0.03, 0.0]
+    posing.add_point3d("left_knee", knee)
+    kinds = sorted(c.kind for c in posing.cset)
+    assert kinds == ["distance2d", "distance3d", "fixed", "orientation2d", "point2d", "point3d"]
+    pinned = posing.cset[fixed].target
+    assert np.linalg.norm(posing.landmark_position("right_ankle") - pinned) < 0.02
+    assert np.linalg.norm(posing.landmark_position("left_knee") - knee) < 0.02
+    wrist = posing.landmark_pixels()
+    assert abs(np.linalg.norm(wrist["left_wrist"] - wrist["right_wrist"]) - 150.0) < 3.0
+    with pytest.raises(ConstraintError, match="starts no bone"):
+        posing.add_direction("head_top", (0, 0), (1, 0))
+
+
+def test_a_refused_edit_changes_nothing(posing):
+    cid = posing.set_point2d("head", (480.0, 200.0))
+    before = json.dumps(posing.cset.to_dict())
+    x = posing.x.copy()
+    n_undo = len(posing._undo)
+    with pytest.raises(ConstraintError, match="sigma"):
+        posing.set_sigma(cid, -1.0)
+    with pytest.raises(ConstraintError):
+        posing.set_point2d("head", (np.nan, 1.0))
+    with pytest.raises(ConstraintError):
+        posing.add_distance2d("left_wrist", "nowhere", 10.0)
+    with pytest.raises(ConstraintError):
+        posing.set_prior_weight(-2)
+    assert json.dumps(posing.cset.to_dict()) == before
+    assert np.array_equal(posing.x, x) and len(posing._undo) == n_undo
+
+
+def test_sigma_enable_weight_focal(posing):
+    cid = posing.set_point2d("head", (480.0, 200.0))
+    assert posing.set_sigma(cid, 5.0).sigma == 5.0
+    posing.set_enabled(cid, False)
+    assert posing.cset.enabled() == [] and posing.result is None or not posing.cset.enabled()
+    posing.set_enabled(cid, True)
+    posing.set_prior_weight(0.5)
+    assert posing.cset.prior_weight == 0.5
+    f = posing.camera.focal
+    posing.set_focal(2 * f)
+    assert posing.camera.focal == 2 * f
+    assert np.linalg.norm(posing.landmark_pixels()["head"] - [480, 200]) < 1.0
+    posing.undo()
+    assert posing.camera.focal == f
+
+
+def test_limb_sketch_pins_its_ends_and_can_be_reassigned(ch, prior, posing):
+    x, px = _truth(ch, prior, posing)
+    for name in ("head", "neck", "left_hip", "right_hip", "left_shoulder", "right_shoulder"):
+        posing.set_point2d(name, px[name])
+    stroke = np.array([px["left_shoulder"], px["left_elbow"], px["left_wrist"]])
+    dense = np.concatenate([np.linspace(stroke[i], stroke[i + 1], 15) for i in range(2)])
+    sid = posing.sketch_limb(dense, limb="left_arm")
+    derived = [c for c in posing.cset if c.source == sid]
+    assert {c.id.rsplit(".", 1)[-1] for c in derived} >= {"root", "tip"}
+    assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - px["left_wrist"]) < 10
+    posing.set_sketch_limb(sid, "right_arm")
+    assert posing.cset.sketches[0]["limb"] == "right_arm" and posing.cset.sketches[0]["id"] == sid
+    posing.remove(derived[0].id)  # a sketch's constraint removes the sketch
+    assert not posing.cset.sketches and not any(c.source == sid for c in posing.cset)
+    posing.undo()
+    assert posing.cset.sketches and posing.cset.sketches[0]["id"] == sid
+
+
+def test_spine_sketch(ch, prior, posing):
+    x, px = _truth(ch, prior, posing)
+    curve = np.linspace(px["pelvis"], px["neck_base"], 20)
+    posing.sketch_spine(curve)
+    assert sum(1 for c in posing.cset if c.source) == 4
+
+
+def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
+    assert posing.search_request() is None  # nothing to solve
+    posing.set_point2d("head", (480.0, 300.0))
+    assert posing.search_request() is None  # one click: too little to search with
+    x, px = _truth(ch, prior, posing, seed=5)
+    for name in PHOTO_JOINTS:
+        posing.set_point2d(name, px[name])
+    req = posing.search_request(hypotheses=3, starts=4)
+    res = search(ch, prior, req)
+    assert posing.offer(req, res)
+    assert posing.hypotheses and posing.energy <= res.hypotheses[0].energy + 1e-9
+    energies = [h.energy for h in posing.hypotheses]
+    assert energies == sorted(energies)
+    if len(posing.hypotheses) > 1:
+        i = posing.hypothesis_index
+        j = posing.cycle_hypothesis()
+        assert j == (i + 1) % len(posing.hypotheses)
+        assert np.array_equal(posing.x, posing.hypotheses[j].x)
+    req2 = posing.search_request()
+    posing.set_point2d("head", px["head"] + 5)
+    assert not posing.offer(req2, res)  # the user edited meanwhile
+
+
+def test_export_bvh_and_constraint_files(tmp_path, ch, posing):
+    from core.mocap.bvh import read_bvh
+
+    posing.set_point2d("head", (480.0, 300.0))
+    posing.export_bvh(tmp_path / "p.bvh")
+    clip = read_bvh(tmp_path / "p.bvh")
+    assert clip.frames.shape[0] == 1
+    posing.save_constraints(tmp_path / "c.json")
+    other = Posing.for_image(ch, posing.prior, 960, 1280)
+    other.load_constraints(tmp_path / "c.json")
+    assert [c.to_dict() for c in other.cset] == [c.to_dict() for c in posing.cset]
+    assert PHOTO in other.cset.cameras
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "posetrace-constraints", "version": 1,\n "constraints": [1]}')
+    with pytest.raises(ConstraintError, match="bad.json"):
+        other.load_constraints(bad)
+    assert len(other.cset) == 1  # unchanged
+
+
+def test_pose_checked(ch, prior):
+    from core.constraints import ConstraintSet
+
+    cset = ConstraintSet(ch, {PHOTO: default_camera(ch, 640, 480)})
+    with pytest.raises(ConstraintError, match="finite"):
+        Posing(ch, prior, cset, np.full(ch.n_pose, np.nan))
+    with pytest.raises(ConstraintError, match="camera"):
+        Posing(ch, prior, ConstraintSet(ch, {}))
