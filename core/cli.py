@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "core.commands.solve",
     "core.commands.prior_bench",
     "core.commands.train",
+    "core.commands.session",
     "core.commands.app",
 )
 

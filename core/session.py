@@ -1,0 +1,506 @@
+"""Batch annotation sessions: many photos, one constraint set and one pose each.
+
+A :class:`Session` is a plain document (no Qt) the application and the
+``posetrace session`` commands share. Every item is a photo with its constraint
+set (the ``ConstraintSet.to_dict()`` form, cameras included: each photo gets the
+default camera :meth:`PinholeCamera.for_image` of its size under the name
+``"photo"``), the solved pose (or none), a status and a note.
+
+File format (schema version 1; every field validated on load, errors name the file
+and the field, e.g. ``s.json: items[3].pose: expected 44 numbers, got 12``)::
+
+    {"format": "posetrace-session", "version": 1, "current": 0,
+     "items": [{"image": "photos/a.jpg", "status": "todo", "note": "",
+                "pose": null, "constraints": {"format": "posetrace-constraints", ...}}]}
+
+Image paths are stored relative to the session file's folder when the image is
+inside it (a session folder can be moved or shared whole), absolute otherwise; a
+missing image is not a load error (photos move, annotations must never be lost):
+:meth:`Session.missing_images` reports it.
+
+Saves are atomic (:func:`core.fileio.atomic_write_text`). :meth:`Session.autosave`
+writes the sibling ``NAME.autosave`` (e.g. ``s.json.autosave``); after a crash
+:meth:`Session.has_recovery` says whether it is newer than the session file and
+:meth:`Session.recover` loads it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from core.errors import ConstraintError, SessionError
+from core.events import Signal
+
+FORMAT = "posetrace-session"
+FORMAT_VERSION = 1
+STATUSES = ("todo", "posed", "skipped")
+AUTOSAVE_SUFFIX = ".autosave"
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+
+_ITEM_FIELDS = {"image", "constraints", "pose", "status", "note"}
+_TOP_FIELDS = {"format", "version", "current", "items"}
+
+
+@dataclass
+class SessionItem:
+    """One photo of a session (see the module doc for the meaning of each field)."""
+
+    image: str  # as written in the file: relative paths resolve against the session folder
+    constraints: dict  # ConstraintSet.to_dict() form, cameras included
+    pose: list[float] | None = None  # solved pose vector (ch.n_pose numbers)
+    status: str = "todo"  # "todo" | "posed" | "skipped"
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {
+            "image": self.image,
+            "status": self.status,
+            "note": self.note,
+            "pose": None if self.pose is None else [float(v) for v in self.pose],
+            "constraints": self.constraints,
+        }
+
+
+def image_size(path: str | os.PathLike) -> tuple[int, int]:
+    """``(width, height)`` of an image file, read with OpenCV; :class:`SessionError`
+    naming the file when it is missing or not an image OpenCV can decode."""
+    import cv2
+    import numpy as np
+
+    p = Path(path)
+    try:
+        data = np.fromfile(p, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths
+    except OSError as exc:
+        raise SessionError(f"{p}: cannot read the image ({exc.strerror or exc})") from None
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if img is None:
+        raise SessionError(f"{p}: not an image OpenCV can read")
+    return int(img.shape[1]), int(img.shape[0])
+
+
+def image_files(paths: Iterable[str | os.PathLike]) -> list[Path]:
+    """Expand folders to the images directly inside them (sorted by name, extensions in
+    :data:`IMAGE_EXTENSIONS`); files are kept as given, in order."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            out.extend(
+                sorted(
+                    (
+                        f
+                        for f in p.iterdir()
+                        if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS
+                    ),
+                    key=lambda f: f.name,
+                )
+            )
+        else:
+            out.append(p)
+    return out
+
+
+def _same_file_key(p: Path) -> str:
+    return os.path.normcase(os.path.realpath(p))
+
+
+class Session:
+    """A batch of photos to pose. A plain model: every change goes through a method that
+    validates it, marks the session dirty and emits ``changed(kind, index)`` with kind
+    one of ``added``, ``removed``, ``moved`` (index: the new position), ``selected``,
+    ``updated``, ``saved`` (index ``None``).
+
+    ``character`` validates constraints and poses (default: the shipped character).
+    Selecting an item (``select``) changes ``current`` without making the session
+    dirty: browsing is not an edit, but the next save remembers where the user was.
+    """
+
+    format = FORMAT
+    version = FORMAT_VERSION
+
+    def __init__(self, character=None) -> None:
+        if character is None:
+            from core.skeleton import default_character
+
+            character = default_character()
+        self.character = character
+        self.items: list[SessionItem] = []
+        self.current = 0
+        self.path: Path | None = None
+        self.changed = Signal()
+        self._revision = 0  # bumped on every edit
+        self._saved_revision = 0
+        self._autosaved_revision = 0
+        self._owns_autosave = False  # the autosave file holds this object's work
+
+    # --- state ----------------------------------------------------------------------
+    @classmethod
+    def new(cls, character=None) -> Session:
+        """An empty, unsaved session."""
+        return cls(character)
+
+    @property
+    def dirty(self) -> bool:
+        """Edits not yet written to :attr:`path` (by :meth:`save`)."""
+        return self._revision != self._saved_revision
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def _edit(self, kind: str, index: int | None) -> None:
+        self._revision += 1
+        self.changed.emit(kind, index)
+
+    def _check_index(self, i: int) -> int:
+        if isinstance(i, bool) or not isinstance(i, int):
+            raise SessionError(f"item index must be an integer, got {i!r}")
+        n = len(self.items)
+        if not -n <= i < n:
+            raise SessionError(f"no item {i}: the session has {n} item(s)")
+        return i % n
+
+    # --- images -----------------------------------------------------------------------
+    def add_images(self, paths: Iterable[str | os.PathLike]) -> list[int]:
+        """Add photos (folders expand to the images inside them, see :func:`image_files`).
+
+        Each image's size is read with OpenCV to make its default ``"photo"`` camera.
+        All or nothing: an unreadable image raises :class:`SessionError` naming the file
+        and nothing is added. A photo already in the session (the same file, however
+        spelled) or given twice is **skipped**, not added again: the returned indices
+        are those of the items actually added, in order.
+        """
+        from core.camera import PinholeCamera
+        from core.constraints import ConstraintSet
+
+        seen = {_same_file_key(self.resolve_image(i)) for i in range(len(self.items))}
+        new: list[SessionItem] = []
+        for p in image_files(paths):
+            key = _same_file_key(p)
+            if key in seen:
+                continue
+            w, h = image_size(p)
+            seen.add(key)
+            cs = ConstraintSet(self.character, cameras={"photo": PinholeCamera.for_image(w, h)})
+            new.append(SessionItem(image=str(Path(os.path.abspath(p))), constraints=cs.to_dict()))
+        out = []
+        for item in new:
+            self.items.append(item)
+            out.append(len(self.items) - 1)
+            self._edit("added", out[-1])
+        return out
+
+    def resolve_image(self, i: int) -> Path:
+        """The image file of item ``i``: a relative path resolves against the session
+        file's folder (the working folder while the session has never been saved)."""
+        p = Path(self.items[self._check_index(i)].image)
+        if p.is_absolute():
+            return p
+        base = self.path.parent if self.path is not None else Path.cwd()
+        return Path(os.path.abspath(base / p))
+
+    def missing_images(self) -> list[int]:
+        """Indices of the items whose image file does not exist (moved or deleted)."""
+        return [i for i in range(len(self.items)) if not self.resolve_image(i).is_file()]
+
+    # --- edits ------------------------------------------------------------------------
+    def remove(self, i: int) -> SessionItem:
+        i = self._check_index(i)
+        item = self.items.pop(i)
+        if self.current > i or self.current >= len(self.items):
+            self.current = max(0, self.current - 1)
+        self._edit("removed", i)
+        return item
+
+    def move(self, i: int, j: int) -> None:
+        """Move item ``i`` to position ``j`` (the current item stays current)."""
+        i, j = self._check_index(i), self._check_index(j)
+        if i == j:
+            return
+        cur = self.items[self.current] if self.items else None
+        self.items.insert(j, self.items.pop(i))
+        if cur is not None:
+            self.current = next(k for k, it in enumerate(self.items) if it is cur)
+        self._edit("moved", j)
+
+    def select(self, i: int) -> None:
+        """Make item ``i`` current (not an edit: the session does not become dirty)."""
+        self.current = self._check_index(i)
+        self.changed.emit("selected", self.current)
+
+    def next_todo(self, after: int | None = None) -> int | None:
+        """Index of the next item still to pose after ``after`` (default: the current
+        one), wrapping around; ``None`` when every item is posed or skipped."""
+        n = len(self.items)
+        start = self.current if after is None else after
+        for k in range(1, n + 1):
+            i = (start + k) % n
+            if self.items[i].status == "todo":
+                return i
+        return None
+
+    def update_item(self, i: int, **fields: Any) -> SessionItem:
+        """Change ``constraints`` (a dict in the ``ConstraintSet.to_dict()`` form or a
+        :class:`ConstraintSet`), ``pose`` (``ch.n_pose`` finite numbers or ``None``),
+        ``status`` (one of :data:`STATUSES`; ``"posed"`` needs a pose) and/or ``note``.
+        Everything is validated first: a bad value raises :class:`SessionError` naming
+        the item and the field and leaves the item as it was."""
+        i = self._check_index(i)
+        unknown = set(fields) - (_ITEM_FIELDS - {"image"})
+        if unknown:
+            raise SessionError(f"items[{i}]: cannot set field(s) {', '.join(sorted(unknown))}")
+        item = self.items[i]
+        where = f"items[{i}]"
+        new = dict(item.to_dict())
+        if "constraints" in fields:
+            c = fields["constraints"]
+            new["constraints"] = self._checked_constraints(
+                c.to_dict() if hasattr(c, "to_dict") else c, f"{where}.constraints"
+            )
+        if "pose" in fields:
+            new["pose"] = self._checked_pose(fields["pose"], f"{where}.pose")
+        if "status" in fields:
+            new["status"] = _checked_status(fields["status"], f"{where}.status")
+        if "note" in fields:
+            new["note"] = _checked_note(fields["note"], f"{where}.note")
+        if new["status"] == "posed" and new["pose"] is None:
+            raise SessionError(f"{where}.status: 'posed' needs a pose")
+        item.constraints, item.pose = new["constraints"], new["pose"]
+        item.status, item.note = new["status"], new["note"]
+        self._edit("updated", i)
+        return item
+
+    def constraint_set(self, i: int, ch=None):
+        """A live :class:`ConstraintSet` of item ``i`` (a copy: store edits back with
+        ``update_item(i, constraints=cset)``)."""
+        from core.constraints import ConstraintSet
+
+        i = self._check_index(i)
+        try:
+            return ConstraintSet.from_dict(
+                self.items[i].constraints, ch or self.character, f"items[{i}].constraints"
+            )
+        except ConstraintError as exc:
+            raise SessionError(str(exc)) from None
+
+    def progress(self) -> dict[str, int]:
+        """How many items have each status (every status present, zeros included)."""
+        out = dict.fromkeys(STATUSES, 0)
+        for it in self.items:
+            out[it.status] += 1
+        return out
+
+    # --- validation -------------------------------------------------------------------
+    def _checked_constraints(self, d: Any, where: str) -> dict:
+        from core.constraints import ConstraintSet
+
+        try:
+            return ConstraintSet.from_dict(d, self.character, where).to_dict()
+        except ConstraintError as exc:
+            raise SessionError(str(exc)) from None
+
+    def _checked_pose(self, pose: Any, where: str) -> list[float] | None:
+        if pose is None:
+            return None
+        n = self.character.n_pose
+        if isinstance(pose, (str, bytes, Mapping)) or not hasattr(pose, "__len__"):
+            raise SessionError(f"{where}: expected a list of {n} numbers or null")
+        vals = list(pose)
+        if len(vals) != n:
+            raise SessionError(f"{where}: expected {n} numbers, got {len(vals)}")
+        out = []
+        for k, v in enumerate(vals):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) and not _is_np_number(v):
+                raise SessionError(f"{where}[{k}]: expected a number, got {v!r}")
+            f = float(v)
+            if not math.isfinite(f):
+                raise SessionError(f"{where}[{k}]: must be finite, got {v!r}")
+            out.append(f)
+        return out
+
+    # --- files ------------------------------------------------------------------------
+    def to_dict(self, folder: Path | None = None) -> dict:
+        """The JSON document; image paths relative to ``folder`` when inside it."""
+        items = []
+        for i, it in enumerate(self.items):
+            d = it.to_dict()
+            d["image"] = self._stored_image(i, folder) if folder is not None else it.image
+            items.append(d)
+        return {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "current": self.current,
+            "items": items,
+        }
+
+    def _stored_image(self, i: int, folder: Path) -> str:
+        p = self.resolve_image(i)
+        try:
+            return p.relative_to(Path(os.path.abspath(folder))).as_posix()
+        except ValueError:
+            return str(p)
+
+    def save(self, path: str | os.PathLike | None = None) -> Path:
+        """Write the session atomically to ``path`` (default: where it was loaded or last
+        saved); image paths are rewritten relative to the new folder. Removes the
+        autosave this session wrote (it is now older than the file)."""
+        if path is None and self.path is None:
+            raise SessionError("the session has never been saved: give a file name")
+        target = Path(os.path.abspath(path if path is not None else self.path))
+        from core.fileio import atomic_write_text
+
+        d = self.to_dict(target.parent)
+        atomic_write_text(target, json.dumps(d, indent=1) + "\n")
+        old_autosave = self.autosave_path(self.path) if self.path is not None else None
+        for it, di in zip(self.items, d["items"], strict=True):
+            it.image = di["image"]
+        self.path = target
+        self._saved_revision = self._revision
+        if self._owns_autosave and old_autosave is not None:
+            try:
+                old_autosave.unlink()
+            except OSError:
+                pass
+            self._owns_autosave = False
+        self.changed.emit("saved", None)
+        return target
+
+    @staticmethod
+    def autosave_path(path: str | os.PathLike) -> Path:
+        """``s.json`` -> ``s.json.autosave`` (same folder: the rename stays atomic)."""
+        p = Path(path)
+        return p.with_name(p.name + AUTOSAVE_SUFFIX)
+
+    def autosave(self) -> bool:
+        """Write the sibling autosave file (atomic) if there are edits since the last save
+        or autosave; returns whether it wrote. A session that was never saved has no
+        file name to put an autosave beside: nothing is written (``False``)."""
+        if self.path is None or not self.dirty or self._revision == self._autosaved_revision:
+            return False
+        from core.fileio import atomic_write_text
+
+        d = self.to_dict(self.path.parent)
+        atomic_write_text(self.autosave_path(self.path), json.dumps(d, indent=1) + "\n")
+        self._autosaved_revision = self._revision
+        self._owns_autosave = True
+        return True
+
+    @classmethod
+    def has_recovery(cls, path: str | os.PathLike) -> bool:
+        """Whether an autosave newer than the session file exists (the application did
+        not save before it stopped), so :meth:`recover` would return unsaved work."""
+        a = cls.autosave_path(path)
+        try:
+            at = a.stat().st_mtime_ns
+        except OSError:
+            return False
+        try:
+            return at >= Path(path).stat().st_mtime_ns
+        except OSError:
+            return True  # the session file itself is gone: the autosave is all there is
+
+    @classmethod
+    def recover(cls, path: str | os.PathLike, ch=None) -> Session:
+        """Load the autosave of ``path`` as the session ``path`` (dirty: saving writes
+        ``path`` and removes the autosave). Errors name the autosave file."""
+        a = cls.autosave_path(path)
+        s = cls.load(a, ch)
+        s.path = Path(os.path.abspath(path))
+        s._revision = s._saved_revision + 1
+        s._autosaved_revision = s._revision
+        s._owns_autosave = True
+        return s
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, ch=None) -> Session:
+        """Read and validate a session file. Errors (:class:`SessionError`) name the file
+        and the field (``s.json: items[3].pose: ...``) or, for malformed JSON, the line.
+        Missing images are not errors: see :meth:`missing_images`."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8-sig")
+        except OSError as exc:
+            raise SessionError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        except UnicodeDecodeError as exc:
+            raise SessionError(
+                f"{path}: not UTF-8 text (byte {exc.start}): a session is a JSON file"
+            ) from None
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise SessionError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+        s = cls(ch)
+        try:
+            s._read(d)
+        except SessionError as exc:
+            raise SessionError(f"{path}: {exc}") from None
+        s.path = Path(os.path.abspath(path))
+        return s
+
+    def _read(self, d: Any) -> None:
+        if not isinstance(d, Mapping):
+            raise SessionError(f"expected a JSON object, got {type(d).__name__}")
+        if d.get("format") != FORMAT:
+            raise SessionError(f"field 'format': expected {FORMAT!r}, got {d.get('format')!r}")
+        if d.get("version") != FORMAT_VERSION:
+            raise SessionError(
+                f"field 'version': unsupported {d.get('version')!r}"
+                f" (this posetrace reads {FORMAT_VERSION})"
+            )
+        unknown = set(d) - _TOP_FIELDS
+        if unknown:
+            raise SessionError(f"unknown field(s) {', '.join(sorted(unknown))}")
+        raw = d.get("items", [])
+        if not isinstance(raw, list):
+            raise SessionError("field 'items': expected a list")
+        items = [self._read_item(r, f"items[{i}]") for i, r in enumerate(raw)]
+        cur = d.get("current", 0)
+        if isinstance(cur, bool) or not isinstance(cur, int):
+            raise SessionError(f"field 'current': expected an integer, got {cur!r}")
+        if items and not 0 <= cur < len(items) or not items and cur != 0:
+            raise SessionError(f"field 'current': {cur} is not an item (0..{len(items) - 1})")
+        self.items, self.current = items, cur
+
+    def _read_item(self, r: Any, where: str) -> SessionItem:
+        if not isinstance(r, Mapping):
+            raise SessionError(f"{where}: expected an object, got {type(r).__name__}")
+        unknown = set(r) - _ITEM_FIELDS
+        if unknown:
+            raise SessionError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}")
+        image = r.get("image")
+        if not isinstance(image, str) or not image:
+            raise SessionError(f"{where}.image: expected a file path, got {image!r}")
+        if "constraints" not in r:
+            raise SessionError(f"{where}.constraints: missing")
+        item = SessionItem(
+            image=image,
+            constraints=self._checked_constraints(r["constraints"], f"{where}.constraints"),
+            pose=self._checked_pose(r.get("pose"), f"{where}.pose"),
+            status=_checked_status(r.get("status", "todo"), f"{where}.status"),
+            note=_checked_note(r.get("note", ""), f"{where}.note"),
+        )
+        if item.status == "posed" and item.pose is None:
+            raise SessionError(f"{where}.status: 'posed' needs a pose")
+        return item
+
+
+def _is_np_number(v: Any) -> bool:
+    import numpy as np
+
+    return isinstance(v, np.number) and not isinstance(v, np.complexfloating)
+
+
+def _checked_status(v: Any, where: str) -> str:
+    if v not in STATUSES:
+        raise SessionError(f"{where}: expected one of {', '.join(STATUSES)}, got {v!r}")
+    return str(v)
+
+
+def _checked_note(v: Any, where: str) -> str:
+    if not isinstance(v, str):
+        raise SessionError(f"{where}: expected a string, got {v!r}")
+    return v
