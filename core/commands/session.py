@@ -251,7 +251,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
         for i, it in enumerate(s.items)
         if it.status != "skipped"
         and not (args.only_todo and it.status == "posed")
-        and any(c.get("enabled", True) for c in it.constraints.get("constraints", []))
+        and (
+            any(c.get("enabled", True) for c in it.constraints.get("constraints", []))
+            or it.constraints.get("sketches")  # hand-written strokes: derived below
+        )
     ]
     if not todo:
         print(f"{args.session}: nothing to solve", file=sys.stderr)
