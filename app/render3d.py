@@ -1,0 +1,517 @@
+"""The live 3D view's renderer: the character's pose as shaded solids, offscreen.
+
+The view re-renders while the user drags, so nothing is rebuilt per frame: the
+scene holds one unit cylinder and one unit sphere mesh per colour group (left,
+right, centre, highlight, ghost, target), each drawn *instanced*, and a frame
+only rewrites the groups' instance matrices (a cylinder scaled and rotated onto
+each bone, a sphere scaled onto each joint). That is about ten draw calls per
+frame whatever the pose or the number of ghosts (pyrender binds the shader and
+sets every light's uniforms per node, in Python). On software Mesa (llvmpipe, 2
+cores) what remains is the rasterising: 4x multisampling costs about 2.5x (see
+:attr:`SkeletonRenderer.antialias`), and a filled floor plane cost more than the
+figure, hence a floor of grid lines only.
+
+Geometry comes from :mod:`core.kinematics` (no math here): a bone is drawn from
+its joint to its end (``joint + W_j bone_j``, the child joint for inner bones,
+the tip for the head, toes and fingers), so every CMU bone is drawn once.
+
+Pixels agree with :class:`core.camera.PinholeCamera`: the pyrender camera is an
+``IntrinsicsCamera`` built from ``orbit.camera(w, h).gl_intrinsics()`` and posed by
+``camera_to_world_gl()``, so a joint projected by ``camera.project`` is where it is
+drawn.
+
+The GL context belongs to the thread that first renders; use one renderer from
+one thread. On Linux with no ``PYOPENGL_PLATFORM`` set, EGL is chosen (headless,
+works with Mesa's software renderer) before pyrender is first imported.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from core import kinematics as K
+from core.camera import OrbitCamera
+from core.plot import LEFT, RIGHT, _side
+from core.skeleton import Character
+
+
+def _rgb(bgr: tuple[int, int, int], alpha: float = 1.0) -> tuple[float, float, float, float]:
+    b, g, r = bgr
+    return (r / 255.0, g / 255.0, b / 255.0, alpha)
+
+
+#: Colours as displayed (sRGB, 0..1, and alpha). Left / right as in core.plot's pictures.
+COLOURS: dict[str, tuple[float, float, float, float]] = {
+    "left": _rgb(LEFT),
+    "right": _rgb(RIGHT),
+    "centre": (0.45, 0.45, 0.48, 1.0),
+    "highlight": (1.0, 0.78, 0.05, 1.0),
+    "ghost": (0.55, 0.6, 0.7, 0.45),
+    "target": (0.85, 0.1, 0.75, 1.0),
+    "grid": (0.62, 0.62, 0.6, 1.0),
+}
+BACKGROUND = (0.93, 0.93, 0.92)
+
+BONE_RADIUS = 0.022
+JOINT_RADIUS = 0.032
+HEAD_RADIUS = 0.095
+HIGHLIGHT_RADIUS = 0.05
+TARGET_RADIUS = 0.025
+GRID_CELL = 0.5  # metres
+GRID_CELLS = 8  # per side: a 4 m x 4 m grid
+
+CYLINDER_SECTIONS = 10
+
+_GROUPS = ("left", "right", "centre")
+
+
+def side_of(name: str) -> str:
+    """'left', 'right' or 'centre' for a CMU joint name (core.plot's rule)."""
+    c = _side(name)
+    return "left" if c is LEFT else "right" if c is RIGHT else "centre"
+
+
+def _bone_matrices(a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:
+    """(n,4,4) instance matrices taking the unit cylinder (radius 1, z in [0, 1]) onto
+    the segments a -> b."""
+    d = b - a
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    z = d / np.maximum(length, 1e-12)
+    helper = np.where(np.abs(z[:, 1:2]) < 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    M = np.zeros((len(a), 4, 4))
+    M[:, :3, 0] = x * radius
+    M[:, :3, 1] = y * radius
+    M[:, :3, 2] = d
+    M[:, :3, 3] = a
+    M[:, 3, 3] = 1.0
+    return M
+
+
+def _sphere_matrices(p: np.ndarray, radius: np.ndarray | float) -> np.ndarray:
+    """(n,4,4) instance matrices taking the unit sphere onto spheres at p."""
+    M = np.zeros((len(p), 4, 4))
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(p),))
+    M[:, 0, 0] = M[:, 1, 1] = M[:, 2, 2] = r
+    M[:, :3, 3] = p
+    M[:, 3, 3] = 1.0
+    return M
+
+
+class SkeletonRenderer:
+    """Offscreen pyrender renderer of the character's pose for the 3D view.
+
+    Construction is cheap; the GL context, the meshes and the scene are made on
+    the first :meth:`render` (which raises :class:`RuntimeError` when no OpenGL
+    context can be created, so the caller can fall back).
+    """
+
+    def __init__(
+        self, ch: Character, width: int = 640, height: int = 480, *, antialias: bool = True
+    ):
+        self.ch = ch
+        self._antialias = bool(antialias)
+        self.width, self.height = self._size(width, height)
+        names = ch.names
+        bones = [j for j, jt in enumerate(ch.joints) if np.linalg.norm(jt.bone) > 1e-9]
+        self._bone_joints = {
+            g: np.array([j for j in bones if side_of(names[j]) == g], int) for g in _GROUPS
+        }
+        # One sphere per distinct joint position (root and hip joints coincide, so do
+        # the neck base and the clavicles): the first joint there gives the colour.
+        P0 = K.joint_positions(ch, ch.rest_pose())
+        keep: list[int] = []
+        for j in range(ch.n_joints):
+            if not any(np.linalg.norm(P0[j] - P0[k]) < 1e-6 for k in keep):
+                keep.append(j)
+        self._head_point = K.compile_points(ch, ["head.mid"]) if "head" in ch.index else None
+        self._sphere_joints = {
+            g: np.array([j for j in keep if side_of(names[j]) == g], int) for g in _GROUPS
+        }
+        self._all_bones = np.array(bones, int)
+        self._all_spheres = np.array(keep, int)
+        self._highlight_cache: dict[tuple[str, ...], K.PointSet] = {}
+        self._renderer: Any = None
+        self._scene: Any = None
+
+    # ------------------------------------------------------------------ public
+    def resize(self, width: int, height: int) -> None:
+        """Set the image size of the next renders."""
+        self.width, self.height = self._size(width, height)
+        if self._renderer is not None:
+            self._renderer.viewport_width = self.width
+            self._renderer.viewport_height = self.height
+
+    @property
+    def antialias(self) -> bool:
+        """4x multisampling. On software Mesa it costs about 2.5x the frame time, so the
+        view may switch it off while the user drags and back on when they let go."""
+        return self._antialias
+
+    @antialias.setter
+    def antialias(self, on: bool) -> None:
+        on = bool(on)
+        if on != self._antialias and self._renderer is not None:
+            # pyrender rebuilds its framebuffers when their recorded size mismatches.
+            self._renderer._renderer._main_fb_dims = (None, None)
+        self._antialias = on
+
+    def render(
+        self,
+        x: np.ndarray,
+        orbit: OrbitCamera,
+        *,
+        ghosts: Sequence[np.ndarray] = (),
+        highlight: Sequence[str] = (),
+        targets3d: np.ndarray | None = None,
+        floor: float | None = None,
+    ) -> np.ndarray:
+        """The pose ``x`` seen through ``orbit``: an (H, W, 3) uint8 RGB image.
+
+        ``ghosts``: other poses drawn translucent; ``highlight``: body points (joint
+        names, landmarks such as ``left_knee``, ``joint.mid``) drawn as larger spheres in
+        the accent colour; ``targets3d``: (N,3) points drawn as small markers;
+        ``floor``: the grid's height (default: the lowest point of the pose's figure).
+        Raises ValueError for a pose of the wrong length or with NaN / infinity.
+        """
+        x = self._check_pose(x, "pose x")
+        ghosts = [self._check_pose(g, f"ghosts[{i}]") for i, g in enumerate(ghosts)]
+        hl = self._highlight_points(highlight)
+        targets = self._check_targets(targets3d)
+        if floor is not None and not np.isfinite(floor):
+            raise ValueError(f"floor: must be a finite height, got {floor!r}")
+        self._ensure_scene()
+        try:
+            self._update_scene(x, orbit, ghosts, hl, targets, floor)
+            color, _ = self._draw()
+        except Exception as e:  # a lost context, a driver error: say what failed
+            raise RuntimeError(f"3D view: OpenGL rendering failed ({type(e).__name__}: {e})") from e
+        return np.ascontiguousarray(color[:, :, :3])
+
+    def _update_scene(
+        self,
+        x: np.ndarray,
+        orbit: OrbitCamera,
+        ghosts: list[np.ndarray],
+        hl: K.PointSet | None,
+        targets: np.ndarray | None,
+        floor: float | None,
+    ) -> None:
+        """New instance matrices for every group, the floor's height, the camera."""
+        cam = orbit.camera(self.width, self.height)
+
+        P, W = K.world_transforms(self.ch, x)
+        ends = P + np.einsum("jik,jk->ji", W, self._bone_vectors)
+        for g in _GROUPS:
+            js = self._bone_joints[g]
+            self._set(f"bone.{g}", _bone_matrices(P[js], ends[js], BONE_RADIUS))
+            ss = self._sphere_joints[g]
+            self._set(f"joint.{g}", _sphere_matrices(P[ss], self._sphere_radii[g]))
+        if self._head_point is not None:
+            head = K.point_positions(self.ch, x, self._head_point)
+            self._set("head", _sphere_matrices(head, HEAD_RADIUS))
+
+        gb, gs = [], []
+        for g in ghosts:
+            Pg, Wg = K.world_transforms(self.ch, g)
+            eg = Pg + np.einsum("jik,jk->ji", Wg, self._bone_vectors)
+            b = self._all_bones
+            gb.append(_bone_matrices(Pg[b], eg[b], BONE_RADIUS))
+            s = self._all_spheres
+            gs.append(_sphere_matrices(Pg[s], self._ghost_radii))
+            if self._head_point is not None:
+                gs.append(
+                    _sphere_matrices(K.point_positions(self.ch, g, self._head_point), HEAD_RADIUS)
+                )
+        self._set("bone.ghost", np.concatenate(gb) if gb else None)
+        self._set("joint.ghost", np.concatenate(gs) if gs else None)
+
+        if hl is not None:
+            self._set(
+                "highlight", _sphere_matrices(K.point_positions(self.ch, x, hl), HIGHLIGHT_RADIUS)
+            )
+        else:
+            self._set("highlight", None)
+        self._set("target", None if targets is None else _sphere_matrices(targets, TARGET_RADIUS))
+
+        if floor is None:
+            floor = float(min(P[:, 1].min(), ends[self._all_bones, 1].min())) - JOINT_RADIUS
+        cx = GRID_CELL * np.round(P[0, 0] / GRID_CELL)
+        cz = GRID_CELL * np.round(P[0, 2] / GRID_CELL)
+        floor_pose = np.eye(4)
+        floor_pose[:3, 3] = (cx, floor, cz)
+        self._scene.set_pose(self._floor_node, floor_pose)
+
+        for key, value in cam.gl_intrinsics().items():  # fx, fy, cx, cy, znear, zfar
+            setattr(self._camera, key, value)
+        self._scene.set_pose(self._camera_node, cam.camera_to_world_gl())
+
+    def _draw(self) -> tuple[np.ndarray, np.ndarray]:
+        """pyrender's render, with the multisample count this renderer wants.
+
+        pyrender 0.1.45 (its last release) always makes 4x multisampled framebuffers;
+        the sample count is swapped in only for the duration of this call, when the
+        framebuffers are (re)made, so no other pyrender renderer is affected.
+        """
+        import pyrender.renderer as pr
+
+        original = pr.glRenderbufferStorageMultisample
+        samples = 4 if self._antialias else 0
+
+        def storage(target, _samples, fmt, width, height):
+            return original(target, samples, fmt, width, height)
+
+        pr.glRenderbufferStorageMultisample = storage
+        try:
+            return self._renderer.render(self._scene)
+        finally:
+            pr.glRenderbufferStorageMultisample = original
+
+    def close(self) -> None:
+        """Release the GL context (safe to call twice; a later render makes a new one)."""
+        r, self._renderer = self._renderer, None
+        if r is not None:
+            try:
+                _delete_offscreen(r)
+            except Exception:  # the context may already be gone; nothing left to free
+                pass
+
+    def __del__(self) -> None:  # best effort: a renderer dropped without close()
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ checks
+    @staticmethod
+    def _size(width: int, height: int) -> tuple[int, int]:
+        w, h = int(width), int(height)
+        if w != width or h != height or w < 1 or h < 1:
+            raise ValueError(
+                f"image size: width and height must be positive integers, got {width}x{height}"
+            )
+        return w, h
+
+    def _check_pose(self, x: Any, what: str) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.ch.n_pose,):
+            raise ValueError(
+                f"{what}: pose vector must have shape ({self.ch.n_pose},) (6 + D), got {x.shape}"
+            )
+        bad = np.flatnonzero(~np.isfinite(x))
+        if len(bad):
+            raise ValueError(f"{what}: contains NaN or infinity at index {int(bad[0])}")
+        return x
+
+    def _check_targets(self, t: Any) -> np.ndarray | None:
+        if t is None:
+            return None
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 2 or t.shape[1] != 3:
+            raise ValueError(f"targets3d: expected shape (N, 3), got {t.shape}")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("targets3d: contains NaN or infinity")
+        return t if len(t) else None
+
+    def _highlight_points(self, names: Sequence[str]) -> K.PointSet | None:
+        if isinstance(names, str):
+            names = (names,)
+        key = tuple(str(n) for n in names)
+        if not key:
+            return None
+        ps = self._highlight_cache.get(key)
+        if ps is None:
+            try:
+                ps = K.compile_points(self.ch, list(key))
+            except KeyError as e:
+                raise ValueError(f"highlight: {e.args[0] if e.args else e}") from None
+            if len(self._highlight_cache) > 64:
+                self._highlight_cache.clear()
+            self._highlight_cache[key] = ps
+        return ps
+
+    # ------------------------------------------------------------------ scene
+    def _ensure_scene(self) -> None:
+        if self._scene is None:
+            self._build_scene()
+        if self._renderer is None:
+            pyrender = _import_pyrender()
+            try:
+                self._renderer = pyrender.OffscreenRenderer(self.width, self.height)
+            except Exception as e:
+                raise RuntimeError(
+                    "3D view: could not create an offscreen OpenGL context "
+                    f"(PYOPENGL_PLATFORM={os.environ.get('PYOPENGL_PLATFORM', 'unset')}): "
+                    f"{type(e).__name__}: {e}"
+                ) from e
+
+    def _build_scene(self) -> None:
+        pyrender = _import_pyrender()
+        import trimesh
+
+        ch = self.ch
+        self._bone_vectors = np.array([jt.bone for jt in ch.joints], dtype=float)
+        radius = np.full(ch.n_joints, JOINT_RADIUS)
+        # Small end joints (hands, fingers, thumbs, toes) as thin as the bones.
+        for j in range(ch.n_joints):
+            if not ch.children(j) or ch.joints[j].name.endswith(("hand", "wrist")):
+                radius[j] = BONE_RADIUS * 1.1
+        self._sphere_radii = {g: radius[self._sphere_joints[g]] for g in _GROUPS}
+        self._ghost_radii = radius[self._all_spheres]
+
+        # Few triangles: on software Mesa the cost per triangle, not per pixel, is what
+        # dominates a frame this size (a joint sphere is ~12 px across at 3 m).
+        cyl = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=CYLINDER_SECTIONS)
+        cyl.apply_translation((0.0, 0.0, 0.5))
+        sph = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+        head = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+
+        def material(name: str):
+            rgba = COLOURS[name]
+            # pyrender shades in linear light and writes colour ** (1 / 2.2): linearise,
+            # so a fully lit surface shows the colour as given.
+            return pyrender.MetallicRoughnessMaterial(
+                baseColorFactor=(*np.power(rgba[:3], 2.2), rgba[3]),
+                metallicFactor=0.0,
+                roughnessFactor=0.75,
+                alphaMode="BLEND" if rgba[3] < 1.0 else "OPAQUE",
+            )
+
+        scene = pyrender.Scene(bg_color=(*BACKGROUND, 1.0), ambient_light=(0.3, 0.3, 0.3))
+        self._prims: dict[str, Any] = {}
+        self._meshes: dict[str, Any] = {}
+        groups = [(f"bone.{g}", cyl, g) for g in _GROUPS]
+        groups += [(f"joint.{g}", sph, g) for g in _GROUPS]
+        groups += [("head", head, "centre"), ("bone.ghost", cyl, "ghost")]
+        groups += [("joint.ghost", sph, "ghost"), ("highlight", sph, "highlight")]
+        groups += [("target", sph, "target")]
+        for key, geom, colour in groups:
+            prim = pyrender.Primitive(
+                positions=geom.vertices,
+                normals=geom.vertex_normals,
+                indices=geom.faces,
+                material=material(colour),
+                poses=np.eye(4)[None],
+            )
+            mesh = pyrender.Mesh([prim], is_visible=False)
+            self._prims[key], self._meshes[key] = prim, mesh
+            scene.add(mesh)
+
+        self._floor_node = scene.add(self._floor_mesh(pyrender, material))
+        self._camera = pyrender.IntrinsicsCamera(fx=500.0, fy=500.0, cx=320.0, cy=240.0)
+        self._camera_node = scene.add(self._camera)
+        # Key light over the viewer's left shoulder (moves with the camera, so the
+        # figure stays readable from every side) and a weak light from straight above.
+        key = pyrender.DirectionalLight(color=np.ones(3), intensity=2.0)
+        key_pose = np.eye(4)
+        key_pose[:3, :3] = _rot_x(np.deg2rad(-35.0)) @ _rot_y(np.deg2rad(-30.0))
+        scene.add(key, pose=key_pose, parent_node=self._camera_node)
+        top = pyrender.DirectionalLight(color=np.ones(3), intensity=0.8)
+        scene.add(top, pose=np.block([[_rot_x(-np.pi / 2), np.zeros((3, 1))], [0, 0, 0, 1]]))
+        self._scene = scene
+
+    @staticmethod
+    def _floor_mesh(pyrender: Any, material: Any) -> Any:
+        """The floor: a grid of GL lines (1 px), centred at 0.
+
+        Lines, not a filled plane or thin quads: a plane shaded over half the image
+        cost more than the whole figure on software Mesa.
+        """
+        half = GRID_CELL * GRID_CELLS / 2.0
+        V = []
+        for t in np.linspace(-half, half, GRID_CELLS + 1):
+            V += [(t, 0.0, -half), (t, 0.0, half), (-half, 0.0, t), (half, 0.0, t)]
+        V = np.array(V)
+        grid = pyrender.Primitive(
+            positions=V,
+            normals=np.tile([0.0, 1.0, 0.0], (len(V), 1)),
+            material=material("grid"),
+            mode=pyrender.constants.GLTF.LINES,
+        )
+        return pyrender.Mesh([grid])
+
+    def _set(self, key: str, M: np.ndarray | None) -> None:
+        """Give a group new instance matrices (None or empty: hide it)."""
+        mesh, prim = self._meshes[key], self._prims[key]
+        if M is None or len(M) == 0:
+            mesh.is_visible = False
+            return
+        mesh.is_visible = True
+        prim.poses = M
+        _upload_instances(self._renderer, prim)
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _upload_instances(renderer: Any, prim: Any) -> None:
+    """Rewrite an uploaded primitive's instance-matrix buffer in place.
+
+    pyrender (0.1.45, its last release) uploads ``Primitive.poses`` once, when the
+    primitive first enters a context, into its second buffer; it has no public way
+    to update them. A primitive not yet uploaded needs nothing: its new poses go up
+    with it on the next render.
+    """
+    if renderer is None or getattr(prim, "_vaid", None) is None:
+        return
+    from OpenGL.GL import GL_ARRAY_BUFFER, GL_DYNAMIC_DRAW, glBindBuffer, glBufferData
+
+    data = np.ascontiguousarray(np.transpose(prim.poses, (0, 2, 1)), dtype=np.float32)
+    renderer._platform.make_current()
+    glBindBuffer(GL_ARRAY_BUFFER, prim._buffers[1])
+    glBufferData(GL_ARRAY_BUFFER, data.nbytes, data, GL_DYNAMIC_DRAW)
+    glBindBuffer(GL_ARRAY_BUFFER, 0)
+
+
+def _delete_offscreen(r: Any) -> None:
+    """Free an OffscreenRenderer without breaking the process's other ones.
+
+    pyrender's EGL platform ends ``delete`` with ``eglTerminate`` on the display, which
+    every EGL context of the process shares: closing one renderer would kill the
+    others (seen here: the next render failed in eglMakeCurrent, EGL_BAD_DISPLAY).
+    So for EGL only the context is destroyed and the display stays initialised.
+    """
+    platform = getattr(r, "_platform", None)
+    if type(platform).__name__ != "EGLPlatform":
+        r.delete()
+        return
+    from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglDestroyContext, eglMakeCurrent
+
+    platform.make_current()
+    r._renderer.delete()
+    display, context = platform._egl_display, platform._egl_context
+    eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+    if context is not None:
+        eglDestroyContext(display, context)
+    platform._egl_context = platform._egl_display = None  # its __del__ must not terminate
+    r._renderer = r._platform = None
+
+
+def _import_pyrender() -> Any:
+    """pyrender, with EGL chosen on Linux when nothing else was asked for; an import
+    failure (no GL library, a broken platform) becomes a RuntimeError that says so."""
+    if sys.platform.startswith("linux"):
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    try:
+        import pyrender
+    except Exception as e:
+        raise RuntimeError(
+            "3D view: pyrender/OpenGL could not be loaded "
+            f"(PYOPENGL_PLATFORM={os.environ.get('PYOPENGL_PLATFORM', 'unset')}): "
+            f"{type(e).__name__}: {e}"
+        ) from e
+    return pyrender

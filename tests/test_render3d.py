@@ -1,0 +1,292 @@
+"""The 3D view's renderer (app.render3d): pixels against the camera, pose changes,
+ghosts / highlights / targets, resizing, closing and bad input.
+
+Needs an OpenGL context (EGL; Mesa's software renderer is enough); skips with the
+reason when none can be made.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from app.render3d import BACKGROUND, COLOURS, SkeletonRenderer  # noqa: E402
+from core import kinematics as K  # noqa: E402
+from core.camera import OrbitCamera  # noqa: E402
+from core.skeleton import default_character  # noqa: E402
+
+W, H = 480, 360
+FRONT = OrbitCamera(azimuth=0.0, elevation=0.0, distance=3.5, target=(0.0, 0.9, 0.0))
+BG = np.array(BACKGROUND) * 255.0
+
+
+@pytest.fixture(scope="module")
+def ch():
+    return default_character()
+
+
+@pytest.fixture(scope="module")
+def renderer(ch):
+    r = SkeletonRenderer(ch, W, H)
+    try:
+        r.render(ch.rest_pose(), FRONT)
+    except RuntimeError as e:
+        pytest.skip(f"no OpenGL context for pyrender: {e}")
+    yield r
+    r.close()
+
+
+def figure_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels clearly unlike the background (the grid is light grey, thin)."""
+    return np.abs(img.astype(float) - BG).max(axis=2) > 60
+
+
+def saturated(img: np.ndarray) -> np.ndarray:
+    """Coloured pixels: the left / right limbs, highlights, targets (not greys)."""
+    f = img.astype(int)
+    return (f.max(axis=2) - f.min(axis=2)) > 60
+
+
+def colour_mask(img: np.ndarray, name: str, tol: float = 0.3) -> np.ndarray:
+    """Pixels whose chromaticity matches COLOURS[name] (lighting scales brightness)."""
+    ref = np.array(COLOURS[name][:3])
+    ref = ref / ref.sum()
+    f = img.astype(float) + 1e-6
+    chroma = f / f.sum(axis=2, keepdims=True)
+    return (np.abs(chroma - ref).sum(axis=2) < tol * 0.5) & (f.max(axis=2) > 80) & saturated(img)
+
+
+def centroid(mask: np.ndarray) -> np.ndarray:
+    v, u = np.nonzero(mask)
+    assert len(u) > 0, "no pixels of that colour"
+    return np.array([u.mean(), v.mean()])
+
+
+def test_image_shape_dtype_and_not_blank(renderer, ch):
+    img = renderer.render(ch.rest_pose(), FRONT)
+    assert img.shape == (H, W, 3) and img.dtype == np.uint8
+    assert figure_mask(img).sum() > 2000
+    # the corner is background
+    assert np.abs(img[2, 2].astype(float) - BG).max() < 3
+
+
+def test_left_and_right_sides_have_their_colours(renderer, ch):
+    """Front view: the character faces +Z (the camera), so its left is image right."""
+    img = renderer.render(ch.rest_pose(), FRONT)
+    left, right = colour_mask(img, "left"), colour_mask(img, "right")
+    assert left.sum() > 300 and right.sum() > 300
+    assert centroid(left)[0] > W / 2 > centroid(right)[0]
+
+
+@pytest.mark.parametrize(
+    "orbit, size",
+    [
+        (OrbitCamera(azimuth=35.0, elevation=20.0, distance=3.0, target=(0.1, 1.0, 0.0)), (W, H)),
+        (OrbitCamera(azimuth=-120.0, elevation=-10.0, distance=2.5, fov_y=55.0), (300, 420)),
+    ],
+)
+def test_joint_lands_where_the_camera_projects_it(renderer, ch, orbit, size):
+    x = ch.rest_pose()
+    x[0] = 0.2
+    renderer.resize(*size)
+    try:
+        img = renderer.render(x, orbit, highlight=["lradius"])
+    finally:
+        renderer.resize(W, H)
+    cam = orbit.camera(*size)
+    P = K.joint_positions(ch, x)[ch.joint_index("lradius")]
+    found = centroid(colour_mask(img, "highlight"))
+    expected = cam.project(P)
+    assert np.linalg.norm(found - expected) < 2.0, (found, expected)
+    # the check can tell cameras apart: a 5 degree turn is many pixels off
+    other = orbit.orbit(15.0, 0.0).camera(*size).project(P)
+    assert np.linalg.norm(found - other) > 8.0
+
+
+def test_target_marker_lands_on_its_projection(renderer, ch):
+    orbit = OrbitCamera(azimuth=60.0, elevation=15.0, distance=3.0, target=(0.0, 0.9, 0.0))
+    target = np.array([[0.6, 1.7, 0.4]])
+    img = renderer.render(ch.rest_pose(), orbit, targets3d=target)
+    found = centroid(colour_mask(img, "target"))
+    assert np.linalg.norm(found - orbit.camera(W, H).project(target[0])) < 2.0
+    assert not colour_mask(renderer.render(ch.rest_pose(), orbit), "target").any()
+
+
+def test_raising_an_arm_changes_the_arm_region(renderer, ch):
+    down = ch.neutral_pose()  # arms hanging
+    up = down.copy()
+    up[6:][ch.coords_of("lhumerus")] = ch.rest_coordinates()[ch.coords_of("lhumerus")]  # T
+    a, b = renderer.render(down, FRONT), renderer.render(up, FRONT)
+    changed = np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 30
+    assert changed.sum() > 300
+    cam = FRONT.camera(W, H)
+    arm = [ch.joint_index(n) for n in ("lhumerus", "lradius", "lwrist", "lfingers")]
+    uv = np.vstack([cam.project(K.joint_positions(ch, p)[arm]) for p in (down, up)])
+    (u0, v0), (u1, v1) = uv.min(0) - 25, uv.max(0) + 25
+    box = np.zeros_like(changed)
+    box[int(max(v0, 0)) : int(v1), int(max(u0, 0)) : int(u1)] = True
+    assert changed[box].sum() > 0.95 * changed.sum()
+
+
+def test_orbiting_90_degrees_changes_the_silhouette_width(renderer, ch):
+    x = ch.rest_pose()  # T-pose: arms span ~1.6 m, the body is ~0.3 m deep
+
+    def width(orbit):
+        cols = np.flatnonzero(saturated(renderer.render(x, orbit)).any(axis=0))
+        return cols.max() - cols.min()
+
+    front, side = width(FRONT), width(FRONT.orbit(90.0, 0.0))
+    assert front > 2.5 * side, (front, side)
+
+
+def test_ghosts_render_muted_and_where_they_are(renderer, ch):
+    x = ch.neutral_pose()  # arms down: the figure is narrow
+    ghost = x.copy()
+    ghost[0] += 1.1  # beside the figure, to the image right
+    cam = FRONT.camera(W, H)
+    u_main = cam.project(K.joint_positions(ch, x))[:, 0]
+    u_ghost = cam.project(K.joint_positions(ch, ghost))[:, 0]
+    assert u_main.max() + 20 < u_ghost.min()
+    plain = renderer.render(x, FRONT)
+    with_ghost = renderer.render(x, FRONT, ghosts=[ghost])
+    diff = np.abs(plain.astype(int) - with_ghost.astype(int)).max(axis=2) > 15
+    assert diff.sum() > 500
+    assert np.nonzero(diff)[1].min() > u_main.max()  # the change is where the ghost is
+    # muted: the ghost's pixels are neither the left nor the right colour
+    region = with_ghost[:, int(u_main.max()) + 10 :]
+    assert not colour_mask(region, "left").any() and not colour_mask(region, "right").any()
+    # two ghosts draw two figures
+    other = ghost.copy()
+    other[0] = -1.1
+    two = renderer.render(x, FRONT, ghosts=[ghost, other])
+    assert (np.abs(two.astype(int) - plain.astype(int)).max(axis=2) > 15).sum() > 1.6 * diff.sum()
+
+
+def test_highlights_follow_the_names_given(renderer, ch):
+    x = ch.rest_pose()
+    assert not colour_mask(renderer.render(x, FRONT), "highlight").any()
+    for names in (["lradius"], ["lradius", "rradius", "ltibia"], ["left_knee"]):
+        mask = colour_mask(renderer.render(x, FRONT, highlight=names), "highlight")
+        n, _ = cv2.connectedComponents(mask.astype(np.uint8))
+        assert n - 1 == len(names), names
+    with pytest.raises(ValueError, match="nosuchjoint"):
+        renderer.render(x, FRONT, highlight=["nosuchjoint"])
+
+
+def test_floor_follows_the_lowest_point(renderer, ch):
+    """Lifting the pose and the camera together changes nothing (the grid moves along);
+    with a fixed floor height it does."""
+    x = ch.rest_pose()
+    lifted = x.copy()
+    lifted[1] += 0.5
+    orbit = OrbitCamera(azimuth=20.0, elevation=25.0, distance=3.5, target=(0.0, 0.9, 0.0))
+    orbit_lifted = OrbitCamera(azimuth=20.0, elevation=25.0, distance=3.5, target=(0.0, 1.4, 0.0))
+    a = renderer.render(x, orbit)
+    b = renderer.render(lifted, orbit_lifted)
+    assert (np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 30).mean() < 1e-3
+    c = renderer.render(lifted, orbit_lifted, floor=0.0)
+    assert (np.abs(a.astype(int) - c.astype(int)).max(axis=2) > 30).sum() > 200
+
+
+def test_antialias_switch(renderer, ch):
+    x = ch.rest_pose()
+    smooth = renderer.render(x, FRONT)
+    renderer.antialias = False
+    try:
+        jagged = renderer.render(x, FRONT)
+    finally:
+        renderer.antialias = True
+    assert jagged.shape == smooth.shape and not np.array_equal(jagged, smooth)
+    assert np.array_equal(renderer.render(x, FRONT), smooth)
+
+
+def test_resize(renderer, ch):
+    renderer.resize(200, 150)
+    try:
+        img = renderer.render(ch.rest_pose(), FRONT)
+        assert img.shape == (150, 200, 3)
+        assert figure_mask(img).sum() > 300
+    finally:
+        renderer.resize(W, H)
+    assert renderer.render(ch.rest_pose(), FRONT).shape == (H, W, 3)
+    with pytest.raises(ValueError, match="image size"):
+        renderer.resize(0, 10)
+
+
+def test_close_twice_is_safe_and_a_later_render_reopens(ch):
+    r = SkeletonRenderer(ch, 64, 48)
+    r.close()  # before any render: nothing to release
+    try:
+        first = r.render(ch.rest_pose(), FRONT)
+    except RuntimeError as e:
+        pytest.skip(f"no OpenGL context for pyrender: {e}")
+    r.close()
+    r.close()
+    again = r.render(ch.rest_pose(), FRONT)
+    r.close()
+    assert np.array_equal(first, again)
+
+
+def test_closing_one_renderer_leaves_the_others_working(renderer, ch):
+    before = renderer.render(ch.rest_pose(), FRONT)
+    r = SkeletonRenderer(ch, 64, 48)
+    r.render(ch.rest_pose(), FRONT)
+    r.close()
+    assert np.array_equal(renderer.render(ch.rest_pose(), FRONT), before)
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (lambda x: x[:-1], r"pose x: .*\(44,\).*\(43,\)"),
+        (lambda x: np.r_[x, 0.0], r"pose x: .*\(45,\)"),
+        (lambda x: np.where(np.arange(len(x)) == 10, np.nan, x), "pose x: contains NaN.*index 10"),
+        (lambda x: np.where(np.arange(len(x)) == 0, np.inf, x), "pose x: contains NaN or infinity"),
+        (lambda x: x.reshape(4, 11), r"pose x: .*\(4, 11\)"),
+    ],
+)
+def test_bad_pose_raises_value_error(renderer, ch, bad, match):
+    assert ch.n_pose == 44
+    with pytest.raises(ValueError, match=match):
+        renderer.render(bad(ch.rest_pose()), FRONT)
+
+
+def test_bad_ghost_targets_and_floor_raise_value_error(renderer, ch):
+    x = ch.rest_pose()
+    with pytest.raises(ValueError, match=r"ghosts\[1\]: contains NaN"):
+        renderer.render(x, FRONT, ghosts=[x, np.full_like(x, np.nan)])
+    with pytest.raises(ValueError, match=r"ghosts\[0\]: pose vector"):
+        renderer.render(x, FRONT, ghosts=[x[:10]])
+    with pytest.raises(ValueError, match=r"targets3d: expected shape \(N, 3\)"):
+        renderer.render(x, FRONT, targets3d=np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="targets3d: contains NaN"):
+        renderer.render(x, FRONT, targets3d=np.array([[0.0, np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="floor"):
+        renderer.render(x, FRONT, floor=float("nan"))
+    # a failed call leaves the renderer usable
+    assert figure_mask(renderer.render(x, FRONT)).sum() > 2000
+
+
+def test_bad_size_raises_value_error(ch):
+    with pytest.raises(ValueError, match="image size"):
+        SkeletonRenderer(ch, 0, 480)
+    with pytest.raises(ValueError, match="image size"):
+        SkeletonRenderer(ch, 640.5, 480)
+
+
+def test_no_context_is_a_clear_runtime_error(ch, monkeypatch):
+    pyrender = pytest.importorskip("pyrender")
+
+    def fail(*a, **k):
+        raise OSError("eglGetDisplay failed")
+
+    monkeypatch.setattr(pyrender, "OffscreenRenderer", fail)
+    r = SkeletonRenderer(ch, 64, 48)
+    with pytest.raises(RuntimeError, match="could not create an offscreen OpenGL context.*egl"):
+        r.render(ch.rest_pose(), FRONT)
+    r.close()
