@@ -124,7 +124,8 @@ class Posing:
         self.hypothesis_index = 0
         #: bumped on every edit that changes what a solve would return
         self.edits = 0
-        self.changed = Signal()  # emit(kind): "constraints", "pose", "camera", "hypotheses"
+        #: emit(kind): "constraints", "pose", "camera", "hypotheses", "history" (undo stack)
+        self.changed = Signal()
         self._undo: list[_State] = []
         self._redo: list[_State] = []
         self._drag: tuple[str, str] | None = None  # (landmark, constraint id)
@@ -311,6 +312,7 @@ class Posing:
             self._redo.clear()
         self._drag = None
         self._drag_state = None
+        self.changed.emit("history")
 
     @property
     def dragging(self) -> str | None:

@@ -3,7 +3,7 @@
 A :class:`Session` is a plain document (no Qt) the application and the
 ``posetrace session`` commands share. Every item is a photo with its constraint
 set (the ``ConstraintSet.to_dict()`` form, cameras included: each photo gets the
-default camera :meth:`PinholeCamera.for_image` of its size under the name
+default camera :func:`core.posing.default_camera` of its size under the name
 ``"photo"``), the solved pose (or none), a status and a note.
 
 File format (schema version 1; every field validated on load, errors name the file
@@ -174,8 +174,8 @@ class Session:
         spelled) or given twice is **skipped**, not added again: the returned indices
         are those of the items actually added, in order.
         """
-        from core.camera import PinholeCamera
         from core.constraints import ConstraintSet
+        from core.posing import default_camera
 
         seen = {_same_file_key(self.resolve_image(i)) for i in range(len(self.items))}
         new: list[SessionItem] = []
@@ -185,7 +185,9 @@ class Session:
                 continue
             w, h = image_size(p)
             seen.add(key)
-            cs = ConstraintSet(self.character, cameras={"photo": PinholeCamera.for_image(w, h)})
+            cs = ConstraintSet(
+                self.character, cameras={"photo": default_camera(self.character, w, h)}
+            )
             new.append(SessionItem(image=str(Path(os.path.abspath(p))), constraints=cs.to_dict()))
         out = []
         for item in new:

@@ -1,0 +1,209 @@
+"""The window, headless (QT_QPA_PLATFORM=offscreen): the user's mouse and keys reach
+the models, and what the models say is shown."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+pytest.importorskip("pytestqt")
+from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
+from PySide6.QtTest import QTest  # noqa: E402
+
+from app.main_window import MainWindow  # noqa: E402
+from core.prior import load_prior  # noqa: E402
+from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
+from core.sample import sample_poses  # noqa: E402
+from core.session import Session  # noqa: E402
+from core.skeleton import PHOTO_JOINTS, default_character  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def ch():
+    return default_character()
+
+
+@pytest.fixture(scope="module")
+def prior():
+    return load_prior(resource_path(DEFAULT_PRIOR))
+
+
+@pytest.fixture
+def photo(tmp_path):
+    img = np.full((1280, 960, 3), 190, np.uint8)
+    cv2.rectangle(img, (100, 900), (860, 1200), (120, 160, 120), -1)
+    p = tmp_path / "photo.png"
+    cv2.imwrite(str(p), img)
+    return p
+
+
+@pytest.fixture(autouse=True)
+def no_dialogs(monkeypatch):
+    """Modal dialogs would wait for a user: answer them and record what they said."""
+    from PySide6.QtWidgets import QMessageBox
+
+    shown: list[str] = []
+    monkeypatch.setattr(QMessageBox, "warning", lambda *a, **k: shown.append(a[2]))
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.Discard)
+    return shown
+
+
+@pytest.fixture
+def win(qtbot, ch, prior, photo):
+    w = MainWindow(ch, prior)
+    qtbot.addWidget(w)
+    w.resize(1400, 900)
+    w.show()
+    qtbot.waitExposed(w)
+    w.open_photos([str(photo)])
+    yield w
+    w.wait_for_search()
+
+
+def _screen(win, pixel) -> QPoint:
+    return win.photo.mapFromScene(QPointF(*pixel))
+
+
+def _drag(win, a, b, steps=8):
+    vp = win.photo.viewport()
+    QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, a)
+    for k in range(1, steps + 1):
+        QTest.mouseMove(vp, a + (b - a) * k / steps)
+    QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, b)
+
+
+def test_opening_a_photo_makes_a_session_item(win, photo):
+    assert len(win.session.items) == 1 and win.index == 0
+    assert win.posing.camera.width == 960 and win.posing.camera.height == 1280
+    assert win.photos.count() == 1 and "photo.png" in win.photos.item(0).text()
+
+
+def test_dragging_a_joint_moves_it_and_undo_takes_it_back(win):
+    p = win.posing
+    start = p.landmark_pixels()["left_wrist"]
+    a = _screen(win, start)
+    b = a + QPoint(0, -90)
+    _drag(win, a, b)
+    assert len(p.cset) == 1
+    c = next(iter(p.cset))
+    assert c.kind == "point2d" and c.point == "left_wrist"
+    target = win.photo.mapToScene(b)
+    assert np.linalg.norm(np.asarray(c.target) - [target.x(), target.y()]) < 1e-6
+    assert np.linalg.norm(p.landmark_pixels()["left_wrist"] - c.target) < 1.0
+    assert win.table.rowCount() == 1
+    win.actions["undo"].trigger()
+    assert len(win.posing.cset) == 0 and win.table.rowCount() == 0
+    assert np.linalg.norm(win.posing.landmark_pixels()["left_wrist"] - start) < 1e-6
+    win.actions["redo"].trigger()
+    assert len(win.posing.cset) == 1
+
+
+def test_pin_direction_and_sketch_tools(win):
+    p = win.posing
+    px = p.landmark_pixels()
+    win.set_tool("pin")
+    QTest.mouseClick(
+        win.photo.viewport(), Qt.LeftButton, Qt.NoModifier, _screen(win, px["right_ankle"])
+    )
+    assert [c.kind for c in p.cset] == ["fixed"]
+    win.set_tool("direction")
+    a = _screen(win, win.posing.landmark_pixels()["left_elbow"])
+    _drag(win, a, a + QPoint(40, -10))
+    assert [c.kind for c in win.posing.cset] == ["fixed", "orientation2d"]
+    win.set_tool("limb")
+    px = win.posing.landmark_pixels()
+    pts = [_screen(win, px[n]) for n in ("right_shoulder", "right_elbow", "right_wrist")]
+    pts = [pts[0] + (pts[1] - pts[0]) * t / 10 for t in range(10)] + [
+        pts[1] + (pts[2] - pts[1]) * t / 10 for t in range(11)
+    ]
+    vp = win.photo.viewport()
+    QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, pts[0])
+    for q in pts[1:]:
+        QTest.mouseMove(vp, q)
+    QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, pts[-1])
+    sk = win.posing.cset.sketches
+    assert len(sk) == 1 and sk[0]["kind"] == "limb" and sk[0]["limb"] == "right_arm"
+
+
+def test_a_refused_sigma_is_shown_and_nothing_changes(win):
+    p = win.posing
+    p.set_point2d("head", (480.0, 300.0))
+    item = win.table.item(0, 3)
+    item.setText("abc")
+    assert "not a number" in win.last_error
+    assert p.cset[win.table.item(0, 0).data(Qt.UserRole)].sigma == 2.0
+    win.table.item(0, 3).setText("-4")
+    assert "sigma" in win.last_error
+    assert next(iter(win.posing.cset)).sigma == 2.0
+    win.table.item(0, 3).setText("6")
+    assert next(iter(win.posing.cset)).sigma == 6.0
+
+
+def test_background_search_offers_alternatives(qtbot, win, ch, prior):
+    x = sample_poses(prior, ch, 1, random_state=11).X[0].copy()
+    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
+    px = win.posing.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n])
+    win.start_search()
+    assert win.wait_for_search()
+    qtbot.waitUntil(lambda: win.searches_done >= 1, timeout=20_000)
+    assert win.posing.hypotheses
+    if len(win.posing.hypotheses) > 1:
+        i = win.posing.hypothesis_index
+        win.actions["next"].trigger()
+        assert win.posing.hypothesis_index == (i + 1) % len(win.posing.hypotheses)
+        assert "alternative" in win.energy_label.text()
+
+
+def test_3d_view_shows_the_pose(win):
+    img = win.view3d.render_image()
+    assert img.ndim == 3 and img.shape[2] == 3
+    if win.view3d._fallback is not None:  # then the window draws lines: still checked below
+        from app.render3d import SkeletonRenderer
+
+        with pytest.raises(RuntimeError):  # the fallback is only for a machine without GL
+            SkeletonRenderer(win.character, 64, 64).render(win.posing.x, win.view3d.orbit)
+    before = img.copy()
+    win.posing.set_point2d("left_wrist", win.posing.landmark_pixels()["left_wrist"] - [0, 200])
+    after = win.view3d.render_image()
+    assert after.std() > 1.0  # not blank
+    assert np.abs(after.astype(int) - before.astype(int)).sum() > 0  # the pose changed it
+
+
+def test_export_and_session_round_trip(tmp_path, qtbot, win, ch, prior, photo):
+    from core.mocap.bvh import read_bvh
+
+    win.posing.set_point2d("head", (480.0, 300.0))
+    win.export_bvh(str(tmp_path / "pose.bvh"))
+    assert read_bvh(tmp_path / "pose.bvh").frames.shape[0] == 1
+    s = tmp_path / "s.json"
+    win.session.path = s
+    assert win.save_session()
+    loaded = Session.load(s, ch)
+    assert loaded.items[0].pose is not None
+    assert loaded.items[0].constraints["constraints"][0]["point"] == "head"
+    w2 = MainWindow(ch, prior)
+    qtbot.addWidget(w2)
+    w2.open_session(str(s))
+    assert len(w2.posing.cset) == 1
+    assert np.allclose(w2.posing.x, win.posing.x)
+
+
+def test_bad_files_are_refused_with_the_reason(tmp_path, win, no_dialogs):
+    shown = no_dialogs
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"not an image")
+    win.open_photos([str(bad)])
+    assert shown and "broken.png" in shown[-1]
+    s = tmp_path / "s.json"
+    s.write_text('{"format": "posetrace-session",\n "version": 7}')
+    win.open_session(str(s))
+    assert "s.json" in shown[-1]
+    assert len(win.session.items) == 1  # the open session is kept
