@@ -16,12 +16,14 @@ from PySide6.QtCore import QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QImage, QPainter, QPainterPath, QPen, QPixmap
 from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView
 
+from core import plot
 from core.constraints import Distance2D, Fixed, Orientation2D, Point2D, Point3D
 from core.posing import NEXT_LANDMARK, Posing
 from core.skeleton import LANDMARKS
 
-LEFT = QColor(40, 120, 220)
-RIGHT = QColor(220, 120, 40)
+# the colours of core.plot's pictures and the 3D view (BGR there)
+LEFT = QColor(*reversed(plot.LEFT))
+RIGHT = QColor(*reversed(plot.RIGHT))
 CENTRE = QColor(70, 70, 70)
 TARGET = QColor(230, 30, 60)
 SKETCH = QColor(20, 160, 90)
@@ -31,7 +33,7 @@ TOOLS = ("drag", "distance", "direction", "pin", "limb", "spine")
 
 
 def side_colour(name: str) -> QColor:
-    """Left blue, right orange, centre grey (also for CMU joint names)."""
+    """Left red, right blue, centre grey (also for CMU joint names)."""
     if name.startswith("left") or (name.startswith("l") and not name.startswith("lower")):
         return LEFT
     if name.startswith("right") or (name.startswith("r") and name != "root"):

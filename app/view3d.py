@@ -74,14 +74,14 @@ class View3D(QWidget):
         p = self.posing
         ghosts = [hy.x for i, hy in enumerate(p.hypotheses) if i != p.hypothesis_index]
         targets = [np.asarray(c.target) for c in p.cset.enabled() if isinstance(c, Point3D)]
-        highlight = sorted(
+        # the points held in 3D (pins, 3D targets); 2D clicks are shown on the photo
+        names = sorted(
             {
-                p.character.body_point(c.point).joint
+                c.point
                 for c in p.cset.enabled()
-                if hasattr(c, "point") and isinstance(c.point, str)
+                if isinstance(c, Point3D) and isinstance(c.point, str)
             }
         )
-        names = [p.character.names[j] for j in highlight]
         if self._fallback is None:
             try:
                 if self._renderer is None:

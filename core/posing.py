@@ -138,10 +138,10 @@ class Posing:
         """A new photo: its default camera (focal = diagonal, framing a standing person)
         and the character standing in front of it."""
         cset = ConstraintSet(ch, {PHOTO: default_camera(ch, width, height)})
-        return cls(ch, prior, cset, _standing(ch), **kw)
+        return cls(ch, prior, cset, standing_pose(ch, prior), **kw)
 
     def standing_pose(self) -> np.ndarray:
-        return _standing(self.character)
+        return standing_pose(self.character, self.prior)
 
     @property
     def camera(self) -> PinholeCamera:
@@ -255,7 +255,7 @@ class Posing:
         self._touched()
         self.changed.emit("constraints")
         if solve:
-            self.solve()
+            self.solve(also_cold=True)
         return out
 
     def _touched(self) -> None:
@@ -437,13 +437,23 @@ class Posing:
         self.changed.emit("pose")
 
     # ------------------------------------------------------------------ solving
-    def solve(self, cold: bool = False) -> SolveResult | None:
-        """Warm-start from the pose on screen (or a cold multi-start); None when there
-        is nothing to solve for."""
+    def solve(self, cold: bool = False, also_cold: bool = False) -> SolveResult | None:
+        """Warm-start from the pose on screen (``cold``: a multi-start from the prior's
+        component means instead); None when there is nothing to solve for.
+
+        ``also_cold`` (after an edit that is not a drag): try both and keep the cold
+        result only if it is clearly lower, since a new limb sketch or a new click can
+        leave the warm start in the wrong basin (an elbow bent the other way).  Only
+        when the constraints pin the figure down (:meth:`determined`); else a cold start
+        would move the figure along the rays for nothing."""
         if not self.cset.enabled():
             self.result = None
             return None
         res = self.solver.solve(self.cset, x0=None if cold else self.x)
+        if also_cold and not cold and self.determined():
+            other = self.solver.solve(self.cset)
+            if other.energy < res.energy - ADOPT_RELATIVE_GAIN * max(1.0, abs(res.energy)):
+                res = other
         self._adopt(res)
         return res
 
@@ -558,6 +568,41 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
 
 def _standing(ch: Character) -> np.ndarray:
     return ch.neutral_pose()
+
+
+_STANDING: list[tuple[Character, Any, np.ndarray]] = []
+
+
+def standing_pose(ch: Character, prior: Any) -> np.ndarray:
+    """The pose a new photo starts from: standing straight, arms hanging, as natural
+    as the prior makes it.  ``neutral_pose`` (every joint at the data's mean rotation)
+    leans its legs forward by about 25 degrees, and the rest pose is a T-pose; this is
+    the MAP pose for 3D targets taken from the rest pose with the legs under the hips
+    and the arms down (one solve, cached per character and prior)."""
+    for c, p, x in _STANDING:
+        if c is ch and p is prior:
+            return x.copy()
+    x0 = ch.rest_pose()
+    if prior is None:
+        return ch.neutral_pose()
+
+    def at(name: str) -> np.ndarray:
+        return K.point_positions(ch, x0, K.compile_points(ch, [name]))[0]
+
+    targets = {n: at(n) for n in ("head", "neck", "pelvis")}
+    for side in ("left", "right"):
+        hip, sh = at(f"{side}_hip"), at(f"{side}_shoulder")
+        for j in ("knee", "ankle"):
+            targets[f"{side}_{j}"] = np.array([hip[0], at(f"{side}_{j}")[1], hip[2]])
+        arm = {j: abs(at(f"{side}_{j}")[0] - sh[0]) for j in ("elbow", "wrist")}
+        targets[f"{side}_elbow"] = sh * [1.05, 1, 1] - [0, arm["elbow"], 0]
+        targets[f"{side}_wrist"] = sh * [1.1, 1, 1] - [0, arm["wrist"], -0.03]
+    cset = ConstraintSet(ch, {})
+    cset.extend(Point3D(point=n, target=tuple(t), sigma=0.01) for n, t in targets.items())
+    x = Solver(ch, prior).solve(cset).x
+    _STANDING.append((ch, prior, x))
+    del _STANDING[:-4]
+    return x.copy()
 
 
 def _mpjpe(ch: Character, a: np.ndarray, b: np.ndarray) -> float:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import ConstraintError
-from core.posing import PHOTO, Posing, default_camera, search
+from core.posing import ADOPT_RELATIVE_GAIN, PHOTO, Posing, default_camera, search
 from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
@@ -169,7 +169,9 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
     req = posing.search_request(hypotheses=3, starts=4)
     res = search(ch, prior, req)
     assert posing.offer(req, res)
-    assert posing.hypotheses and posing.energy <= res.hypotheses[0].energy + 1e-9
+    best = res.hypotheses[0].energy
+    # on screen: the search's best, or a pose within the adoption margin of it
+    assert posing.hypotheses and posing.energy <= best + ADOPT_RELATIVE_GAIN * abs(best) + 1e-9
     energies = [h.energy for h in posing.hypotheses]
     assert energies == sorted(energies)
     if len(posing.hypotheses) > 1:
