@@ -79,10 +79,12 @@ class MainWindow(QMainWindow):
         self.pool = QThreadPool(self)
         self.pool.setMaxThreadCount(1)
         self._pending: SearchRequest | None = None
+        self._stored: tuple | None = None  # what _store_current last copied
         self.searches_done = 0
 
         self.photo = PhotoView(self.posing)
         self.photo.on_edit_finished = self.start_search
+        self.photo.on_landmark_menu = self.landmark_menu
         self.view3d = View3D(self.posing)
         split = QSplitter(Qt.Horizontal)
         split.addWidget(self.photo)
@@ -124,6 +126,8 @@ class MainWindow(QMainWindow):
             "save_as": act("Save session as…", lambda: self.save_session(ask=True), "Ctrl+Shift+S"),
             "export": act("Export BVH…", self.export_bvh, "Ctrl+E"),
             "load_cons": act("Load constraints…", self.load_constraints),
+            "export_all": act("Export all posed photos…", self.export_all),
+            "keypoints": act("Import detector keypoints…", self.import_keypoints),
             "save_cons": act("Save constraints…", self.save_constraints),
             "undo": act("Undo", self.undo, QKeySequence.Undo),
             "redo": act("Redo", self.redo, QKeySequence.Redo),
@@ -191,6 +195,9 @@ class MainWindow(QMainWindow):
         p = m.addMenu("&Pose")
         for k in ("next", "prev", "resolve", "reset", None, "focal", "prior"):
             p.addSeparator() if k is None else p.addAction(self.actions[k])
+        limb = p.addMenu("Last limb sketch is the")
+        for name in ("left_arm", "right_arm", "left_leg", "right_leg"):
+            limb.addAction(name.replace("_", " "), lambda n=name: self.set_last_limb(n))
 
     def _build_docks(self) -> None:
         # constraints
@@ -349,6 +356,47 @@ class MainWindow(QMainWindow):
             return
         super().keyPressEvent(event)
 
+    def set_last_limb(self, limb: str) -> None:
+        """The limb inference picked wrong: the last limb sketch is ``limb``."""
+        sketches = [r for r in self.posing.cset.sketches if r.get("kind") == "limb"]
+        if not sketches:
+            self.show_error(PosetraceError("no limb sketch yet"))
+            return
+        self._guard(self.posing.set_sketch_limb, sketches[-1]["id"], limb)
+        self.start_search()
+
+    def landmark_menu(self, name: str, global_pos) -> None:
+        """Right-click on a body point: what can be done with it."""
+        from PySide6.QtWidgets import QMenu
+
+        p = self.posing
+        menu = QMenu(self)
+        cid = p.constraint_on(name)
+        if cid:
+            menu.addAction(f"Remove the click on {name}", lambda: self._guard(p.remove, cid))
+            menu.addAction(f"Sigma of {name}…", lambda: self._ask_sigma(cid))
+        pins = [c.id for c in p.cset if c.kind == "fixed" and c.point == name]
+        if pins:
+            menu.addAction(f"Unpin {name}", lambda: [self._guard(p.remove, c) for c in pins])
+        else:
+            menu.addAction(f"Pin {name} in 3D", lambda: self._guard(p.pin, name))
+        menu.exec(global_pos)
+        self.start_search()
+
+    def _ask_sigma(self, cid: str) -> None:
+        c = self.posing.cset[cid]
+        v, ok = QInputDialog.getDouble(
+            self,
+            "Sigma",
+            f"Sigma of {c.label} (smaller: followed more strictly):",
+            c.sigma,
+            1e-3,
+            1e4,
+            3,
+        )
+        if ok:
+            self._guard(self.posing.set_sigma, cid, v)
+
     def ask_focal(self) -> None:
         f, ok = QInputDialog.getDouble(
             self, "Focal length", "Focal length (pixels):", self.posing.camera.focal, 10, 1e6, 1
@@ -442,6 +490,7 @@ class MainWindow(QMainWindow):
             return
         self.posing = Posing(self.character, self.prior, cset, item.pose)
         self.index = i
+        self._stored = (i, id(self.posing), self.posing.edits, self.posing.x.tobytes())
         self.session.select(i)
         self._connect_posing()
         path = self.session.resolve_image(i)
@@ -463,10 +512,15 @@ class MainWindow(QMainWindow):
             self.select_photo(row)
 
     def _store_current(self) -> None:
-        """Copy the current photo's constraints and pose into the session."""
+        """Copy the current photo's constraints and pose into the session (when they
+        changed since the last copy: browsing is not an edit)."""
         if self.index is None:
             return
         p = self.posing
+        stamp = (self.index, id(p), p.edits, p.x.tobytes())
+        if stamp == self._stored:
+            return
+        self._stored = stamp
         status = "posed" if p.result is not None else self.session.items[self.index].status
         self._guard(
             self.session.update_item,
@@ -519,7 +573,19 @@ class MainWindow(QMainWindow):
         if not path:
             return
         try:
-            s = Session.load(path, self.character)
+            s = None
+            if Session.has_recovery(path):
+                ans = QMessageBox.question(
+                    self,
+                    "Recover unsaved work?",
+                    f"{path} has unsaved changes from a session that did not close "
+                    "(its autosave is newer). Recover them?",
+                    QMessageBox.Yes | QMessageBox.No,
+                )
+                if ans == QMessageBox.Yes:
+                    s = Session.recover(path, self.character)
+            if s is None:
+                s = Session.load(path, self.character)
         except (PosetraceError, OSError) as exc:
             self.show_error(exc)
             QMessageBox.warning(self, "Cannot open", str(exc))
@@ -554,6 +620,58 @@ class MainWindow(QMainWindow):
             QMessageBox.warning(self, "Not exported", str(exc))
             return
         self.statusBar().showMessage(f"exported {path}", 5000)
+
+    def export_all(self, folder: str | None = None) -> list[Path]:
+        """One BVH per posed photo of the session (File menu; also ``posetrace session
+        export``)."""
+        self._store_current()
+        if folder is None:
+            folder = QFileDialog.getExistingDirectory(self, "Export all posed photos to")
+        if not folder:
+            return []
+        try:
+            written = self.session.export_bvhs(folder)
+        except (PosetraceError, OSError) as exc:
+            self.show_error(exc)
+            QMessageBox.warning(self, "Not exported", str(exc))
+            return []
+        n_left = len(self.session.items) - len(written)
+        self.statusBar().showMessage(
+            f"exported {len(written)} BVH files to {folder} ({n_left} photos not posed)", 8000
+        )
+        return written
+
+    def import_keypoints(self, path: str | None = None) -> None:
+        """Detector keypoints (COCO or OpenPose JSON, a file or a folder) become clicks
+        on the matching photos (``posetrace session import-keypoints``)."""
+        from core.keypoints import import_keypoints
+
+        if path is None:
+            path, _ = QFileDialog.getOpenFileName(self, "Import keypoints", "", "JSON (*.json)")
+        if not path:
+            return
+        self._store_current()
+        try:
+            report = import_keypoints(self.session, path)
+        except (PosetraceError, OSError) as exc:
+            self.show_error(exc)
+            QMessageBox.warning(self, "Not imported", str(exc))
+            return
+        i, self.index = self.index, None  # reload the current photo from the session
+        if i is not None:
+            self.select_photo(i)
+            self._guard(self.posing.solve, cold=True)
+            self.start_search()
+        self._refresh_photos()
+        parts = [f"keypoints imported for {len(report.imported)} photo(s)"]
+        for what, names in (
+            ("with no photo", report.unmatched),
+            ("naming several photos", report.ambiguous),
+            ("with nobody detected", report.empty),
+        ):
+            if names:
+                parts.append(f"{len(names)} {what}: {', '.join(map(str, names[:3]))}")
+        self.statusBar().showMessage("; ".join(parts), 15_000)
 
     def save_constraints(self, path: str | None = None) -> None:
         if path is None:

@@ -138,9 +138,14 @@ class PhotoView(QGraphicsView):
         ):
             self._panning = event.position()
             return
+        name = self._pick(pos)
+        if event.button() == Qt.RightButton and name:
+            cb = getattr(self, "on_landmark_menu", None)
+            if cb:
+                cb(name, event.globalPosition().toPoint())
+            return
         if event.button() != Qt.LeftButton:
             return super().mousePressEvent(event)
-        name = self._pick(pos)
         if self.tool == "drag" and name:
             self._guard(lambda: self.posing.begin_drag(name))
         elif self.tool == "pin" and name:

@@ -89,6 +89,8 @@ class View3D(QWidget):
 
                     self._renderer = SkeletonRenderer(p.character, w, h)
                 self._renderer.resize(w, h)
+                # multisampling costs 2.5x on software GL: off while the user drags
+                self._renderer.antialias = p.dragging is None
                 return self._renderer.render(
                     p.x,
                     self.orbit,

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -289,6 +289,35 @@ class Session:
         except ConstraintError as exc:
             raise SessionError(str(exc)) from None
 
+    def export_bvhs(
+        self, folder: str | os.PathLike, unit: str = "cm", progress: Callable[[], Any] | None = None
+    ) -> list[Path]:
+        """One BVH per posed photo, named after the image (clashes get ``-2``, ``-3``);
+        returns the files written (each atomically).  Headless batch export: the
+        window's File menu and ``posetrace session export`` both call this."""
+        import numpy as np
+
+        from core.export import write_character_bvh
+
+        posed = [
+            i for i, it in enumerate(self.items) if it.status == "posed" and it.pose is not None
+        ]
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        names = unique_names([Path(self.items[i].image.replace("\\", "/")).stem for i in posed])
+        written = []
+        for i, name in zip(posed, names, strict=True):
+            written.append(
+                Path(
+                    write_character_bvh(
+                        out / f"{name}.bvh", self.character, np.array(self.items[i].pose), unit=unit
+                    )
+                )
+            )
+            if progress is not None:
+                progress()
+        return written
+
     def progress(self) -> dict[str, int]:
         """How many items have each status (every status present, zeros included)."""
         out = dict.fromkeys(STATUSES, 0)
@@ -488,6 +517,20 @@ class Session:
         if item.status == "posed" and item.pose is None:
             raise SessionError(f"{where}.status: 'posed' needs a pose")
         return item
+
+
+def unique_names(stems: list[str]) -> list[str]:
+    """``a, a, A`` -> ``a, a-2, A-3``: distinct also on case-insensitive file systems."""
+    used: set[str] = set()
+    out = []
+    for stem in stems:
+        name, k = stem, 1
+        while name.lower() in used:
+            k += 1
+            name = f"{stem}-{k}"
+        used.add(name.lower())
+        out.append(name)
+    return out
 
 
 def _is_np_number(v: Any) -> bool:

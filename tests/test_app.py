@@ -51,6 +51,15 @@ def no_dialogs(monkeypatch):
     shown: list[str] = []
     monkeypatch.setattr(QMessageBox, "warning", lambda *a, **k: shown.append(a[2]))
     monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.Discard)
+    from PySide6.QtWidgets import QFileDialog, QInputDialog
+
+    def refuse(*a, **k):  # a file or input dialog would hang a headless run
+        raise AssertionError("a test opened a modal dialog; pass the path or value instead")
+
+    for name in ("getOpenFileName", "getOpenFileNames", "getSaveFileName", "getExistingDirectory"):
+        monkeypatch.setattr(QFileDialog, name, refuse)
+    for name in ("getDouble", "getText", "getInt", "getItem"):
+        monkeypatch.setattr(QInputDialog, name, refuse)
     return shown
 
 
@@ -207,3 +216,115 @@ def test_bad_files_are_refused_with_the_reason(tmp_path, win, no_dialogs):
     win.open_session(str(s))
     assert "s.json" in shown[-1]
     assert len(win.session.items) == 1  # the open session is kept
+
+
+def test_tab_cycles_alternatives_from_the_keyboard(qtbot, win, ch, prior):
+    x = sample_poses(prior, ch, 1, random_state=11).X[0].copy()
+    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
+    px = win.posing.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n])
+    win.start_search()
+    win.wait_for_search()
+    qtbot.waitUntil(lambda: win.searches_done >= 1, timeout=20_000)
+    if len(win.posing.hypotheses) < 2:
+        pytest.skip("this pose has a single minimum")
+    i = win.posing.hypothesis_index
+    win.photo.setFocus()
+    QTest.keyClick(win.photo, Qt.Key_Tab)
+    assert win.posing.hypothesis_index == (i + 1) % len(win.posing.hypotheses)
+
+
+def test_browsing_photos_does_not_dirty_the_session(tmp_path, win, photo):
+    other = tmp_path / "other.png"
+    cv2.imwrite(str(other), np.full((480, 640, 3), 120, np.uint8))
+    win.open_photos([str(other)])
+    s = tmp_path / "s.json"
+    win.session.save(s)
+    assert not win.session.dirty
+    win.select_photo(0)
+    win.select_photo(1)
+    win.autosave()
+    assert not win.session.dirty
+    win.posing.set_point2d("head", (320.0, 100.0))
+    win.select_photo(0)
+    assert win.session.dirty and win.session.items[1].constraints["constraints"]
+
+
+def test_keypoints_import_and_export_all_from_the_menu(tmp_path, qtbot, win, ch, prior, photo):
+    import json
+
+    from core.mocap.bvh import read_bvh
+
+    x = sample_poses(prior, ch, 1, random_state=4).X[0].copy()
+    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
+    px = win.posing.landmark_pixels(x)
+    order = [
+        "nose",
+        "neck",
+        "right_shoulder",
+        "right_elbow",
+        "right_wrist",
+        "left_shoulder",
+        "left_elbow",
+        "left_wrist",
+        "mid_hip",
+        "right_hip",
+        "right_knee",
+        "right_ankle",
+        "left_hip",
+        "left_knee",
+        "left_ankle",
+    ]  # BODY_25, first 15
+    flat = []
+    for name in order + [None] * 10:
+        if name in px and name != "neck":
+            flat += [float(px[name][0]), float(px[name][1]), 0.9]
+        else:
+            flat += [0.0, 0.0, 0.0]
+    kp = tmp_path / "photo_keypoints.json"
+    kp.write_text(json.dumps({"version": 1.3, "people": [{"pose_keypoints_2d": flat}]}))
+    win.import_keypoints(str(kp))
+    assert sum(1 for c in win.posing.cset if c.source == "keypoints") >= 12
+    got = win.posing.landmark_pixels()
+    assert np.median([np.linalg.norm(got[n] - px[n]) for n in ("left_knee", "right_wrist")]) < 5
+    win.wait_for_search()
+    out = win.export_all(str(tmp_path / "bvh"))
+    assert [p.name for p in out] == ["photo.bvh"]
+    assert read_bvh(out[0]).frames.shape[0] == 1
+
+
+def test_recovery_is_offered_for_a_newer_autosave(tmp_path, qtbot, win, ch, prior, monkeypatch):
+    from PySide6.QtWidgets import QMessageBox
+
+    s = tmp_path / "s.json"
+    win.session.save(s)
+    win.posing.set_point2d("head", (480.0, 300.0))
+    win.autosave()  # the app "crashes" here: the autosave holds the click
+    assert Session.autosave_path(s).exists()
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.Yes)
+    w2 = MainWindow(ch, prior)
+    qtbot.addWidget(w2)
+    w2.open_session(str(s))
+    assert [c.point for c in w2.posing.cset] == ["head"]
+    assert w2.session.dirty  # recovered work is not yet saved
+
+
+def test_posetrace_starts_the_window(photo, monkeypatch):
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from core.cli import main
+
+    seen = []
+
+    def quit_soon():
+        for w in QApplication.topLevelWidgets():
+            if isinstance(w, MainWindow):
+                seen.append((w.isVisible(), len(w.session.items)))
+                w.session.path = None
+        QApplication.instance().exit(0)
+
+    QTimer.singleShot(1500, quit_soon)
+    assert main(["open", str(photo)]) == 0
+    assert seen and seen[0] == (True, 1)

@@ -282,35 +282,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _unique_names(stems: list[str]) -> list[str]:
-    """``a, a, A`` -> ``a, a-2, A-3``: distinct also on case-insensitive file systems."""
-    used: set[str] = set()
-    out = []
-    for stem in stems:
-        name, k = stem, 1
-        while name.lower() in used:
-            k += 1
-            name = f"{stem}-{k}"
-        used.add(name.lower())
-        out.append(name)
-    return out
-
-
 def cmd_export(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from core.export import write_character_bvh
-
     s = _load(args.session, writing=False)
-    posed = [i for i, it in enumerate(s.items) if it.status == "posed" and it.pose is not None]
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    names = _unique_names([Path(s.items[i].image.replace("\\", "/")).stem for i in posed])
-    with _bar(len(posed), "export") as bar:
-        for i, name in zip(posed, names, strict=True):
-            write_character_bvh(
-                out / f"{name}.bvh", s.character, np.array(s.items[i].pose), unit=args.unit
-            )
-            bar.update(1)
-    print(f"{out}: {len(posed)} BVH files ({len(s) - len(posed)} photos not posed)")
+    with _bar(s.progress()["posed"], "export") as bar:
+        written = s.export_bvhs(out, unit=args.unit, progress=lambda: bar.update(1))
+    print(f"{out}: {len(written)} BVH files ({len(s) - len(written)} photos not posed)")
     return 0
