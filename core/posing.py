@@ -74,6 +74,9 @@ NEXT_LANDMARK: dict[str, str] = {
 #: on screen: a sudden jump to a barely better pose is worse than none.
 ADOPT_RELATIVE_GAIN = 1e-3
 
+#: LM iterations per mouse move while dragging (a warm solve usually needs < 10).
+DRAG_ITERATIONS = 20
+
 #: 2D points (a 3D point counts twice) before the background search runs (see
 #: :meth:`Posing.determined`).
 MIN_POINTS_FOR_SEARCH = 4
@@ -301,11 +304,22 @@ class Posing:
         self.cset.update(self._drag[1], target=tuple(pixel))
         self._touched()
         self.changed.emit("constraints")
-        return self.solve()
+        # a bounded step per mouse move: the next move continues from this pose, and a
+        # target dragged out of reach would otherwise cost the full iteration cap each
+        # time (``posetrace bench drag``); release finishes the solve
+        full = self.solver.options
+        self.solver.options = replace(
+            full, max_iterations=min(DRAG_ITERATIONS, full.max_iterations)
+        )
+        try:
+            return self.solve()
+        finally:
+            self.solver.options = full
 
     def end_drag(self) -> None:
         if self._drag is None:
             return
+        self.solve()  # the whole iteration budget, once
         if self._drag_state is not None:
             self._undo.append(self._drag_state)
             del self._undo[:-200]

@@ -211,3 +211,30 @@ def test_pose_checked(ch, prior):
         Posing(ch, prior, cset, np.full(ch.n_pose, np.nan))
     with pytest.raises(ConstraintError, match="camera"):
         Posing(ch, prior, ConstraintSet(ch, {}))
+
+
+def test_a_drag_step_is_bounded_and_release_finishes(ch, prior, posing):
+    from core.posing import DRAG_ITERATIONS
+
+    x, px = _truth(ch, prior, posing)
+    for name in PHOTO_JOINTS:
+        if name != "left_wrist":
+            posing.set_point2d(name, px[name])
+    posing.begin_drag("left_wrist")
+    far = px["left_elbow"] + [-400.0, -400.0]  # out of the forearm's reach
+    steps = [posing.drag_to(far) for _ in range(3)]
+    assert all(r.iterations <= DRAG_ITERATIONS for r in steps)
+    before = posing.result.energy
+    posing.end_drag()
+    assert posing.result.energy <= before + 1e-9
+    assert posing.solver.options.max_iterations == 100  # restored after each move
+
+
+def test_bench_drag_reports_every_case():
+    from core.commands.app import bench_drag
+
+    out = bench_drag(moves=3)
+    assert set(out) == {"1", "6", "14", "render"}
+    for case in ("1", "6", "14"):
+        assert out[case]["warm_solve"]["median_ms"] > 0
+        assert out[case]["cold_solve_baseline"]["median_ms"] > 0

@@ -1,8 +1,11 @@
-"""``posetrace open``: the application with files (``posetrace`` alone starts it empty)."""
+"""``posetrace open`` (the application with files; ``posetrace`` alone starts it
+empty) and ``posetrace bench drag`` (what one mouse move costs while dragging)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import time
 
 
 def register(commands, bench) -> None:
@@ -16,8 +19,113 @@ def register(commands, bench) -> None:
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
     p.set_defaults(func=cmd_open)
 
+    p = bench.add_parser(
+        "drag",
+        help="one mouse move while dragging a joint: warm solve, 3D view render",
+        description="Drags a wrist across the photo with 1, 6 and 14 other clicks held and "
+        "times each mouse move: the warm solve (core.posing, what the window does), a cold "
+        "solve per move as the baseline, and the 3D view's render at 640x480 with and "
+        "without multisampling (skipped without OpenGL). Prints medians and p95 as JSON.",
+    )
+    p.add_argument("--moves", type=int, default=60, help="mouse moves per case")
+    p.add_argument("--json", action="store_true", help="(always JSON; accepted for symmetry)")
+    p.set_defaults(func=cmd_bench_drag)
+
 
 def cmd_open(args: argparse.Namespace) -> int:
     from core.cli import start_app
 
     return start_app(args)
+
+
+def _stats(ms: list[float]) -> dict:
+    import numpy as np
+
+    a = np.asarray(ms)
+    return {
+        "median_ms": round(float(np.median(a)), 3),
+        "p95_ms": round(float(np.percentile(a, 95)), 3),
+    }
+
+
+def bench_drag(moves: int = 60) -> dict:
+    import numpy as np
+
+    from core.posing import Posing
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+    from core.sample import sample_poses
+    from core.skeleton import PHOTO_JOINTS, default_character
+
+    ch = default_character()
+    prior = load_prior(resource_path(DEFAULT_PRIOR))
+    out: dict = {}
+    probe = Posing.for_image(ch, prior, 960, 1280)
+    probe.set_point2d("head", probe.landmark_pixels()["head"])  # numba compiled before timing
+    held = {"1": PHOTO_JOINTS[:1], "6": PHOTO_JOINTS[:6], "14": PHOTO_JOINTS}
+    for case, names in held.items():
+        posing = Posing.for_image(ch, prior, 960, 1280)
+        x = sample_poses(prior, ch, 1, random_state=2).X[0].copy()
+        x[[0, 2]] = posing.standing_pose()[[0, 2]]
+        px = posing.landmark_pixels(x)
+        for n in names:
+            if n != "left_wrist":
+                posing.set_point2d(n, px[n])
+        start = posing.landmark_pixels()["left_wrist"]
+        path = start + np.outer(np.linspace(0, 1, moves), [-120.0, -200.0])
+        warm, cold = [], []
+        posing.begin_drag("left_wrist")
+        for p in path:
+            t = time.perf_counter()
+            posing.drag_to(p)
+            warm.append(1e3 * (time.perf_counter() - t))
+        posing.end_drag()
+        for p in path[:: max(1, moves // 20)]:  # the baseline: a cold solve per move
+            posing.cset.update(posing.constraint_on("left_wrist"), target=tuple(p))
+            t = time.perf_counter()
+            posing.solver.solve(posing.cset)
+            cold.append(1e3 * (time.perf_counter() - t))
+        w, c = _stats(warm), _stats(cold)
+        out[case] = {
+            "clicks": len(posing.cset),
+            "warm_solve": w,
+            "cold_solve_baseline": c,
+            "cold_over_warm_median": round(c["median_ms"] / max(w["median_ms"], 1e-9), 1),
+        }
+    out["render"] = _bench_render(ch, probe.x, moves)
+    return out
+
+
+def _bench_render(ch, x, moves: int) -> dict:
+    try:
+        from app.render3d import SkeletonRenderer
+        from core.camera import OrbitCamera
+    except ImportError as exc:
+        return {"skipped": f"no renderer ({exc})"}
+    r = SkeletonRenderer(ch, 640, 480)
+    orbit = OrbitCamera(azimuth=30.0, elevation=12.0, distance=4.2, target=(0, 0.9, 0))
+    res = {}
+    try:
+        for aa in (False, True):
+            r.antialias = aa
+            r.render(x, orbit)  # context and scene made before timing
+            ms = []
+            for k in range(moves):
+                t = time.perf_counter()
+                r.render(x, orbit.orbit(k * 0.5, 0.0))
+                ms.append(1e3 * (time.perf_counter() - t))
+            res["multisampled" if aa else "dragging"] = _stats(ms)
+    except RuntimeError as exc:
+        return {"skipped": str(exc)}
+    finally:
+        r.close()
+    return res
+
+
+def cmd_bench_drag(args: argparse.Namespace) -> int:
+    if args.moves < 2:
+        from core.errors import PosetraceError
+
+        raise PosetraceError(f"--moves must be >= 2, got {args.moves}")
+    print(json.dumps(bench_drag(args.moves)))
+    return 0
