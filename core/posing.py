@@ -19,6 +19,7 @@ and it is clearly better.
 from __future__ import annotations
 
 import copy
+import itertools
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -98,6 +99,7 @@ class SearchRequest:
     constraints: dict
     x: np.ndarray
     version: int
+    owner: int  # which Posing asked (a result never lands on another photo)
     hypotheses: int
     starts: int
     max_seconds: float
@@ -134,6 +136,7 @@ class Posing:
         self._drag: tuple[str, str] | None = None  # (landmark, constraint id)
         self._drag_state: _State | None = None
         self._points = {n: K.compile_points(ch, [n]) for n in LANDMARKS}
+        self._token = next(_TOKENS)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -494,7 +497,13 @@ class Posing:
         if not self.cset.enabled() or not self.determined():
             return None
         return SearchRequest(
-            self.cset.to_dict(), self.x.copy(), self.edits, hypotheses, starts, max_seconds
+            self.cset.to_dict(),
+            self.x.copy(),
+            self.edits,
+            self._token,
+            hypotheses,
+            starts,
+            max_seconds,
         )
 
     def offer(self, request: SearchRequest, result: SolveResult) -> bool:
@@ -502,7 +511,7 @@ class Posing:
         cycling, and put its best pose on screen if it is clearly better than the one
         there.  Stale results (the user edited since) are dropped.  Returns whether the
         result was taken."""
-        if request.version != self.edits:
+        if request.owner != self._token or request.version != self.edits:
             return False
         hyps = result.hypotheses or [result]
         here = self.solver.energy(self.cset, self.x)[0] if self.cset.enabled() else np.inf
@@ -583,6 +592,8 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
 def _standing(ch: Character) -> np.ndarray:
     return ch.neutral_pose()
 
+
+_TOKENS = itertools.count(1)
 
 _STANDING: list[tuple[Character, Any, np.ndarray]] = []
 

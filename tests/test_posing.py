@@ -238,3 +238,17 @@ def test_bench_drag_reports_every_case():
     for case in ("1", "6", "14"):
         assert out[case]["warm_solve"]["median_ms"] > 0
         assert out[case]["cold_solve_baseline"]["median_ms"] > 0
+
+
+def test_a_search_result_never_lands_on_another_photo(ch, prior):
+    a = Posing.for_image(ch, prior, 960, 1280)
+    b = Posing.for_image(ch, prior, 960, 1280)
+    x, px = _truth(ch, prior, a)
+    for name in PHOTO_JOINTS:
+        a.set_point2d(name, px[name])
+        b.set_point2d(name, px[name] + 3)
+    assert a.edits == b.edits  # same edit count: only the owner tells them apart
+    req = a.search_request(starts=2)
+    res = search(ch, prior, req)
+    assert not b.offer(req, res)
+    assert a.offer(req, res)
