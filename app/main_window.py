@@ -49,21 +49,30 @@ AUTOSAVE_MS = 20_000
 
 
 class _SearchSignals(QObject):
-    done = Signal(object, object)  # (request, result or exception)
+    done = Signal(object, object, object)  # (tag, request, result or exception)
+    finished = Signal()
 
 
 class _SearchJob(QRunnable):
-    def __init__(self, ch: Character, prior: Any, request: SearchRequest) -> None:
+    """Thorough searches on a worker thread, one after another; results go back to the
+    GUI thread through a queued signal (no GUI object is touched here)."""
+
+    def __init__(self, ch: Character, prior: Any, requests: list[tuple[Any, SearchRequest]]):
         super().__init__()
-        self.ch, self.prior, self.request = ch, prior, request
+        self.ch, self.prior, self.requests = ch, prior, requests
         self.signals = _SearchSignals()
+        self.cancelled = False
 
     def run(self) -> None:
-        try:
-            out: Any = search(self.ch, self.prior, self.request)
-        except Exception as exc:  # reported on the GUI thread
-            out = exc
-        self.signals.done.emit(self.request, out)
+        for tag, request in self.requests:
+            if self.cancelled:
+                break
+            try:
+                out: Any = search(self.ch, self.prior, request)
+            except Exception as exc:  # reported on the GUI thread
+                out = exc
+            self.signals.done.emit(tag, request, out)
+        self.signals.finished.emit()
 
 
 class MainWindow(QMainWindow):
@@ -78,6 +87,10 @@ class MainWindow(QMainWindow):
         self.posing = Posing.for_image(ch, prior, 1280, 960)
         self.pool = QThreadPool(self)
         self.pool.setMaxThreadCount(1)
+        self.batch_pool = QThreadPool(self)  # "Solve all photos": beside the edits' search
+        self.batch_pool.setMaxThreadCount(1)
+        self._batch: _SearchJob | None = None
+        self._batch_left = 0
         self._pending: SearchRequest | None = None
         self._stored: tuple | None = None  # what _store_current last copied
         self.searches_done = 0
@@ -138,6 +151,8 @@ class MainWindow(QMainWindow):
             "focal": act("Focal length…", self.ask_focal),
             "prior": act("Prior weight…", self.ask_prior_weight),
             "clear": act("Clear constraints", self.clear_constraints),
+            "solve_all": act("Solve all photos", self.solve_all, "Ctrl+Shift+A"),
+            "stop_all": act("Stop solving all", self.stop_solve_all),
         }
         tools = QActionGroup(self)
         self.tool_actions: dict[str, QAction] = {}
@@ -193,8 +208,10 @@ class MainWindow(QMainWindow):
         for a in self.tool_actions.values():
             t.addAction(a)
         p = m.addMenu("&Pose")
-        for k in ("next", "prev", "resolve", "reset", None, "focal", "prior"):
+        for k in ("next", "prev", "resolve", "reset", None, "focal", "prior", None):
             p.addSeparator() if k is None else p.addAction(self.actions[k])
+        p.addAction(self.actions["solve_all"])
+        p.addAction(self.actions["stop_all"])
         limb = p.addMenu("Last limb sketch is the")
         for name in ("left_arm", "right_arm", "left_leg", "right_leg"):
             limb.addAction(name.replace("_", " "), lambda n=name: self.set_last_limb(n))
@@ -436,11 +453,11 @@ class MainWindow(QMainWindow):
         if req is None:
             return
         self._pending = req
-        job = _SearchJob(self.character, self.prior, req)
+        job = _SearchJob(self.character, self.prior, [("edit", req)])
         job.signals.done.connect(self._search_done)
         self.pool.start(job)
 
-    def _search_done(self, request: SearchRequest, out: Any) -> None:
+    def _search_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
         self.searches_done += 1
         if isinstance(out, Exception):
             self.show_error(out)
@@ -449,9 +466,69 @@ class MainWindow(QMainWindow):
             self._refresh_status()
         self._store_current()
 
+    def solve_all(self) -> int:
+        """Solve every photo of the session that has clicks and is not skipped, on a
+        worker thread (as ``posetrace session solve``); returns how many were queued.
+        The open photo's result is offered to it like any background search (dropped if
+        the user edits it meanwhile); the others are stored in the session."""
+        from core.posing import SearchRequest as Req
+
+        self._store_current()
+        todo = []
+        for i, it in enumerate(self.session.items):
+            if it.status == "skipped" or not any(
+                c.get("enabled", True) for c in it.constraints.get("constraints", [])
+            ):
+                continue
+            if i == self.index:
+                req = self.posing.search_request()
+                if req is not None:
+                    todo.append((("item", i), req))
+                continue
+            x = self.posing.standing_pose() if it.pose is None else it.pose
+            todo.append((("item", i), Req(it.constraints, x, -1, 0, 3, 10, 5.0)))
+        if not todo:
+            self.statusBar().showMessage("nothing to solve: no photo has clicks yet", 8000)
+            return 0
+        job = _SearchJob(self.character, self.prior, todo)
+        job.signals.done.connect(self._batch_done)
+        job.signals.finished.connect(self._batch_finished)
+        self._batch = job
+        self._batch_left = len(todo)
+        self.batch_pool.start(job)
+        self.statusBar().showMessage(f"solving {len(todo)} photo(s) in the background…")
+        return len(todo)
+
+    def stop_solve_all(self) -> None:
+        if self._batch is not None:
+            self._batch.cancelled = True
+
+    def _batch_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
+        i = tag[1]
+        self._batch_left -= 1
+        if isinstance(out, Exception):
+            self.show_error(PosetraceError(f"{Path(self.session.items[i].image).name}: {out}"))
+        elif i == self.index:
+            # the open photo: offered like an edit's search, unless edited meanwhile
+            mine = self.posing.search_request()
+            if mine is not None and mine.constraints == request.constraints:
+                self._search_done(tag, mine, out)
+        elif (
+            i < len(self.session.items) and self.session.items[i].constraints == request.constraints
+        ):
+            self._guard(self.session.update_item, i, pose=[float(v) for v in out.x], status="posed")
+            self._refresh_photos()
+            self._refresh_title()
+        self.statusBar().showMessage(f"solving: {self._batch_left} photo(s) left…")
+
+    def _batch_finished(self) -> None:
+        self._batch = None
+        self.statusBar().showMessage(f"solved; {self.session.progress()}", 10_000)
+        self._refresh_photos()
+
     def wait_for_search(self, msecs: int = 30_000) -> bool:
-        """Block until the worker is idle (tests, closing)."""
-        ok = self.pool.waitForDone(msecs)
+        """Block until the workers are idle (tests, closing)."""
+        ok = self.pool.waitForDone(msecs) and self.batch_pool.waitForDone(msecs)
         from PySide6.QtCore import QCoreApplication
 
         QCoreApplication.processEvents()
@@ -689,6 +766,7 @@ class MainWindow(QMainWindow):
             self.start_search()
 
     def closeEvent(self, event) -> None:
+        self.stop_solve_all()
         self.wait_for_search(5000)
         self._store_current()
         if self.session.dirty and self.session.items:

@@ -328,3 +328,23 @@ def test_posetrace_starts_the_window(photo, monkeypatch):
     QTimer.singleShot(1500, quit_soon)
     assert main(["open", str(photo)]) == 0
     assert seen and seen[0] == (True, 1)
+
+
+def test_solve_all_photos_in_the_background(tmp_path, qtbot, win, ch, prior):
+    other = tmp_path / "other.png"
+    cv2.imwrite(str(other), np.full((1280, 960, 3), 150, np.uint8))
+    win.open_photos([str(other)])  # now on photo 1
+    x = sample_poses(prior, ch, 1, random_state=8).X[0].copy()
+    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
+    px = win.posing.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n])
+    win.select_photo(0)  # photo 0: clicks too, and left open
+    for n in PHOTO_JOINTS[:8]:
+        win.posing.set_point2d(n, px[n] + 2)
+    assert win.solve_all() == 2
+    win.wait_for_search(60_000)
+    qtbot.waitUntil(lambda: win._batch is None, timeout=60_000)
+    assert [it.status for it in win.session.items] == ["posed", "posed"]
+    got = win.posing.landmark_pixels(np.asarray(win.session.items[1].pose))
+    assert max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS) < 5
