@@ -118,7 +118,11 @@ class MainWindow(QMainWindow):
         self.resize(1400, 860)
         self._refresh_photos()
         self._refresh_title()
-        self.statusBar().showMessage(TOOL_HINTS["drag"])
+        self.statusBar().showMessage(
+            "Open a photo (Ctrl+O) or File > Open the sample photo, then drag body points onto it"
+            if not self.session.items
+            else TOOL_HINTS["drag"]
+        )
         if self.session.items:
             self.select_photo(self.session.current if self.session.current is not None else 0)
 
@@ -135,6 +139,7 @@ class MainWindow(QMainWindow):
         self.actions: dict[str, QAction] = {
             "open": act("Open photos…", self.open_photos, QKeySequence.Open),
             "open_session": act("Open session…", self.open_session, "Ctrl+Shift+O"),
+            "sample": act("Open the sample photo", self.open_sample),
             "save": act("Save session", self.save_session, QKeySequence.Save),
             "save_as": act("Save session as…", lambda: self.save_session(ask=True), "Ctrl+Shift+S"),
             "export": act("Export BVH…", self.export_bvh, "Ctrl+E"),
@@ -191,6 +196,7 @@ class MainWindow(QMainWindow):
         f = m.addMenu("&File")
         for k in (
             "open",
+            "sample",
             "open_session",
             "save",
             "save_as",
@@ -549,6 +555,12 @@ class MainWindow(QMainWindow):
         self._refresh_photos()
         if idx:
             self.select_photo(idx[0])
+
+    def open_sample(self) -> None:
+        """The shipped sample photo (a mannequin in a held-out pose): try the tools."""
+        from core.resources import resource_path
+
+        self.open_photos([str(resource_path("photos/mannequin_kick.jpg"))])
 
     def select_photo(self, i: int) -> None:
         if self.index == i:

@@ -348,3 +348,11 @@ def test_solve_all_photos_in_the_background(tmp_path, qtbot, win, ch, prior):
     assert [it.status for it in win.session.items] == ["posed", "posed"]
     got = win.posing.landmark_pixels(np.asarray(win.session.items[1].pose))
     assert max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS) < 5
+
+
+def test_the_sample_photo_opens(qtbot, ch, prior):
+    w = MainWindow(ch, prior)
+    qtbot.addWidget(w)
+    w.actions["sample"].trigger()
+    assert len(w.session.items) == 1
+    assert (w.posing.camera.width, w.posing.camera.height) == (960, 1280)
