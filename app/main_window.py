@@ -14,8 +14,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QObject, QRunnable, Qt, QThreadPool, QTimer, Signal
-from PySide6.QtGui import QAction, QActionGroup, QImage, QKeySequence
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QAction, QActionGroup, QImageReader, QKeySequence
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QDockWidget,
@@ -38,41 +38,34 @@ from PySide6.QtWidgets import (
 )
 
 from app.photo_view import TOOL_HINTS, PhotoView
+from app.search_worker import SearchWorker
 from app.view3d import View3D
 from core.errors import PosetraceError
-from core.posing import Posing, SearchRequest, search
+from core.posing import Posing, SearchRequest
 from core.session import Session
 from core.skeleton import Character
 
+_JOINT_LANDMARK = {}  # CMU joint -> the landmark at its start ("ltibia" -> "left_knee")
+
+
+def point_label(ch: Character, p: Any) -> str:
+    """A body point as the user names it: landmarks as they are, a joint by the
+    landmark at its start, a point with an offset as "near <landmark>"."""
+    from core.skeleton import LANDMARKS
+
+    if not _JOINT_LANDMARK:
+        for name, (joint, where) in LANDMARKS.items():
+            if where == "joint":
+                _JOINT_LANDMARK.setdefault(joint, name)
+    if isinstance(p, str):
+        return _JOINT_LANDMARK.get(p, p)
+    joint = p.get("joint") if isinstance(p, dict) else p[0]
+    return f"near {_JOINT_LANDMARK.get(joint, joint)}"
+
+
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 AUTOSAVE_MS = 20_000
-
-
-class _SearchSignals(QObject):
-    done = Signal(object, object, object)  # (tag, request, result or exception)
-    finished = Signal()
-
-
-class _SearchJob(QRunnable):
-    """Thorough searches on a worker thread, one after another; results go back to the
-    GUI thread through a queued signal (no GUI object is touched here)."""
-
-    def __init__(self, ch: Character, prior: Any, requests: list[tuple[Any, SearchRequest]]):
-        super().__init__()
-        self.ch, self.prior, self.requests = ch, prior, requests
-        self.signals = _SearchSignals()
-        self.cancelled = False
-
-    def run(self) -> None:
-        for tag, request in self.requests:
-            if self.cancelled:
-                break
-            try:
-                out: Any = search(self.ch, self.prior, request)
-            except Exception as exc:  # reported on the GUI thread
-                out = exc
-            self.signals.done.emit(tag, request, out)
-        self.signals.finished.emit()
+BATCH_SECONDS = 10.0  # each photo's search cap in Solve all (posetrace session solve's)
 
 
 class MainWindow(QMainWindow):
@@ -85,14 +78,18 @@ class MainWindow(QMainWindow):
         self.session = session or Session.new(ch)
         self.index: int | None = None
         self.posing = Posing.for_image(ch, prior, 1280, 960)
-        self.pool = QThreadPool(self)
-        self.pool.setMaxThreadCount(1)
-        self.batch_pool = QThreadPool(self)  # "Solve all photos": beside the edits' search
-        self.batch_pool.setMaxThreadCount(1)
-        self._batch: _SearchJob | None = None
-        self._batch_left = 0
+        # thorough searches in a worker process (app/search_worker.py: a thread would
+        # hold the GIL against the GUI thread); edits' searches and Solve all share it
+        self.worker = SearchWorker(ch, prior, self)
+        self.worker.done.connect(self._worker_done)
+        self.worker.start()
         self._pending: SearchRequest | None = None
         self._stored: tuple | None = None  # what _store_current last copied
+        self._posings: dict[int, Posing] = {}  # per photo, to keep each one's undo history
+        self._store_timer = QTimer(self)  # edits reach the session (title *, autosave) soon
+        self._store_timer.setSingleShot(True)
+        self._store_timer.setInterval(400)
+        self._store_timer.timeout.connect(self._store_current)
         self.searches_done = 0
 
         self.photo = PhotoView(self.posing)
@@ -201,10 +198,12 @@ class MainWindow(QMainWindow):
             "save",
             "save_as",
             None,
+            "keypoints",
             "load_cons",
             "save_cons",
             None,
             "export",
+            "export_all",
         ):
             f.addSeparator() if k is None else f.addAction(self.actions[k])
         e = m.addMenu("&Edit")
@@ -262,10 +261,14 @@ class MainWindow(QMainWindow):
         self.view3d.set_posing(self.posing)
         self._refresh_table()
         self._refresh_status()
+        self.actions["undo"].setEnabled(self.posing.can_undo())
+        self.actions["redo"].setEnabled(self.posing.can_redo())
 
     def _posing_changed(self, kind: str) -> None:
         if kind == "constraints":
             self._refresh_table()
+        if kind in ("constraints", "pose") and self.posing.dragging is None:
+            self._store_timer.start()
         self._refresh_status()
         self.actions["undo"].setEnabled(self.posing.can_undo())
         self.actions["redo"].setEnabled(self.posing.can_redo())
@@ -296,7 +299,8 @@ class MainWindow(QMainWindow):
             on.setData(Qt.UserRole, c.id)
             self.table.setItem(i, 0, on)
             kind = c.kind + (f" ({c.source})" if c.source else "")
-            for col, text in ((1, kind), (2, " – ".join(str(p) for p in c.points()))):
+            points = " – ".join(point_label(self.character, p) for p in c.points())
+            for col, text in ((1, kind), (2, points)):
                 it = QTableWidgetItem(text)
                 it.setFlags(Qt.ItemIsEnabled | Qt.ItemIsSelectable)
                 self.table.setItem(i, col, it)
@@ -443,8 +447,7 @@ class MainWindow(QMainWindow):
             self.start_search()
 
     def _ask_distance(self, a: str, b: str) -> None:
-        px = self.posing.landmark_pixels()
-        now = float(((px[a] - px[b]) ** 2).sum() ** 0.5)
+        now = self.posing.pixel_distance(a, b)
         d, ok = QInputDialog.getDouble(
             self, "Distance", f"Distance {a} – {b} in the photo (pixels):", round(now, 1), 0, 1e6, 1
         )
@@ -459,9 +462,14 @@ class MainWindow(QMainWindow):
         if req is None:
             return
         self._pending = req
-        job = _SearchJob(self.character, self.prior, [("edit", req)])
-        job.signals.done.connect(self._search_done)
-        self.pool.start(job)
+        self.worker.cancel(lambda tag: tag == "edit")  # older edits' would only be dropped
+        self.worker.submit("edit", req)
+
+    def _worker_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
+        if tag == "edit":
+            self._search_done(tag, request, out)
+        else:
+            self._batch_done(tag, request, out)
 
     def _search_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
         self.searches_done += 1
@@ -472,7 +480,7 @@ class MainWindow(QMainWindow):
             self._refresh_status()
         self._store_current()
 
-    def solve_all(self) -> int:
+    def solve_all(self, only: list[int] | None = None) -> int:
         """Solve every photo of the session that has clicks and is not skipped, on a
         worker thread (as ``posetrace session solve``); returns how many were queued.
         The open photo's result is offered to it like any background search (dropped if
@@ -481,37 +489,35 @@ class MainWindow(QMainWindow):
 
         self._store_current()
         todo = []
-        for i, it in enumerate(self.session.items):
-            if it.status == "skipped" or not any(
-                c.get("enabled", True) for c in it.constraints.get("constraints", [])
-            ):
+        for i in self.session.solvable():
+            if only is not None and i not in only:
                 continue
+            it = self.session.items[i]
             if i == self.index:
                 req = self.posing.search_request()
                 if req is not None:
                     todo.append((("item", i), req))
                 continue
             x = self.posing.standing_pose() if it.pose is None else it.pose
-            todo.append((("item", i), Req(it.constraints, x, -1, 0, 3, 10, 5.0)))
+            todo.append((("item", i), Req(it.constraints, x, -1, 0, 3, 10, BATCH_SECONDS)))
         if not todo:
             self.statusBar().showMessage("nothing to solve: no photo has clicks yet", 8000)
             return 0
-        job = _SearchJob(self.character, self.prior, todo)
-        job.signals.done.connect(self._batch_done)
-        job.signals.finished.connect(self._batch_finished)
-        self._batch = job
-        self._batch_left = len(todo)
-        self.batch_pool.start(job)
+        for tag, req in todo:
+            self.worker.submit(tag, req)
         self.statusBar().showMessage(f"solving {len(todo)} photo(s) in the background…")
         return len(todo)
 
     def stop_solve_all(self) -> None:
-        if self._batch is not None:
-            self._batch.cancelled = True
+        if self.worker.cancel(lambda tag: tag != "edit"):
+            self._batch_finished()
+
+    def batch_running(self) -> bool:
+        """Whether Solve all photos still has photos to solve."""
+        return self.worker.pending(lambda tag: tag != "edit") > 0
 
     def _batch_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
         i = tag[1]
-        self._batch_left -= 1
         if isinstance(out, Exception):
             self.show_error(PosetraceError(f"{Path(self.session.items[i].image).name}: {out}"))
         elif i == self.index:
@@ -525,16 +531,19 @@ class MainWindow(QMainWindow):
             self._guard(self.session.update_item, i, pose=[float(v) for v in out.x], status="posed")
             self._refresh_photos()
             self._refresh_title()
-        self.statusBar().showMessage(f"solving: {self._batch_left} photo(s) left…")
+        left = self.worker.pending(lambda t: t != "edit")
+        if left:
+            self.statusBar().showMessage(f"solving: {left} photo(s) left…")
+        else:
+            self._batch_finished()
 
     def _batch_finished(self) -> None:
-        self._batch = None
         self.statusBar().showMessage(f"solved; {self.session.progress()}", 10_000)
         self._refresh_photos()
 
     def wait_for_search(self, msecs: int = 30_000) -> bool:
         """Block until the workers are idle (tests, closing)."""
-        ok = self.pool.waitForDone(msecs) and self.batch_pool.waitForDone(msecs)
+        ok = self.worker.wait(msecs / 1000)
         from PySide6.QtCore import QCoreApplication
 
         QCoreApplication.processEvents()
@@ -577,20 +586,29 @@ class MainWindow(QMainWindow):
         if PHOTO not in cset.cameras:
             self.show_error(PosetraceError(f"{item.image}: no 'photo' camera"))
             return
-        self.posing = Posing(self.character, self.prior, cset, item.pose)
+        cached = self._posings.get(i)
+        if cached is not None and cached.cset.to_dict() == cset.to_dict():
+            self.posing = cached  # the photo's undo history is kept while the window is open
+        else:
+            self.posing = Posing(self.character, self.prior, cset, item.pose)
+            self._posings[i] = self.posing
         self.index = i
         self._stored = (i, id(self.posing), self.posing.edits, self.posing.x.tobytes())
         self.session.select(i)
         self._connect_posing()
         path = self.session.resolve_image(i)
-        img = QImage(str(path))
+        reader = QImageReader(str(path))
+        reader.setAutoTransform(True)  # EXIF orientation, as the session measured the size
+        img = reader.read()
         if img.isNull():
             self.statusBar().showMessage(
                 f"{path}: image missing or unreadable; the pose and clicks are kept"
             )
             img = None
+        else:
+            self.statusBar().showMessage(TOOL_HINTS[self.photo.tool])
         self.photo.set_photo(img)
-        self.view3d.frame()
+        self.view3d.frame(fit=True)
         self.photos.blockSignals(True)
         self.photos.setCurrentRow(i)
         self.photos.blockSignals(False)
@@ -610,7 +628,11 @@ class MainWindow(QMainWindow):
         if stamp == self._stored:
             return
         self._stored = stamp
-        status = "posed" if p.result is not None else self.session.items[self.index].status
+        old = self.session.items[self.index].status
+        if old == "skipped":
+            status = old
+        else:  # posed: solved for enough clicks to pin the figure down
+            status = "posed" if p.result is not None and p.determined() else "todo"
         self._guard(
             self.session.update_item,
             self.index,
@@ -659,7 +681,7 @@ class MainWindow(QMainWindow):
     def open_session(self, path: str | None = None) -> None:
         if path is None:
             path, _ = QFileDialog.getOpenFileName(self, "Open session", "", "Sessions (*.json)")
-        if not path:
+        if not path or not self.confirm_unsaved():
             return
         try:
             s = None
@@ -679,9 +701,9 @@ class MainWindow(QMainWindow):
             self.show_error(exc)
             QMessageBox.warning(self, "Cannot open", str(exc))
             return
-        self._store_current()
         self.session = s
         self.index = None
+        self._posings.clear()
         self._refresh_photos()
         if s.items:
             self.select_photo(s.current if s.current is not None else 0)
@@ -747,11 +769,12 @@ class MainWindow(QMainWindow):
             QMessageBox.warning(self, "Not imported", str(exc))
             return
         i, self.index = self.index, None  # reload the current photo from the session
+        for k in report.imported:
+            self._posings.pop(k, None)
         if i is not None:
             self.select_photo(i)
-            self._guard(self.posing.solve, cold=True)
-            self.start_search()
         self._refresh_photos()
+        self.solve_all(only=sorted(report.imported))  # every imported photo, on the worker
         parts = [f"keypoints imported for {len(report.imported)} photo(s)"]
         for what, names in (
             ("with no photo", report.unmatched),
@@ -777,24 +800,31 @@ class MainWindow(QMainWindow):
             self._guard(self.posing.load_constraints, path)
             self.start_search()
 
+    def confirm_unsaved(self) -> bool:
+        """Before the session is replaced or the window closes: a saved session's new
+        edits are saved; an unsaved one asks Save / Discard / Cancel.  False: stay."""
+        self._store_current()
+        if not (self.session.dirty and self.session.items):
+            return True
+        if self.session.path is not None:
+            return self.save_session()
+        ans = QMessageBox.question(
+            self,
+            "Unsaved session",
+            "Save the current session first?",
+            QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel,
+        )
+        if ans == QMessageBox.Cancel:
+            return False
+        return ans == QMessageBox.Discard or self.save_session()
+
     def closeEvent(self, event) -> None:
         self.stop_solve_all()
+        self.worker.cancel()
         self.wait_for_search(5000)
-        self._store_current()
-        if self.session.dirty and self.session.items:
-            if self.session.path is not None:
-                self._guard(self.session.save)
-            else:
-                ans = QMessageBox.question(
-                    self,
-                    "Unsaved session",
-                    "Save the session before closing?",
-                    QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel,
-                )
-                if ans == QMessageBox.Cancel or (
-                    ans == QMessageBox.Save and not self.save_session()
-                ):
-                    event.ignore()
-                    return
+        if not self.confirm_unsaved():
+            event.ignore()
+            return
         self.view3d.close_renderer()
+        self.worker.shutdown()
         super().closeEvent(event)

@@ -257,6 +257,7 @@ class PhotoView(QGraphicsView):
         self._constraints(painter, px, s)
         if self._stroke:
             painter.setPen(QPen(SKETCH, 2.5 * s))
+            painter.setBrush(Qt.NoBrush)  # a curved stroke is a line, not a filled shape
             path = QPainterPath(QPointF(*self._stroke[0]))
             for q in self._stroke[1:]:
                 path.lineTo(QPointF(*q))
@@ -283,16 +284,19 @@ class PhotoView(QGraphicsView):
             stroke = sketch.get("stroke") or []
             if len(stroke) >= 2:
                 painter.setPen(QPen(SKETCH, 2.0 * s))
+                painter.setBrush(Qt.NoBrush)
                 path = QPainterPath(QPointF(*stroke[0]))
                 for q in stroke[1:]:
                     path.lineTo(QPointF(*q))
                 painter.drawPath(path)
+        clicks = {id(c) for c in p.clicks()}
         for c in p.cset.enabled():
-            if isinstance(c, Point2D) and c.source is None and isinstance(c.point, str):
+            if id(c) in clicks:
                 t = QPointF(*c.target)
                 painter.setPen(QPen(TARGET, 1.5 * s, Qt.DashLine))
-                if c.point in px:
-                    painter.drawLine(QPointF(*px[c.point]), t)
+                here = px.get(c.point) if isinstance(c.point, str) else p.point_pixel(c.point)
+                if here is not None:
+                    painter.drawLine(QPointF(*here), t)
                 painter.setPen(QPen(TARGET, 2 * s))
                 painter.drawLine(t + QPointF(-6 * s, 0), t + QPointF(6 * s, 0))
                 painter.drawLine(t + QPointF(0, -6 * s), t + QPointF(0, 6 * s))

@@ -5,13 +5,15 @@ mouse.  If no OpenGL context can be made it falls back to a line drawing
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import QPointF, Qt, Signal
+from PySide6.QtCore import QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QColor, QImage, QPainter
 from PySide6.QtWidgets import QWidget
 
 from core.camera import OrbitCamera
 from core.constraints import Point3D
 from core.posing import Posing
+
+THROTTLE_MS = 50  # 3D redraws while dragging: at most 20 per second
 
 
 class View3D(QWidget):
@@ -32,6 +34,10 @@ class View3D(QWidget):
         self._dirty = True
         #: keep the figure centred as the pose changes (the orbit and zoom stay)
         self.follow = True
+        self._throttle = QTimer(self)
+        self._throttle.setSingleShot(True)
+        self._throttle.setInterval(THROTTLE_MS)
+        self._throttle.timeout.connect(lambda: self.frame() if self.follow else self._invalidate())
         self.posing = posing
         self.set_posing(posing)
 
@@ -44,24 +50,40 @@ class View3D(QWidget):
         self._connected = posing
         self.frame()
 
-    def frame(self) -> None:
-        """Aim at the figure (keeps the viewing direction)."""
+    def frame(self, fit: bool = False) -> None:
+        """Aim at the figure, keeping the viewing direction; ``fit`` also sets the
+        distance so that the whole figure (a kick, raised arms) is in view."""
         P = self.posing.joint_positions()
         centre = 0.5 * (P.min(0) + P.max(0))
+        distance = self.orbit.distance
+        if fit:
+            radius = float(np.linalg.norm(P - centre, axis=1).max()) + 0.15
+            fov = np.radians(self.orbit.fov_y) * min(1.0, self.width() / max(self.height(), 1))
+            distance = max(1.0, radius / np.tan(fov / 2) * 1.05)
         self.orbit = OrbitCamera(
             azimuth=self.orbit.azimuth,
             elevation=self.orbit.elevation,
-            distance=self.orbit.distance,
+            distance=distance,
             target=tuple(centre),
             fov_y=self.orbit.fov_y,
         )
         self._invalidate()
 
     def _model_changed(self, kind: str) -> None:
+        if self.posing.dragging is not None and kind in ("pose", "drag"):
+            # while dragging, at most one render per THROTTLE_MS: a software-GL frame
+            # takes 10-30 ms and the photo view must keep up with the mouse
+            if not self._throttle.isActive():
+                self._throttle.start()
+            return
         if kind == "pose" and self.follow:
             self.frame()  # the figure stays centred while the user poses it
         elif kind in ("hypotheses", "constraints"):
-            self._invalidate()
+            self._throttle.stop()
+            if self.follow:
+                self.frame()
+            else:
+                self._invalidate()
 
     def _invalidate(self) -> None:
         self._dirty = True
@@ -151,7 +173,7 @@ class View3D(QWidget):
         self._last = None
 
     def mouseDoubleClickEvent(self, event) -> None:
-        self.frame()
+        self.frame(fit=True)
 
     def wheelEvent(self, event) -> None:
         self.orbit = self.orbit.dolly(0.999 ** event.angleDelta().y())

@@ -31,6 +31,7 @@ from core import kinematics as K
 from core import sketch as sk
 from core.camera import PinholeCamera
 from core.constraints import (
+    DEFAULT_SIGMA,
     Constraint,
     ConstraintSet,
     Distance2D,
@@ -38,6 +39,7 @@ from core.constraints import (
     Orientation2D,
     Point2D,
     Point3D,
+    resolve_point,
 )
 from core.errors import ConstraintError
 from core.events import Signal
@@ -74,6 +76,9 @@ NEXT_LANDMARK: dict[str, str] = {
 #: Energy drop (relative) a background search must bring before it replaces the pose
 #: on screen: a sudden jump to a barely better pose is worse than none.
 ADOPT_RELATIVE_GAIN = 1e-3
+
+#: Constraint sources that count as clicks: the user's (None) and imported keypoints.
+CLICK_SOURCES = (None, "keypoints")
 
 #: LM iterations per mouse move while dragging (a warm solve usually needs < 10).
 DRAG_ITERATIONS = 20
@@ -187,15 +192,35 @@ class Posing:
         return best
 
     def _point2d(self) -> dict[str, Point2D]:
-        """The user's own 2D point constraints by landmark (not those of sketches)."""
+        """The 2D clicks by landmark: the user's and imported detector keypoints (not
+        those a sketch derived).  Dragging one moves it, whichever made it."""
         return {
             c.point: c
             for c in self.cset
             if isinstance(c, Point2D)
-            and c.source is None
+            and c.source in CLICK_SOURCES
             and isinstance(c.point, str)
             and c.camera == PHOTO
         }
+
+    def clicks(self) -> list[Point2D]:
+        """Every 2D click on the photo (user's and keypoints, any body point)."""
+        return [
+            c
+            for c in self.cset.enabled()
+            if isinstance(c, Point2D) and c.source in CLICK_SOURCES and c.camera == PHOTO
+        ]
+
+    def point_pixel(self, point: Any) -> np.ndarray:
+        """Where any body point (a landmark, a joint, or joint + offset) is in the photo."""
+        bp = resolve_point(self.character, point, "body point")
+        pos = K.point_positions(self.character, self.x, K.compile_points(self.character, [bp]))[0]
+        return self.camera.project(pos)
+
+    def pixel_distance(self, a: str, b: str) -> float:
+        """The distance of two body points in the photo, for the pose on screen."""
+        px = self.landmark_pixels()
+        return float(np.linalg.norm(px[a] - px[b]))
 
     def constraint_on(self, landmark: str) -> str | None:
         c = self._point2d().get(landmark)
@@ -232,7 +257,7 @@ class Posing:
         return self._undo[-1].label if self._undo else ""
 
     def undo(self) -> bool:
-        if not self._undo:
+        if not self._undo or self._drag is not None:  # not in the middle of a drag
             return False
         st = self._undo.pop()
         self._redo.append(self._snapshot(st.label))
@@ -240,7 +265,7 @@ class Posing:
         return True
 
     def redo(self) -> bool:
-        if not self._redo:
+        if not self._redo or self._drag is not None:
             return False
         st = self._redo.pop()
         self._undo.append(self._snapshot(st.label))
@@ -250,18 +275,23 @@ class Posing:
     def _edit(self, label: str, fn, *, solve: bool = True):
         """Run one edit with undo; a failing edit leaves everything as it was."""
         before = self._snapshot(label)
+        result = self.result
         try:
             out = fn()
+            if solve:
+                self.solve()
         except Exception:
             self.cset = ConstraintSet.from_dict(before.constraints, self.character, "undo")
+            self.x, self.result = before.x, result
+            self.changed.emit("constraints")
+            self.changed.emit("pose")
             raise
         self._undo.append(before)
         del self._undo[:-200]
         self._redo.clear()
         self._touched()
         self.changed.emit("constraints")
-        if solve:
-            self.solve(also_cold=True)
+        self.changed.emit("history")
         return out
 
     def _touched(self) -> None:
@@ -292,10 +322,16 @@ class Posing:
         if landmark not in LANDMARKS:
             raise ConstraintError(f"unknown body point {landmark!r}")
         self._drag_state = self._snapshot(f"drag {landmark}")
+        if self._drag is not None:
+            self.end_drag()
         cid = self.constraint_on(landmark)
         if cid is None:
             uv = self.landmark_pixels()[landmark]
             cid = self.cset.add(Point2D(point=landmark, target=tuple(uv), camera=PHOTO))
+            self._touched()
+            self.changed.emit("constraints")
+        elif self.cset[cid].source is not None:  # a detector keypoint the user corrects
+            self.cset.update(cid, source=None, sigma=DEFAULT_SIGMA["point2d"])
             self._touched()
             self.changed.emit("constraints")
         self._drag = (landmark, cid)
@@ -306,7 +342,7 @@ class Posing:
             raise ConstraintError("no drag in progress (call begin_drag first)")
         self.cset.update(self._drag[1], target=tuple(pixel))
         self._touched()
-        self.changed.emit("constraints")
+        self.changed.emit("drag")
         # a bounded step per mouse move: the next move continues from this pose, and a
         # target dragged out of reach would otherwise cost the full iteration cap each
         # time (``posetrace bench drag``); release finishes the solve
@@ -329,6 +365,7 @@ class Posing:
             self._redo.clear()
         self._drag = None
         self._drag_state = None
+        self.changed.emit("constraints")
         self.changed.emit("history")
 
     @property
@@ -338,8 +375,7 @@ class Posing:
     def add_distance2d(self, a: str, b: str, pixels: float | None = None) -> str:
         """Keep the image distance between two body points (default: as it is now)."""
         if pixels is None:
-            px = self.landmark_pixels()
-            pixels = float(np.linalg.norm(px[a] - px[b]))
+            pixels = self.pixel_distance(a, b)
         return self._edit(
             f"distance {a}-{b}",
             lambda: self.cset.add(Distance2D(a=a, b=b, distance=pixels, camera=PHOTO)),
@@ -466,9 +502,21 @@ class Posing:
         if not self.cset.enabled():
             self.result = None
             return None
-        res = self.solver.solve(self.cset, x0=None if cold else self.x)
-        if also_cold and not cold and self.determined():
-            other = self.solver.solve(self.cset)
+        try:
+            res = self.solver.solve(self.cset, x0=None if cold else self.x)
+            other = (
+                self.solver.solve(self.cset)
+                if also_cold and not cold and self.determined()
+                else None
+            )
+        except ConstraintError:
+            raise
+        except Exception as exc:  # e.g. a sigma of 1e-9 makes the normal equations singular
+            raise ConstraintError(
+                f"the solver failed on these constraints ({type(exc).__name__}: {exc}); "
+                "a sigma or focal length far out of range?"
+            ) from exc
+        if other is not None:
             if other.energy < res.energy - ADOPT_RELATIVE_GAIN * max(1.0, abs(res.energy)):
                 res = other
         self._adopt(res)
@@ -558,6 +606,12 @@ class Posing:
         sk.rederive_sketches(new)
         if PHOTO not in new.cameras:
             new.set_camera(PHOTO, self.camera)
+        theirs, mine = new.cameras[PHOTO], self.camera
+        if (theirs.width, theirs.height) != (mine.width, mine.height):
+            raise ConstraintError(
+                f"{path}: made on a {theirs.width}x{theirs.height} photo; this photo is "
+                f"{mine.width}x{mine.height} (its clicks would not land where they were made)"
+            )
 
         def do() -> None:
             self.cset = new
@@ -585,6 +639,7 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
     """The thorough search for a snapshot (runs on a worker thread: its own solver and
     constraint set, nothing shared with the window but the read-only prior)."""
     cset = ConstraintSet.from_dict(copy.deepcopy(request.constraints), ch, "search")
+    sk.rederive_sketches(cset)  # hand-written or older sketches get their constraints
     opts = SolveOptions(max_seconds=request.max_seconds, candidates=request.starts)
     return Solver(ch, prior, opts).solve(cset, hypotheses=max(request.hypotheses, 1))
 

@@ -78,7 +78,9 @@ def image_size(path: str | os.PathLike) -> tuple[int, int]:
         data = np.fromfile(p, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths
     except OSError as exc:
         raise SessionError(f"{p}: cannot read the image ({exc.strerror or exc})") from None
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    # IMREAD_COLOR applies the EXIF orientation, as viewers and detectors do: a phone
+    # photo stored sideways is the size it is seen at (IMREAD_UNCHANGED ignores it)
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
     if img is None:
         raise SessionError(f"{p}: not an image OpenCV can read")
     return int(img.shape[1]), int(img.shape[0])
@@ -288,6 +290,22 @@ class Session:
             )
         except ConstraintError as exc:
             raise SessionError(str(exc)) from None
+
+    def solvable(self, only_todo: bool = False) -> list[int]:
+        """Items a batch solve works on: not skipped, with an enabled constraint or a
+        sketch (hand-written strokes get their constraints when solved); ``only_todo``
+        leaves posed items alone.  ``posetrace session solve`` and the window's Solve
+        all photos both ask this."""
+        return [
+            i
+            for i, it in enumerate(self.items)
+            if it.status != "skipped"
+            and not (only_todo and it.status == "posed")
+            and (
+                any(c.get("enabled", True) for c in it.constraints.get("constraints", []))
+                or bool(it.constraints.get("sketches"))
+            )
+        ]
 
     def export_bvhs(
         self, folder: str | os.PathLike, unit: str = "cm", progress: Callable[[], Any] | None = None

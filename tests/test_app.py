@@ -286,6 +286,8 @@ def test_keypoints_import_and_export_all_from_the_menu(tmp_path, qtbot, win, ch,
     kp.write_text(json.dumps({"version": 1.3, "people": [{"pose_keypoints_2d": flat}]}))
     win.import_keypoints(str(kp))
     assert sum(1 for c in win.posing.cset if c.source == "keypoints") >= 12
+    win.wait_for_search(60_000)  # the imported photos are solved on the worker
+    qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
     got = win.posing.landmark_pixels()
     assert np.median([np.linalg.norm(got[n] - px[n]) for n in ("left_knee", "right_wrist")]) < 5
     win.wait_for_search()
@@ -344,7 +346,7 @@ def test_solve_all_photos_in_the_background(tmp_path, qtbot, win, ch, prior):
         win.posing.set_point2d(n, px[n] + 2)
     assert win.solve_all() == 2
     win.wait_for_search(60_000)
-    qtbot.waitUntil(lambda: win._batch is None, timeout=60_000)
+    qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
     assert [it.status for it in win.session.items] == ["posed", "posed"]
     got = win.posing.landmark_pixels(np.asarray(win.session.items[1].pose))
     assert max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS) < 5

@@ -143,6 +143,10 @@ def test_limb_sketch_pins_its_ends_and_can_be_reassigned(ch, prior, posing):
     sid = posing.sketch_limb(dense, limb="left_arm")
     derived = [c for c in posing.cset if c.source == sid]
     assert {c.id.rsplit(".", 1)[-1] for c in derived} >= {"root", "tip"}
+    # the warm solve may bend the elbow the wrong way; the window's background search
+    # (cold starts and depth flips) settles it
+    req = posing.search_request(starts=4)
+    assert posing.offer(req, search(ch, prior, req))
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - px["left_wrist"]) < 10
     posing.set_sketch_limb(sid, "right_arm")
     assert posing.cset.sketches[0]["limb"] == "right_arm" and posing.cset.sketches[0]["id"] == sid
@@ -252,3 +256,54 @@ def test_a_search_result_never_lands_on_another_photo(ch, prior):
     res = search(ch, prior, req)
     assert not b.offer(req, res)
     assert a.offer(req, res)
+
+
+def test_solver_failures_roll_the_edit_back(posing, monkeypatch):
+    cid = posing.set_point2d("head", (480.0, 300.0))
+    posing.set_point2d("left_wrist", (560.0, 500.0))
+    before, x = json.dumps(posing.cset.to_dict()), posing.x.copy()
+    n_undo = len(posing._undo)
+
+    def singular(*a, **k):  # what a sigma of 1e-9 did with 6 clicks (numpy, not ours)
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(posing.solver, "solve", singular)
+    with pytest.raises(ConstraintError, match="solver failed.*Singular"):
+        posing.set_sigma(cid, 1e-9)
+    assert json.dumps(posing.cset.to_dict()) == before and np.array_equal(posing.x, x)
+    assert len(posing._undo) == n_undo
+
+
+def test_a_detector_keypoint_is_corrected_by_dragging_it(posing):
+    from core.constraints import Point2D
+
+    posing.cset.add(
+        Point2D(
+            point="left_wrist", target=(600.0, 400.0), camera=PHOTO, source="keypoints", sigma=6.0
+        )
+    )
+    assert posing.constraint_on("left_wrist") is not None
+    posing.begin_drag("left_wrist")
+    posing.drag_to((650.0, 420.0))
+    posing.end_drag()
+    wrist = [c for c in posing.cset if c.point == "left_wrist"]
+    assert len(wrist) == 1 and wrist[0].source is None and wrist[0].sigma == 2.0
+    assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - [650, 420]) < 1.0
+
+
+def test_undo_waits_for_the_end_of_a_drag(posing):
+    posing.set_point2d("head", (480.0, 300.0))
+    posing.begin_drag("left_wrist")
+    posing.drag_to((600.0, 500.0))
+    assert not posing.undo() and len(posing.cset) == 2
+    posing.end_drag()
+    assert posing.undo() and len(posing.cset) == 1
+
+
+def test_constraints_from_another_photo_size_are_refused(tmp_path, ch, prior, posing):
+    small = Posing.for_image(ch, prior, 640, 480)
+    small.set_point2d("head", (320.0, 100.0))
+    small.save_constraints(tmp_path / "small.json")
+    with pytest.raises(ConstraintError, match="640x480"):
+        posing.load_constraints(tmp_path / "small.json")
+    assert len(posing.cset) == 0 and posing.camera.width == 960

@@ -246,16 +246,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from .solve import _prior
 
     s = _load(args.session, writing=True)
-    todo = [
-        i
-        for i, it in enumerate(s.items)
-        if it.status != "skipped"
-        and not (args.only_todo and it.status == "posed")
-        and (
-            any(c.get("enabled", True) for c in it.constraints.get("constraints", []))
-            or it.constraints.get("sketches")  # hand-written strokes: derived below
-        )
-    ]
+    todo = s.solvable(only_todo=args.only_todo)
     if not todo:
         print(f"{args.session}: nothing to solve", file=sys.stderr)
         return 0

@@ -1,0 +1,127 @@
+"""The thorough searches run in a separate process, not a thread.
+
+The solver is Python and numba code that holds the GIL: a search on a worker *thread*
+(about 0.5 s) slowed every mouse move of a drag on the GUI thread from 9 to 37 ms
+median (review measurement, 14 clicks held).  A separate process runs on the other
+core instead.  It is a plain ``python -m app._search_child`` (not multiprocessing,
+whose spawn re-runs the caller's main script), started once with the character and
+the prior (about 1 s with numba's cached kernels) and then fed one
+:class:`core.posing.SearchRequest` at a time.  The queue stays here, so queued
+requests can be dropped (a newer edit supersedes them) before they cost anything.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from PySide6.QtCore import QCoreApplication, QObject, Signal
+
+from app._search_child import read_message, write_message
+from core.posing import SearchRequest
+
+
+class SearchError(RuntimeError):
+    """A search failed in the search process (its message says why)."""
+
+
+class SearchWorker(QObject):
+    """``submit(tag, request)``; ``done(tag, request, result_or_exception)`` arrives on
+    the GUI thread, in submission order."""
+
+    done = Signal(object, object, object)
+    _reply = Signal(object)  # from the reader thread
+
+    def __init__(self, ch: Any, prior: Any, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self._args = (ch, prior)
+        self._proc: subprocess.Popen | None = None
+        self._queue: list[tuple[Any, SearchRequest]] = []
+        self._busy: tuple[Any, SearchRequest] | None = None
+        self._reply.connect(self._on_reply)
+
+    # ------------------------------------------------------------------ process
+    def start(self) -> None:
+        """Start the search process now (else on the first submit)."""
+        if self._proc is not None and self._proc.poll() is None:
+            return
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "app._search_child"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+        )
+        write_message(self._proc.stdin, self._args)
+        threading.Thread(target=self._read, args=(self._proc,), daemon=True).start()
+
+    def _read(self, proc: subprocess.Popen) -> None:  # reader thread
+        while True:
+            try:
+                msg = read_message(proc.stdout)
+            except Exception:  # EOF: the process ended (closed, or it died)
+                self._reply.emit(("ended", proc))
+                return
+            self._reply.emit(msg)
+
+    def shutdown(self) -> None:
+        self._queue.clear()
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            try:
+                proc.stdin.close()  # the child's read ends: it exits
+                proc.wait(timeout=2)
+            except Exception:
+                proc.kill()
+
+    # ------------------------------------------------------------------ queue
+    def submit(self, tag: Any, request: SearchRequest) -> None:
+        self._queue.append((tag, request))
+        self._pump()
+
+    def cancel(self, match: Callable[[Any], bool] = lambda tag: True) -> int:
+        """Drop queued (not yet started) requests whose tag matches; how many."""
+        keep = [(t, r) for t, r in self._queue if not match(t)]
+        n = len(self._queue) - len(keep)
+        self._queue = keep
+        return n
+
+    def pending(self, match: Callable[[Any], bool] = lambda tag: True) -> int:
+        busy = 1 if self._busy is not None and match(self._busy[0]) else 0
+        return busy + sum(1 for t, _ in self._queue if match(t))
+
+    def _pump(self) -> None:
+        if self._busy is not None or not self._queue:
+            return
+        self.start()
+        self._busy = self._queue.pop(0)
+        try:
+            write_message(self._proc.stdin, self._busy[1])
+        except OSError as exc:  # the process is gone: report, restart on the next one
+            self._finish(SearchError(f"the search process ended ({exc})"))
+
+    def _on_reply(self, msg: Any) -> None:
+        kind, payload = msg
+        if kind == "ended":
+            if payload is self._proc:
+                self._proc = None
+                if self._busy is not None:
+                    self._finish(SearchError("the search process ended unexpectedly"))
+            return
+        self._finish(payload if kind == "ok" else SearchError(payload))
+
+    def _finish(self, out: Any) -> None:
+        tag, request = self._busy
+        self._busy = None
+        self.done.emit(tag, request, out)
+        self._pump()
+
+    def wait(self, timeout: float = 30.0) -> bool:
+        """Block (processing events) until every request finished (tests, closing)."""
+        end = time.monotonic() + timeout
+        while self.pending() and time.monotonic() < end:
+            QCoreApplication.processEvents()
+            time.sleep(0.002)
+        return not self.pending()
