@@ -358,3 +358,51 @@ def test_the_sample_photo_opens(qtbot, ch, prior):
     w.actions["sample"].trigger()
     assert len(w.session.items) == 1
     assert (w.posing.camera.width, w.posing.camera.height) == (960, 1280)
+
+
+def test_opening_a_session_asks_before_discarding_work(tmp_path, qtbot, win, ch, monkeypatch):
+    from PySide6.QtWidgets import QMessageBox
+
+    other = Session.new(ch)
+    p = tmp_path / "other.json"
+    other.save(p)
+    win.posing.set_point2d("head", (480.0, 300.0))
+    asked = []
+    monkeypatch.setattr(
+        QMessageBox, "question", lambda *a, **k: (asked.append(a[2]), QMessageBox.Cancel)[1]
+    )
+    win.open_session(str(p))
+    assert asked and len(win.session.items) == 1  # cancelled: the work stays
+    assert [c.point for c in win.posing.cset] == ["head"]
+
+
+def test_the_search_process_answers_drops_and_restarts(qtbot, ch, prior):
+    from app.search_worker import SearchError, SearchWorker
+    from core.posing import Posing
+
+    p = Posing.for_image(ch, prior, 960, 1280)
+    x = sample_poses(prior, ch, 1, random_state=9).X[0].copy()
+    x[[0, 2]] = p.standing_pose()[[0, 2]]
+    px = p.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        p.set_point2d(n, px[n])
+    got = []
+    w = SearchWorker(ch, prior)
+    w.done.connect(lambda tag, req, out: got.append((tag, out)))
+    try:
+        req = p.search_request(starts=2)
+        for tag in ("a", "b", "c"):
+            w.submit(tag, req)
+        assert w.cancel(lambda t: t == "b") == 1  # queued: dropped before it costs
+        assert w.wait(60)
+        assert [t for t, _ in got] == ["a", "c"]
+        assert all(out.hypotheses for _, out in got)
+        assert p.offer(req, got[0][1])
+        w._proc.kill()  # the process dies: the next request restarts it
+        w._proc.wait()
+        qtbot.wait(200)
+        w.submit("d", req)
+        assert w.wait(60) and got[-1][0] == "d"
+        assert not isinstance(got[-1][1], SearchError)
+    finally:
+        w.shutdown()

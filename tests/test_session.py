@@ -407,3 +407,16 @@ def test_cli_bad_files_are_one_line_errors(ch, photos, tmp_path, capsys):
     _one_line_error(
         code, err, "k.json: people[0].pose_keypoints_2d: expected 75 or 54 numbers, got 10"
     )
+
+
+def test_phone_photos_are_measured_upright(tmp_path):
+    """A JPEG stored landscape with EXIF orientation 6 is seen (and detected) portrait."""
+    PIL = pytest.importorskip("PIL.Image")
+    from core.session import image_size
+
+    img = PIL.new("RGB", (640, 480), (120, 80, 40))
+    exif = img.getexif()
+    exif[0x0112] = 6  # rotate 90 degrees clockwise to view
+    p = tmp_path / "phone.jpg"
+    img.save(p, exif=exif)
+    assert image_size(p) == (480, 640)
