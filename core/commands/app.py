@@ -29,6 +29,12 @@ def register(commands, bench) -> None:
     )
     p.add_argument("--moves", type=int, default=60, help="mouse moves per case")
     p.add_argument("--json", action="store_true", help="(always JSON; accepted for symmetry)")
+    p.add_argument(
+        "--window",
+        action="store_true",
+        help="also drag in the real window (offscreen Qt): GUI-thread ms per mouse move, "
+        "idle and while a background search runs",
+    )
     p.set_defaults(func=cmd_bench_drag)
 
 
@@ -127,5 +133,63 @@ def cmd_bench_drag(args: argparse.Namespace) -> int:
         from core.errors import PosetraceError
 
         raise PosetraceError(f"--moves must be >= 2, got {args.moves}")
-    print(json.dumps(bench_drag(args.moves)))
+    out = bench_drag(args.moves)
+    if args.window:
+        out["window"] = bench_window(args.moves)
+    print(json.dumps(out))
     return 0
+
+
+def bench_window(moves: int = 60) -> dict:
+    """GUI-thread time per mouse move of a drag in the window (14 clicks held), from
+    the mouse event to the repainted photo view, idle and with a search running."""
+    import os
+
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    import numpy as np
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtTest import QTest
+    from PySide6.QtWidgets import QApplication
+
+    from app.main_window import MainWindow
+    from core import kinematics as K
+    from core.camera import PinholeCamera
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+    from core.skeleton import PHOTO_JOINTS, default_character
+
+    app = QApplication.instance() or QApplication([])
+    ch = default_character()
+    win = MainWindow(ch, load_prior(resource_path(DEFAULT_PRIOR)))
+    win.resize(1500, 900)
+    win.show()
+    photo = resource_path("photos/mannequin_kick.jpg")
+    side = json.loads(photo.with_suffix(".json").read_text())
+    win.open_photos([str(photo)])
+    truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(
+            n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
+        )
+    win.wait_for_search(60)
+    vp = win.photo.viewport()
+    out = {}
+    for case in ("idle", "search_running"):
+        start = win.photo.mapFromScene(QPointF(*win.posing.landmark_pixels()["left_wrist"]))
+        if case == "search_running":
+            win.start_search()
+        QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, start)
+        ms = []
+        for k in range(moves):
+            t = time.perf_counter()
+            QTest.mouseMove(vp, start + QPoint(3 * (k % 20), -2 * (k % 20)))
+            vp.repaint()
+            app.processEvents()
+            ms.append(1e3 * (time.perf_counter() - t))
+        QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, start)
+        out[case] = _stats(ms)
+        win.wait_for_search(60)
+    win.session.path = None
+    win.worker.shutdown()
+    return out
