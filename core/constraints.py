@@ -27,7 +27,6 @@ import os
 import uuid
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -512,16 +511,7 @@ class ConstraintSet:
 
     @classmethod
     def load(cls, path: str | os.PathLike, ch: Character) -> ConstraintSet:
-        try:
-            text = Path(path).read_text(encoding="utf-8-sig")  # a BOM is fine
-        except OSError as exc:
-            raise ConstraintError(f"{path}: cannot read ({exc.strerror or exc})") from None
-        except UnicodeDecodeError as exc:
-            raise ConstraintError(
-                f"{path}: not UTF-8 text (byte {exc.start}): a constraint set is a JSON file"
-            ) from None
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConstraintError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+        from core.fileio import read_json
+
+        d = read_json(path, ConstraintError, "a constraint set")
         return cls.from_dict(d, ch, str(path))

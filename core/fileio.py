@@ -1,7 +1,10 @@
-"""Atomic writes: a temporary file in the same folder, flushed, fsynced, renamed.
+"""Files the user's work lives in: atomic writes, and reading their JSON.
 
-A crash or a full disk mid-write leaves the previous file intact, never half of
-the new one. Used for everything that matters: sessions, exports, models.
+Atomic writes: a temporary file in the same folder, flushed, fsynced, renamed. A
+crash or a full disk mid-write leaves the previous file intact, never half of the
+new one. Used for everything that matters: sessions, exports, models.
+:func:`read_json` reads the JSON files (constraint sets, sessions, keypoints) with one
+set of error messages naming the file and the line.
 """
 
 from __future__ import annotations
@@ -67,3 +70,23 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     with atomic_open(path, "wb") as fh:
         fh.write(data)
+
+
+def read_json(path: str | os.PathLike, error: type[Exception], kind: str | None = None):
+    """Parse a JSON file the user named; ``error`` (the area's error type) names the
+    file, and the line for malformed JSON.  ``kind`` ("a session") completes the
+    message for non-text files.  A UTF-8 BOM is fine."""
+    import json
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        tail = f": {kind} is a JSON file" if kind else ""
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}){tail}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None

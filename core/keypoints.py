@@ -53,7 +53,6 @@ naming the file and the field.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -230,17 +229,10 @@ def openpose_key(path: Path) -> str:
 
 def read_keypoints(path: str | os.PathLike) -> list[KeypointImage]:
     """Every photo's people in a COCO (results or dataset) or OpenPose JSON file."""
+    from core.fileio import read_json
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise SessionError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SessionError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+    d = read_json(path, SessionError)
     src = str(path)
     try:
         if isinstance(d, list):

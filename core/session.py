@@ -469,19 +469,10 @@ class Session:
         """Read and validate a session file. Errors (:class:`SessionError`) name the file
         and the field (``s.json: items[3].pose: ...``) or, for malformed JSON, the line.
         Missing images are not errors: see :meth:`missing_images`."""
+        from core.fileio import read_json
+
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except OSError as exc:
-            raise SessionError(f"{path}: cannot read ({exc.strerror or exc})") from None
-        except UnicodeDecodeError as exc:
-            raise SessionError(
-                f"{path}: not UTF-8 text (byte {exc.start}): a session is a JSON file"
-            ) from None
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise SessionError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+        d = read_json(path, SessionError, "a session")
         s = cls(ch)
         try:
             s._read(d)
