@@ -463,7 +463,7 @@ class MainWindow(QMainWindow):
             return
         self._pending = req
         self.worker.cancel(lambda tag: tag == "edit")  # older edits' would only be dropped
-        self.worker.submit("edit", req)
+        self.worker.submit("edit", req, first=True)
 
     def _worker_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
         if tag == "edit":
@@ -481,8 +481,8 @@ class MainWindow(QMainWindow):
         self._store_current()
 
     def solve_all(self, only: list[int] | None = None) -> int:
-        """Solve every photo of the session that has clicks and is not skipped, on a
-        worker thread (as ``posetrace session solve``); returns how many were queued.
+        """Solve every photo of the session that has clicks and is not skipped, in the
+        search process (as ``posetrace session solve``); returns how many were queued.
         The open photo's result is offered to it like any background search (dropped if
         the user edits it meanwhile); the others are stored in the session."""
         from core.posing import SearchRequest as Req

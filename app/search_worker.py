@@ -77,8 +77,13 @@ class SearchWorker(QObject):
                 proc.kill()
 
     # ------------------------------------------------------------------ queue
-    def submit(self, tag: Any, request: SearchRequest) -> None:
-        self._queue.append((tag, request))
+    def submit(self, tag: Any, request: SearchRequest, first: bool = False) -> None:
+        """Queue a search; ``first``: ahead of the queue (the user's latest edit should
+        not wait behind a batch of photos)."""
+        if first:
+            self._queue.insert(0, (tag, request))
+        else:
+            self._queue.append((tag, request))
         self._pump()
 
     def cancel(self, match: Callable[[Any], bool] = lambda tag: True) -> int:

@@ -394,8 +394,9 @@ def test_the_search_process_answers_drops_and_restarts(qtbot, ch, prior):
         for tag in ("a", "b", "c"):
             w.submit(tag, req)
         assert w.cancel(lambda t: t == "b") == 1  # queued: dropped before it costs
+        w.submit("urgent", req, first=True)  # the user's edit goes ahead of a batch
         assert w.wait(60)
-        assert [t for t, _ in got] == ["a", "c"]
+        assert [t for t, _ in got] == ["a", "urgent", "c"]
         assert all(out.hypotheses for _, out in got)
         assert p.offer(req, got[0][1])
         w._proc.kill()  # the process dies: the next request restarts it
