@@ -41,7 +41,7 @@ from app.photo_view import TOOL_HINTS, PhotoView
 from app.search_worker import SearchWorker
 from app.view3d import View3D
 from core.errors import PosetraceError
-from core.posing import Posing, SearchRequest
+from core.posing import Posing, SearchRequest, determined
 from core.session import Session
 from core.skeleton import Character
 
@@ -83,7 +83,6 @@ class MainWindow(QMainWindow):
         self.worker = SearchWorker(ch, prior, self)
         self.worker.done.connect(self._worker_done)
         self.worker.start()
-        self._pending: SearchRequest | None = None
         self._stored: tuple | None = None  # what _store_current last copied
         self._posings: dict[int, Posing] = {}  # per photo, to keep each one's undo history
         self._store_timer = QTimer(self)  # edits reach the session (title *, autosave) soon
@@ -335,9 +334,9 @@ class MainWindow(QMainWindow):
             self.show_error(exc)
         return None
 
-    def show_error(self, exc: BaseException) -> None:
-        """Tell the user what was refused; their work is unchanged."""
-        self.statusBar().showMessage(f"Not done: {exc}", 10_000)
+    def show_error(self, exc: BaseException, what: str = "Not done") -> None:
+        """Tell the user what was refused (their work is unchanged) or what failed."""
+        self.statusBar().showMessage(f"{what}: {exc}", 10_000)
         self.last_error = str(exc)
 
     # ------------------------------------------------------------------ actions
@@ -461,7 +460,6 @@ class MainWindow(QMainWindow):
         req = self.posing.search_request()
         if req is None:
             return
-        self._pending = req
         self.worker.cancel(lambda tag: tag == "edit")  # older edits' would only be dropped
         self.worker.submit("edit", req, first=True)
 
@@ -474,11 +472,24 @@ class MainWindow(QMainWindow):
     def _search_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
         self.searches_done += 1
         if isinstance(out, Exception):
-            self.show_error(out)
+            self.show_error(out, "Background search failed")
             return
         if self.posing.offer(request, out):
             self._refresh_status()
-        self._store_current()
+            self._store_current()
+            return
+        # a photo the user left while its search ran: the result is still theirs
+        for k, p in self._posings.items():
+            if p is not self.posing and p.offer(request, out):
+                self._guard(
+                    self.session.update_item,
+                    k,
+                    constraints=p.cset.to_dict(),
+                    pose=[float(v) for v in p.x],
+                    status=self._status(k, p),
+                )
+                self._refresh_photos()
+                break
 
     def solve_all(self, only: list[int] | None = None) -> int:
         """Solve every photo of the session that has clicks and is not skipped, in the
@@ -528,7 +539,12 @@ class MainWindow(QMainWindow):
         elif (
             i < len(self.session.items) and self.session.items[i].constraints == request.constraints
         ):
-            self._guard(self.session.update_item, i, pose=[float(v) for v in out.x], status="posed")
+            # a photo opened earlier keeps a Posing here: it is stale now, and reopening
+            # the photo builds it from the stored pose
+            self._posings.pop(i, None)
+            cset = self.session.constraint_set(i, self.character)
+            status = "posed" if determined(cset) else "todo"
+            self._guard(self.session.update_item, i, pose=[float(v) for v in out.x], status=status)
             self._refresh_photos()
             self._refresh_title()
         left = self.worker.pending(lambda t: t != "edit")
@@ -581,17 +597,17 @@ class MainWindow(QMainWindow):
         except PosetraceError as exc:
             self.show_error(exc)
             return
-        from core.posing import PHOTO
-
-        if PHOTO not in cset.cameras:
-            self.show_error(PosetraceError(f"{item.image}: no 'photo' camera"))
-            return
         cached = self._posings.get(i)
         if cached is not None and cached.cset.to_dict() == cset.to_dict():
             self.posing = cached  # the photo's undo history is kept while the window is open
         else:
-            self.posing = Posing(self.character, self.prior, cset, item.pose)
-            self._posings[i] = self.posing
+            try:
+                posing = Posing(self.character, self.prior, cset, item.pose)
+            except PosetraceError as exc:  # e.g. a hand-edited session without a camera
+                self.show_error(PosetraceError(f"{item.image}: {exc}"))
+                return
+            self.posing = posing
+            self._posings[i] = posing
         self.index = i
         self._stored = (i, id(self.posing), self.posing.edits, self.posing.x.tobytes())
         self.session.select(i)
@@ -628,11 +644,7 @@ class MainWindow(QMainWindow):
         if stamp == self._stored:
             return
         self._stored = stamp
-        old = self.session.items[self.index].status
-        if old == "skipped":
-            status = old
-        else:  # posed: solved for enough clicks to pin the figure down
-            status = "posed" if p.result is not None and p.determined() else "todo"
+        status = self._status(self.index, p)
         self._guard(
             self.session.update_item,
             self.index,
@@ -642,6 +654,13 @@ class MainWindow(QMainWindow):
         )
         self._refresh_photos()
         self._refresh_title()
+
+    def _status(self, i: int, p: Posing) -> str:
+        """posed: the figure pinned down by the clicks (core.posing.determined, as
+        ``posetrace session solve``); skipped stays skipped."""
+        if self.session.items[i].status == "skipped":
+            return "skipped"
+        return "posed" if p.determined() else "todo"
 
     def _refresh_photos(self) -> None:
         self.photos.blockSignals(True)
@@ -819,12 +838,9 @@ class MainWindow(QMainWindow):
         return ans == QMessageBox.Discard or self.save_session()
 
     def closeEvent(self, event) -> None:
-        self.stop_solve_all()
-        self.worker.cancel()
-        self.wait_for_search(5000)
         if not self.confirm_unsaved():
             event.ignore()
             return
         self.view3d.close_renderer()
-        self.worker.shutdown()
+        self.worker.shutdown()  # no waiting: finished results are already stored
         super().closeEvent(event)

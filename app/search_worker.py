@@ -42,6 +42,7 @@ class SearchWorker(QObject):
         self._proc: subprocess.Popen | None = None
         self._queue: list[tuple[Any, SearchRequest]] = []
         self._busy: tuple[Any, SearchRequest] | None = None
+        self._retried: SearchRequest | None = None  # resubmitted once after a crash
         self._reply.connect(self._on_reply)
 
     # ------------------------------------------------------------------ process
@@ -62,19 +63,25 @@ class SearchWorker(QObject):
             try:
                 msg = read_message(proc.stdout)
             except Exception:  # EOF: the process ended (closed, or it died)
-                self._reply.emit(("ended", proc))
+                msg = ("ended", proc)
+            try:
+                self._reply.emit(msg)
+            except RuntimeError:  # the window (and this worker) are gone
                 return
-            self._reply.emit(msg)
+            if msg[0] == "ended":
+                return
 
     def shutdown(self) -> None:
         self._queue.clear()
+        self._busy = None
         proc, self._proc = self._proc, None
-        if proc is not None:
+        if proc is not None:  # at once: a search in progress is not worth waiting for
             try:
-                proc.stdin.close()  # the child's read ends: it exits
-                proc.wait(timeout=2)
-            except Exception:
-                proc.kill()
+                proc.stdin.close()
+            except OSError:
+                pass
+            proc.kill()
+            proc.wait()
 
     # ------------------------------------------------------------------ queue
     def submit(self, tag: Any, request: SearchRequest, first: bool = False) -> None:
@@ -113,7 +120,15 @@ class SearchWorker(QObject):
             if payload is self._proc:
                 self._proc = None
                 if self._busy is not None:
-                    self._finish(SearchError("the search process ended unexpectedly"))
+                    tag, request = self._busy
+                    self._busy = None
+                    if self._retried is not request:  # once: a new process tries again
+                        self._retried = request
+                        self._queue.insert(0, (tag, request))
+                        self._pump()
+                    else:
+                        self._busy = (tag, request)
+                        self._finish(SearchError("the search process ended twice on this request"))
             return
         self._finish(payload if kind == "ok" else SearchError(payload))
 

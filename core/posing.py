@@ -358,15 +358,17 @@ class Posing:
     def end_drag(self) -> None:
         if self._drag is None:
             return
-        self.solve()  # the whole iteration budget, once
-        if self._drag_state is not None:
-            self._undo.append(self._drag_state)
-            del self._undo[:-200]
-            self._redo.clear()
-        self._drag = None
-        self._drag_state = None
-        self.changed.emit("constraints")
-        self.changed.emit("history")
+        try:
+            self.solve()  # the whole iteration budget, once
+        finally:  # the drag ends whatever the solver did; its undo step is kept
+            if self._drag_state is not None:
+                self._undo.append(self._drag_state)
+                del self._undo[:-200]
+                self._redo.clear()
+            self._drag = None
+            self._drag_state = None
+            self.changed.emit("constraints")
+            self.changed.emit("history")
 
     @property
     def dragging(self) -> str | None:
@@ -532,10 +534,7 @@ class Posing:
         prior's component means to make sense: with one or two clicks the root's depth
         and most joints are free, and a cold start would put the figure anywhere along
         the rays (a jump the user did not ask for)."""
-        cons = self.cset.enabled()
-        n2d = sum(1 for c in cons if isinstance(c, Point2D))
-        n3d = sum(1 for c in cons if isinstance(c, Point3D))  # fixed pins included
-        return n2d + 2 * n3d >= MIN_POINTS_FOR_SEARCH
+        return determined(self.cset)
 
     def search_request(
         self, hypotheses: int = 3, starts: int = 10, max_seconds: float = 5.0
@@ -626,6 +625,17 @@ class Posing:
         return x.copy()
 
 
+def determined(cset: ConstraintSet) -> bool:
+    """Whether a constraint set pins a figure down: at least
+    :data:`MIN_POINTS_FOR_SEARCH` 2D points (a 3D point or pin counts twice).  The rule
+    for searching from the prior's means and for calling a photo "posed" (the window
+    and ``posetrace session solve`` both ask it)."""
+    cons = cset.enabled()
+    n2d = sum(1 for c in cons if isinstance(c, Point2D))
+    n3d = sum(1 for c in cons if isinstance(c, Point3D))  # fixed pins included
+    return n2d + 2 * n3d >= MIN_POINTS_FOR_SEARCH
+
+
 def default_camera(ch: Character, width: int, height: int) -> PinholeCamera:
     """A photo's default camera (focal = image diagonal, DESIGN), aimed so that the
     character standing in its neutral pose fills the height of the photo: the figure
@@ -641,7 +651,15 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
     cset = ConstraintSet.from_dict(copy.deepcopy(request.constraints), ch, "search")
     sk.rederive_sketches(cset)  # hand-written or older sketches get their constraints
     opts = SolveOptions(max_seconds=request.max_seconds, candidates=request.starts)
-    return Solver(ch, prior, opts).solve(cset, hypotheses=max(request.hypotheses, 1))
+    try:
+        return Solver(ch, prior, opts).solve(cset, hypotheses=max(request.hypotheses, 1))
+    except ConstraintError:
+        raise
+    except Exception as exc:  # numpy / OpenCV on out-of-range input: say it in words
+        raise ConstraintError(
+            f"the search failed on these constraints ({type(exc).__name__}); a sigma or "
+            "focal length far out of range?"
+        ) from exc
 
 
 def _standing(ch: Character) -> np.ndarray:

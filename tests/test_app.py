@@ -407,3 +407,26 @@ def test_the_search_process_answers_drops_and_restarts(qtbot, ch, prior):
         assert not isinstance(got[-1][1], SearchError)
     finally:
         w.shutdown()
+
+
+def test_solve_all_reaches_a_photo_opened_earlier(tmp_path, qtbot, win, ch, prior):
+    other = tmp_path / "other.png"
+    cv2.imwrite(str(other), np.full((1280, 960, 3), 150, np.uint8))
+    win.open_photos([str(other)])  # photo 1 open
+    x = sample_poses(prior, ch, 1, random_state=8).X[0].copy()
+    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
+    px = win.posing.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n])
+    win.worker.cancel()
+    win.wait_for_search(60_000)
+    win.posing.reset_pose()  # the cached Posing holds the standing pose
+    standing = win.posing.x.copy()
+    win.select_photo(0)  # photo 1 is left with a cached Posing
+    win.solve_all()
+    win.wait_for_search(60_000)
+    qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
+    stored = np.asarray(win.session.items[1].pose)
+    assert not np.allclose(stored, standing)
+    win.select_photo(1)
+    assert np.allclose(win.posing.x, stored)  # the Solve-all pose, not the cached one

@@ -199,3 +199,21 @@ def test_keypoint_orders(ch, layout, n, where):
     for k, name in where.items():
         np.testing.assert_allclose(got[name], [10.0 * k, 5.0 * k + 1], err_msg=name)
     assert len(got) == {"coco17": 13, "coco18": 14, "body25": 16}[layout]
+
+
+def test_the_users_clicks_win_over_imported_keypoints():
+    from core.camera import PinholeCamera
+    from core.constraints import ConstraintSet, Point2D
+    from core.keypoints import apply_to_set
+    from core.skeleton import default_character
+
+    ch = default_character()
+    cset = ConstraintSet(ch, {"photo": PinholeCamera.for_image(640, 480)})
+    cset.add(Point2D(point="left_knee", target=(100.0, 200.0), camera="photo"))
+    kp = [
+        Point2D(point="left_knee", target=(150.0, 260.0), camera="photo", source="keypoints"),
+        Point2D(point="right_knee", target=(300.0, 260.0), camera="photo", source="keypoints"),
+    ]
+    apply_to_set(cset, kp)
+    knees = sorted((c.point, c.source) for c in cset)
+    assert knees == [("left_knee", None), ("right_knee", "keypoints")]

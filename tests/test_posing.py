@@ -307,3 +307,19 @@ def test_constraints_from_another_photo_size_are_refused(tmp_path, ch, prior, po
     with pytest.raises(ConstraintError, match="640x480"):
         posing.load_constraints(tmp_path / "small.json")
     assert len(posing.cset) == 0 and posing.camera.width == 960
+
+
+def test_a_drag_ends_even_when_the_solver_fails_at_release(posing, monkeypatch):
+    posing.set_point2d("head", (480.0, 300.0))
+    posing.begin_drag("left_wrist")
+    posing.drag_to((600.0, 500.0))
+
+    def singular(*a, **k):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(posing.solver, "solve", singular)
+    with pytest.raises(ConstraintError, match="solver failed"):
+        posing.end_drag()
+    assert posing.dragging is None and posing.undo_label() == "drag left_wrist"
+    with pytest.raises(ConstraintError, match="begin_drag"):
+        posing.drag_to((1.0, 1.0))  # no stuck drag moving the point on hover

@@ -240,6 +240,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from core.errors import PosetraceError
+    from core.posing import determined
     from core.sketch import rederive_sketches
     from core.solver import SolveOptions, Solver
 
@@ -262,7 +263,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
                 rederive_sketches(cset)
                 # as `posetrace solve`: search 3 depth-flip hypotheses, keep the best
                 res = solver.solve(cset, hypotheses=3)
-                s.update_item(i, pose=res.x, status="posed")
+                # posed: solved with the figure pinned down (the window's rule too)
+                s.update_item(i, pose=res.x, status="posed" if determined(cset) else "todo")
             except PosetraceError as exc:
                 failed += 1
                 bar.write(f"posetrace: items[{i}] {s.items[i].image}: {exc}", file=sys.stderr)
