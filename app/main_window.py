@@ -5,8 +5,8 @@ Everything the window does is a :class:`core.posing.Posing` or
 :class:`core.session.Session` call; the widgets only show the models and forward the
 user's input.  Solves while dragging run on the GUI thread (warm starts take a few
 milliseconds, ``posetrace bench solve``); the thorough search with cold starts and
-depth flips runs on a worker thread after each edit and is offered to the model, which
-drops it if the user has edited since.
+depth flips runs in a separate process (``app/search_worker.py``) after each edit and is
+offered to the model, which drops it if the user has edited since.
 """
 
 from __future__ import annotations
@@ -456,7 +456,7 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ background search
     def start_search(self) -> None:
-        """After an edit: the thorough search on the worker thread (the latest wins)."""
+        """After an edit: the thorough search in the search process (the latest wins)."""
         req = self.posing.search_request()
         if req is None:
             return

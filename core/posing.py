@@ -11,7 +11,7 @@ Solving is incremental, as the paper's interface needs: every edit warm-starts t
 solver from the pose on screen (a few milliseconds, ``posetrace bench solve``), so the
 pose follows the mouse.  The thorough search (cold starts from the prior's component
 means plus depth-flipped limbs, ``posetrace solve``'s default) takes longer; the window
-runs :func:`search` on a worker thread after an edit and hands the result back through
+runs :func:`search` in a separate process after an edit and hands the result back through
 :meth:`Posing.offer`, which adopts it only if the constraints did not change meanwhile
 and it is clearly better.
 """
@@ -492,25 +492,16 @@ class Posing:
         self.changed.emit("pose")
 
     # ------------------------------------------------------------------ solving
-    def solve(self, cold: bool = False, also_cold: bool = False) -> SolveResult | None:
+    def solve(self, cold: bool = False) -> SolveResult | None:
         """Warm-start from the pose on screen (``cold``: a multi-start from the prior's
-        component means instead); None when there is nothing to solve for.
-
-        ``also_cold`` (after an edit that is not a drag): try both and keep the cold
-        result only if it is clearly lower, since a new limb sketch or a new click can
-        leave the warm start in the wrong basin (an elbow bent the other way).  Only
-        when the constraints pin the figure down (:meth:`determined`); else a cold start
-        would move the figure along the rays for nothing."""
+        component means instead); None when there is nothing to solve for.  The search
+        that also tries cold starts and depth flips is :func:`search`, in the
+        background: a cold multi-start here took 98-188 ms per edit (14 clicks)."""
         if not self.cset.enabled():
             self.result = None
             return None
         try:
             res = self.solver.solve(self.cset, x0=None if cold else self.x)
-            other = (
-                self.solver.solve(self.cset)
-                if also_cold and not cold and self.determined()
-                else None
-            )
         except ConstraintError:
             raise
         except Exception as exc:  # e.g. a sigma of 1e-9 makes the normal equations singular
@@ -518,9 +509,6 @@ class Posing:
                 f"the solver failed on these constraints ({type(exc).__name__}: {exc}); "
                 "a sigma or focal length far out of range?"
             ) from exc
-        if other is not None:
-            if other.energy < res.energy - ADOPT_RELATIVE_GAIN * max(1.0, abs(res.energy)):
-                res = other
         self._adopt(res)
         return res
 
@@ -646,8 +634,8 @@ def default_camera(ch: Character, width: int, height: int) -> PinholeCamera:
 
 
 def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
-    """The thorough search for a snapshot (runs on a worker thread: its own solver and
-    constraint set, nothing shared with the window but the read-only prior)."""
+    """The thorough search for a snapshot (runs in the search process, or any thread:
+    its own solver and constraint set, nothing shared with the window)."""
     cset = ConstraintSet.from_dict(copy.deepcopy(request.constraints), ch, "search")
     sk.rederive_sketches(cset)  # hand-written or older sketches get their constraints
     opts = SolveOptions(max_seconds=request.max_seconds, candidates=request.starts)
