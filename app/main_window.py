@@ -787,11 +787,15 @@ class MainWindow(QMainWindow):
             self.show_error(exc)
             QMessageBox.warning(self, "Not imported", str(exc))
             return
-        i, self.index = self.index, None  # reload the current photo from the session
-        for k in report.imported:
-            self._posings.pop(k, None)
-        if i is not None:
-            self.select_photo(i)
+        for k in report.imported:  # photos opened earlier are rebuilt from the session
+            if k != self.index:
+                self._posings.pop(k, None)
+        if self.index in report.imported:  # the open photo: one undoable edit
+            self._guard(
+                self.posing.replace_constraints,
+                self.session.items[self.index].constraints,
+                "import keypoints",
+            )
         self._refresh_photos()
         self.solve_all(only=sorted(report.imported))  # every imported photo, on the worker
         parts = [f"keypoints imported for {len(report.imported)} photo(s)"]

@@ -600,10 +600,20 @@ class Posing:
                 f"{mine.width}x{mine.height} (its clicks would not land where they were made)"
             )
 
+        self.replace_constraints(new, "load constraints")
+
+    def replace_constraints(self, new: ConstraintSet | dict, label: str) -> None:
+        """Another constraint set for this photo (loaded, or keypoints imported into
+        the session), as one undoable edit."""
+        if not isinstance(new, ConstraintSet):
+            new = ConstraintSet.from_dict(new, self.character, label)
+        if PHOTO not in new.cameras:
+            raise ConstraintError(f"{label}: the constraint set has no {PHOTO!r} camera")
+
         def do() -> None:
             self.cset = new
 
-        self._edit("load constraints", do)
+        self._edit(label, do)
         self.changed.emit("camera")
 
     def _checked_pose(self, x: Any) -> np.ndarray:

@@ -284,8 +284,10 @@ def test_keypoints_import_and_export_all_from_the_menu(tmp_path, qtbot, win, ch,
             flat += [0.0, 0.0, 0.0]
     kp = tmp_path / "photo_keypoints.json"
     kp.write_text(json.dumps({"version": 1.3, "people": [{"pose_keypoints_2d": flat}]}))
+    win.posing.set_point2d("head", (480.0, 300.0))
     win.import_keypoints(str(kp))
     assert sum(1 for c in win.posing.cset if c.source == "keypoints") >= 12
+    assert win.posing.undo_label() == "import keypoints"  # one undoable edit
     win.wait_for_search(60_000)  # the imported photos are solved on the worker
     qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
     got = win.posing.landmark_pixels()
