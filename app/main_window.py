@@ -625,6 +625,8 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(TOOL_HINTS[self.photo.tool])
         self.photo.set_photo(img)
         self.view3d.frame(fit=True)
+        if not self.posing.hypotheses:  # e.g. solved in a batch: its alternatives, for Tab
+            self.start_search()
         self.photos.blockSignals(True)
         self.photos.setCurrentRow(i)
         self.photos.blockSignals(False)

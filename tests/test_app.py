@@ -432,3 +432,5 @@ def test_solve_all_reaches_a_photo_opened_earlier(tmp_path, qtbot, win, ch, prio
     assert not np.allclose(stored, standing)
     win.select_photo(1)
     assert np.allclose(win.posing.x, stored)  # the Solve-all pose, not the cached one
+    win.wait_for_search(60_000)  # opening a solved photo searches its alternatives
+    assert win.posing.hypotheses
