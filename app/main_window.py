@@ -391,21 +391,27 @@ class MainWindow(QMainWindow):
         self._guard(self.posing.set_sketch_limb, sketches[-1]["id"], limb)
         self.start_search()
 
-    def landmark_menu(self, name: str, global_pos) -> None:
-        """Right-click on a body point: what can be done with it."""
+    def landmark_menu(self, name: str | None, global_pos, click: str | None = None) -> None:
+        """Right-click on a body point (or on a click on a point that is no landmark,
+        e.g. a detector's neck): what can be done with it."""
         from PySide6.QtWidgets import QMenu
 
         p = self.posing
         menu = QMenu(self)
-        cid = p.constraint_on(name)
-        if cid:
-            menu.addAction(f"Remove the click on {name}", lambda: self._guard(p.remove, cid))
-            menu.addAction(f"Sigma of {name}…", lambda: self._ask_sigma(cid))
-        pins = [c.id for c in p.cset if c.kind == "fixed" and c.point == name]
-        if pins:
-            menu.addAction(f"Unpin {name}", lambda: [self._guard(p.remove, c) for c in pins])
+        if click and not name:
+            label = point_label(self.character, p.cset[click].point)
+            menu.addAction(f"Remove the click {label}", lambda: self._guard(p.remove, click))
+            menu.addAction(f"Sigma of {label}…", lambda: self._ask_sigma(click))
         else:
-            menu.addAction(f"Pin {name} in 3D", lambda: self._guard(p.pin, name))
+            cid = p.constraint_on(name)
+            if cid:
+                menu.addAction(f"Remove the click on {name}", lambda: self._guard(p.remove, cid))
+                menu.addAction(f"Sigma of {name}…", lambda: self._ask_sigma(cid))
+            pins = [c.id for c in p.cset if c.kind == "fixed" and c.point == name]
+            if pins:
+                menu.addAction(f"Unpin {name}", lambda: [self._guard(p.remove, c) for c in pins])
+            else:
+                menu.addAction(f"Pin {name} in 3D", lambda: self._guard(p.pin, name))
         menu.exec(global_pos)
         self.start_search()
 

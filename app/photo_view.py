@@ -139,14 +139,25 @@ class PhotoView(QGraphicsView):
             self._panning = event.position()
             return
         name = self._pick(pos)
-        if event.button() == Qt.RightButton and name:
+        click = self.posing.pick_click((pos.x(), pos.y()), self._scene_radius())
+        if name and click:  # both under the mouse: the nearer one
+            here = np.array([pos.x(), pos.y()])
+            to_click = np.linalg.norm(np.asarray(self.posing.cset[click].target) - here)
+            to_name = np.linalg.norm(self.posing.landmark_pixels()[name] - here)
+            if to_click < to_name:
+                name = None
+            else:
+                click = None
+        if event.button() == Qt.RightButton and (name or click):
             cb = getattr(self, "on_landmark_menu", None)
             if cb:
-                cb(name, event.globalPosition().toPoint())
+                cb(name, event.globalPosition().toPoint(), click)
             return
         if event.button() != Qt.LeftButton:
             return super().mousePressEvent(event)
-        if self.tool == "drag" and name:
+        if self.tool == "drag" and click and not name:  # a detector's neck or nose
+            self._guard(lambda: self.posing.begin_drag(click=click))
+        elif self.tool == "drag" and name:
             self._guard(lambda: self.posing.begin_drag(name))
         elif self.tool == "pin" and name:
             self._guard(lambda: self.posing.pin(name))

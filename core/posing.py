@@ -317,14 +317,22 @@ class Posing:
 
         return self._edit(f"move {landmark}", do)
 
-    def begin_drag(self, landmark: str) -> None:
-        """Start dragging a body point: one undo step for the whole drag."""
-        if landmark not in LANDMARKS:
-            raise ConstraintError(f"unknown body point {landmark!r}")
-        self._drag_state = self._snapshot(f"drag {landmark}")
+    def begin_drag(self, landmark: str | None = None, *, click: str | None = None) -> None:
+        """Start dragging a body point (``landmark``), or an existing click by its id
+        (``click``: e.g. a detector's neck, on a point that is no landmark); one undo
+        step for the whole drag.  A detector's keypoint becomes the user's click."""
         if self._drag is not None:
             self.end_drag()
-        cid = self.constraint_on(landmark)
+        if click is not None:
+            c = self.cset[click]
+            if not isinstance(c, Point2D) or c.source not in CLICK_SOURCES:
+                raise ConstraintError(f"{c.label}: not a click on the photo")
+            cid, name = click, c.point if isinstance(c.point, str) else click
+        elif landmark in LANDMARKS:
+            cid, name = self.constraint_on(landmark), landmark
+        else:
+            raise ConstraintError(f"unknown body point {landmark!r}")
+        self._drag_state = self._snapshot(f"drag {name}")
         if cid is None:
             uv = self.landmark_pixels()[landmark]
             cid = self.cset.add(Point2D(point=landmark, target=tuple(uv), camera=PHOTO))
@@ -334,7 +342,20 @@ class Posing:
             self.cset.update(cid, source=None, sigma=DEFAULT_SIGMA["point2d"])
             self._touched()
             self.changed.emit("constraints")
-        self._drag = (landmark, cid)
+        self._drag = (name, cid)
+
+    def pick_click(self, pixel: Sequence[float], radius: float) -> str | None:
+        """The id of the click on a non-landmark point (a detector's neck or nose) whose
+        target is nearest ``pixel`` within ``radius``; landmarks are :meth:`pick`'s."""
+        p = np.asarray(pixel, dtype=float)
+        best, dist = None, float(radius)
+        for c in self.clicks():
+            if isinstance(c.point, str) and c.point in LANDMARKS:
+                continue
+            d = float(np.linalg.norm(np.asarray(c.target) - p))
+            if d <= dist:
+                best, dist = c.id, d
+        return best
 
     def drag_to(self, pixel: Sequence[float]) -> SolveResult | None:
         """Move the dragged point's target and warm-solve: the pose follows the mouse."""

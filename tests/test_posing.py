@@ -323,3 +323,32 @@ def test_a_drag_ends_even_when_the_solver_fails_at_release(posing, monkeypatch):
     assert posing.dragging is None and posing.undo_label() == "drag left_wrist"
     with pytest.raises(ConstraintError, match="begin_drag"):
         posing.drag_to((1.0, 1.0))  # no stuck drag moving the point on hover
+
+
+def test_a_detectors_neck_on_an_offset_point_is_dragged_itself(posing):
+    from core.constraints import Point2D
+
+    neck = {"joint": "lowerneck", "offset": [0.0, 0.067, 0.0]}
+    cid = posing.cset.add(
+        Point2D(point=neck, target=(480.0, 330.0), camera=PHOTO, source="keypoints", sigma=6.0)
+    )
+    assert posing.pick_click((483.0, 331.0), 10.0) == cid
+    assert posing.pick_click((520.0, 331.0), 10.0) is None
+    posing.begin_drag(click=cid)
+    posing.drag_to((490.0, 340.0))
+    posing.end_drag()
+    assert len(posing.cset) == 1  # moved, not doubled
+    c = posing.cset[cid]
+    assert c.source is None and tuple(c.target) == (490.0, 340.0)
+    assert np.linalg.norm(posing.point_pixel(neck) - [490, 340]) < 1.0
+    assert posing.undo() and posing.cset[cid].source == "keypoints"
+
+
+def test_starting_a_drag_during_a_drag_keeps_both_undo_steps(posing):
+    posing.begin_drag("left_wrist")
+    posing.drag_to((600.0, 500.0))
+    posing.begin_drag("right_wrist")  # the first drag ends here
+    posing.drag_to((300.0, 500.0))
+    posing.end_drag()
+    assert posing.undo() and len(posing.cset) == 1
+    assert posing.undo() and len(posing.cset) == 0
