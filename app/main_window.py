@@ -461,9 +461,10 @@ class MainWindow(QMainWindow):
             self.start_search()
 
     # ------------------------------------------------------------------ background search
-    def start_search(self) -> None:
-        """After an edit: the thorough search in the search process (the latest wins)."""
-        req = self.posing.search_request()
+    def start_search(self, adopt: bool = True) -> None:
+        """After an edit: the thorough search in the search process (the latest wins).
+        ``adopt=False`` (a photo just opened): alternatives only, the pose stays."""
+        req = self.posing.search_request(adopt=adopt)
         if req is None:
             return
         self.worker.cancel(lambda tag: tag == "edit")  # older edits' would only be dropped
@@ -632,7 +633,7 @@ class MainWindow(QMainWindow):
         self.photo.set_photo(img)
         self.view3d.frame(fit=True)
         if not self.posing.hypotheses:  # e.g. solved in a batch: its alternatives, for Tab
-            self.start_search()
+            self.start_search(adopt=False)
         self.photos.blockSignals(True)
         self.photos.setCurrentRow(i)
         self.photos.blockSignals(False)

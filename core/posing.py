@@ -108,6 +108,9 @@ class SearchRequest:
     hypotheses: int
     starts: int
     max_seconds: float
+    #: False: only offer the alternatives, never replace the pose on screen (a photo
+    #: just opened shows what the user left there, maybe an alternative they chose)
+    adopt: bool = True
 
 
 class Posing:
@@ -546,7 +549,7 @@ class Posing:
         return determined(self.cset)
 
     def search_request(
-        self, hypotheses: int = 3, starts: int = 10, max_seconds: float = 5.0
+        self, hypotheses: int = 3, starts: int = 10, max_seconds: float = 5.0, adopt: bool = True
     ) -> SearchRequest | None:
         """A snapshot for the thorough search (:func:`search`), None if there is nothing
         to solve or too little to search with (:meth:`determined`)."""
@@ -560,6 +563,7 @@ class Posing:
             hypotheses,
             starts,
             max_seconds,
+            adopt,
         )
 
     def offer(self, request: SearchRequest, result: SolveResult) -> bool:
@@ -570,15 +574,18 @@ class Posing:
         if request.owner != self._token or request.version != self.edits:
             return False
         hyps = result.hypotheses or [result]
-        here = self.solver.energy(self.cset, self.x)[0] if self.cset.enabled() else np.inf
+        here, terms = self.solver.energy(self.cset, self.x)
         best = hyps[0]
-        if best.energy < here - ADOPT_RELATIVE_GAIN * max(1.0, abs(here)):
+        if request.adopt and best.energy < here - ADOPT_RELATIVE_GAIN * max(1.0, abs(here)):
             self._adopt(replace(best, hypotheses=[]))
+            here, terms = best.energy, best.energies
         current = self.x
-        # the pose on screen is hypothesis 0 unless the search found it too
+        # the pose on screen is one of the alternatives, whether the search found it or not
         if all(_mpjpe(self.character, h.x, current) > self.options.distinct_mpjpe for h in hyps):
-            hyps = [self.result or best] + hyps
-            hyps = sorted(hyps, key=lambda h: h.energy)
+            on_screen = self.result
+            if on_screen is None or not np.array_equal(on_screen.x, current):
+                on_screen = SolveResult(current.copy(), here, terms, 0, 0.0, True, "on screen")
+            hyps = sorted([on_screen, *hyps], key=lambda h: h.energy)
         self.hypotheses = list(hyps)
         self.hypothesis_index = int(
             np.argmin([_mpjpe(self.character, h.x, current) for h in self.hypotheses])

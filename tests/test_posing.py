@@ -352,3 +352,19 @@ def test_starting_a_drag_during_a_drag_keeps_both_undo_steps(posing):
     posing.end_drag()
     assert posing.undo() and len(posing.cset) == 1
     assert posing.undo() and len(posing.cset) == 0
+
+
+def test_a_search_without_adopt_keeps_the_chosen_pose(ch, prior, posing):
+    x, px = _truth(ch, prior, posing, seed=5)
+    for name in PHOTO_JOINTS:
+        posing.set_point2d(name, px[name])
+    req = posing.search_request(starts=4)
+    res = search(ch, prior, req)
+    worst = max(res.hypotheses, key=lambda h: h.energy)
+    reopened = Posing(ch, prior, posing.cset, worst.x)  # the user had chosen this one
+    req2 = reopened.search_request(starts=4, adopt=False)
+    assert reopened.offer(req2, search(ch, prior, req2))
+    assert np.array_equal(reopened.x, worst.x)  # not replaced by the lowest energy
+    assert len(reopened.hypotheses) >= 2
+    assert any(np.array_equal(h.x, worst.x) for h in reopened.hypotheses)
+    assert np.array_equal(reopened.hypotheses[reopened.hypothesis_index].x, worst.x)
