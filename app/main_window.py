@@ -44,6 +44,7 @@ from core.errors import PosetraceError
 from core.posing import Posing, SearchRequest, determined
 from core.session import Session
 from core.skeleton import Character
+from core.sketch import rederive_sketches
 
 _JOINT_LANDMARK = {}  # CMU joint -> the landmark at its start ("ltibia" -> "left_knee")
 
@@ -84,6 +85,7 @@ class MainWindow(QMainWindow):
         self.worker.done.connect(self._worker_done)
         self.worker.start()
         self._stored: tuple | None = None  # what _store_current last copied
+        self._session_serial = 0  # bumped when another session is opened
         self._posings: dict[int, Posing] = {}  # per photo, to keep each one's undo history
         self._store_timer = QTimer(self)  # edits reach the session (title *, autosave) soon
         self._store_timer.setSingleShot(True)
@@ -467,11 +469,12 @@ class MainWindow(QMainWindow):
         req = self.posing.search_request(adopt=adopt)
         if req is None:
             return
-        self.worker.cancel(lambda tag: tag == "edit")  # older edits' would only be dropped
-        self.worker.submit("edit", req, first=True)
+        # this photo's older searches would only be dropped (another photo's are kept)
+        self.worker.cancel(lambda tag: tag == ("edit", req.owner))
+        self.worker.submit(("edit", req.owner), req, first=True)
 
     def _worker_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
-        if tag == "edit":
+        if tag[0] == "edit":
             self._search_done(tag, request, out)
         else:
             self._batch_done(tag, request, out)
@@ -514,10 +517,11 @@ class MainWindow(QMainWindow):
             if i == self.index:
                 req = self.posing.search_request()
                 if req is not None:
-                    todo.append((("item", i), req))
+                    todo.append((("item", i, self._session_serial), req))
                 continue
             x = self.posing.standing_pose() if it.pose is None else it.pose
-            todo.append((("item", i), Req(it.constraints, x, -1, 0, 3, 10, BATCH_SECONDS)))
+            req = Req(it.constraints, x, -1, 0, 3, 10, BATCH_SECONDS)
+            todo.append((("item", i, self._session_serial), req))
         if not todo:
             self.statusBar().showMessage("nothing to solve: no photo has clicks yet", 8000)
             return 0
@@ -527,15 +531,17 @@ class MainWindow(QMainWindow):
         return len(todo)
 
     def stop_solve_all(self) -> None:
-        if self.worker.cancel(lambda tag: tag != "edit"):
+        if self.worker.cancel(lambda tag: tag[0] == "item"):
             self._batch_finished()
 
     def batch_running(self) -> bool:
         """Whether Solve all photos still has photos to solve."""
-        return self.worker.pending(lambda tag: tag != "edit") > 0
+        return self.worker.pending(lambda tag: tag[0] == "item") > 0
 
     def _batch_done(self, tag: Any, request: SearchRequest, out: Any) -> None:
         i = tag[1]
+        if tag[2] != self._session_serial:  # Solve all of a session closed since
+            return
         if isinstance(out, Exception):
             self.show_error(PosetraceError(f"{Path(self.session.items[i].image).name}: {out}"))
         elif i == self.index:
@@ -550,11 +556,12 @@ class MainWindow(QMainWindow):
             # the photo builds it from the stored pose
             self._posings.pop(i, None)
             cset = self.session.constraint_set(i, self.character)
+            rederive_sketches(cset)  # hand-written strokes count, as in session solve
             status = "posed" if determined(cset) else "todo"
             self._guard(self.session.update_item, i, pose=[float(v) for v in out.x], status=status)
             self._refresh_photos()
             self._refresh_title()
-        left = self.worker.pending(lambda t: t != "edit")
+        left = self.worker.pending(lambda t: t[0] == "item")
         if left:
             self.statusBar().showMessage(f"solving: {left} photo(s) left…")
         else:
@@ -729,7 +736,9 @@ class MainWindow(QMainWindow):
             self.show_error(exc)
             QMessageBox.warning(self, "Cannot open", str(exc))
             return
+        self.stop_solve_all()  # the old session's photos
         self.session = s
+        self._session_serial += 1
         self.index = None
         self._posings.clear()
         self._refresh_photos()

@@ -140,10 +140,16 @@ class PhotoView(QGraphicsView):
             return
         name = self._pick(pos)
         click = self.posing.pick_click((pos.x(), pos.y()), self._scene_radius())
+        if self.tool != "drag" and event.button() != Qt.RightButton:
+            click = None  # only dragging and the menu act on a detector's offset click
         if name and click:  # both under the mouse: the nearer one
             here = np.array([pos.x(), pos.y()])
             to_click = np.linalg.norm(np.asarray(self.posing.cset[click].target) - here)
-            to_name = np.linalg.norm(self.posing.landmark_pixels()[name] - here)
+            places = [self.posing.landmark_pixels()[name]]  # where pick found it: the
+            own = self.posing.constraint_on(name)  # point, or its click's target
+            if own is not None:
+                places.append(np.asarray(self.posing.cset[own].target))
+            to_name = min(np.linalg.norm(q - here) for q in places)
             if to_click < to_name:
                 name = None
             else:

@@ -111,8 +111,16 @@ class SearchWorker(QObject):
         self._busy = self._queue.pop(0)
         try:
             write_message(self._proc.stdin, self._busy[1])
-        except OSError as exc:  # the process is gone: report, restart on the next one
-            self._finish(SearchError(f"the search process ended ({exc})"))
+        except OSError as exc:  # the process died while idle: a new one, once
+            tag, request = self._busy
+            self._busy, self._proc = None, None
+            if self._retried is not request:
+                self._retried = request
+                self._queue.insert(0, (tag, request))
+                self._pump()
+            else:
+                self._busy = (tag, request)
+                self._finish(SearchError(f"the search process ended ({exc})"))
 
     def _on_reply(self, msg: Any) -> None:
         kind, payload = msg

@@ -126,6 +126,7 @@ class Posing:
     ) -> None:
         if PHOTO not in cset.cameras:
             raise ConstraintError(f"the constraint set has no {PHOTO!r} camera")
+        sk.rederive_sketches(cset)  # hand-written or older sketches get their constraints
         self.character = ch
         self.prior = prior
         self.options = options or SolveOptions()
