@@ -434,3 +434,28 @@ def test_solve_all_reaches_a_photo_opened_earlier(tmp_path, qtbot, win, ch, prio
     assert np.allclose(win.posing.x, stored)  # the Solve-all pose, not the cached one
     win.wait_for_search(60_000)  # opening a solved photo searches its alternatives
     assert win.posing.hypotheses
+
+
+def test_a_new_session_takes_no_results_from_the_old_ones_solve_all(
+    tmp_path, qtbot, win, ch, prior
+):
+    x = sample_poses(prior, ch, 1, random_state=8).X[0].copy()
+    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
+    px = win.posing.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n])
+    s = tmp_path / "s.json"
+    win.session.path = s
+    assert win.save_session()
+    other = tmp_path / "other.png"
+    cv2.imwrite(str(other), np.full((1280, 960, 3), 150, np.uint8))
+    win.open_photos([str(other)])
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n] + 1)
+    assert win.save_session()
+    win.select_photo(0)
+    win.solve_all()
+    win.open_session(str(s))  # the same file, reopened while the batch runs
+    assert not win.session.dirty
+    win.wait_for_search(60_000)
+    assert not win.session.dirty  # the old batch's results did not land here
