@@ -18,6 +18,7 @@ from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView
 
 from core import plot
 from core.constraints import Distance2D, Fixed, Orientation2D, Point2D, Point3D
+from core.events import switch_model
 from core.posing import NEXT_LANDMARK, Posing
 from core.skeleton import LANDMARKS
 
@@ -72,12 +73,8 @@ class PhotoView(QGraphicsView):
 
     # ------------------------------------------------------------------ model
     def set_posing(self, posing: Posing) -> None:
-        old = getattr(self, "_connected", None)
-        if old is not None:
-            old.changed.disconnect(self._model_changed)
+        switch_model(getattr(self, "posing", None), posing, self._model_changed)
         self.posing = posing
-        posing.changed.connect(self._model_changed)
-        self._connected = posing
         cam = posing.camera
         self.scene().setSceneRect(QRectF(0, 0, cam.width, cam.height))
         if self._pixmap.pixmap().isNull() or (

@@ -11,6 +11,7 @@ from PySide6.QtWidgets import QWidget
 
 from core.camera import OrbitCamera
 from core.constraints import Point3D
+from core.events import switch_model
 from core.posing import Posing
 
 THROTTLE_MS = 50  # 3D redraws while dragging: at most 20 per second
@@ -42,12 +43,8 @@ class View3D(QWidget):
         self.set_posing(posing)
 
     def set_posing(self, posing: Posing) -> None:
-        old = getattr(self, "_connected", None)
-        if old is not None:
-            old.changed.disconnect(self._model_changed)
+        switch_model(getattr(self, "posing", None), posing, self._model_changed)
         self.posing = posing
-        posing.changed.connect(self._model_changed)
-        self._connected = posing
         self.frame()
 
     def frame(self, fit: bool = False) -> None:

@@ -47,3 +47,11 @@ class _Blocker:
 
     def __exit__(self, *exc: object) -> None:
         self.sig._blocked -= 1
+
+
+def switch_model(old, new, slot: Callable[..., Any]) -> None:
+    """A view moves from model ``old`` (or None) to ``new``: ``slot`` leaves old's
+    ``changed`` signal and joins new's (once)."""
+    if old is not None:
+        old.changed.disconnect(slot)
+    new.changed.connect(slot)

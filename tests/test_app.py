@@ -75,6 +75,14 @@ def win(qtbot, ch, prior, photo):
     w.wait_for_search()
 
 
+def _truth_pixels(posing, ch, prior, seed: int) -> dict:
+    """Where a natural pose, standing where the default camera looks, has its body
+    points in the photo: the clicks of a perfect user."""
+    x = sample_poses(prior, ch, 1, random_state=seed).X[0].copy()
+    x[[0, 2]] = posing.standing_pose()[[0, 2]]
+    return posing.landmark_pixels(x)
+
+
 def _screen(win, pixel) -> QPoint:
     return win.photo.mapFromScene(QPointF(*pixel))
 
@@ -155,9 +163,7 @@ def test_a_refused_sigma_is_shown_and_nothing_changes(win):
 
 
 def test_background_search_offers_alternatives(qtbot, win, ch, prior):
-    x = sample_poses(prior, ch, 1, random_state=11).X[0].copy()
-    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
-    px = win.posing.landmark_pixels(x)
+    px = _truth_pixels(win.posing, ch, prior, seed=11)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     win.start_search()
@@ -219,9 +225,7 @@ def test_bad_files_are_refused_with_the_reason(tmp_path, win, no_dialogs):
 
 
 def test_tab_cycles_alternatives_from_the_keyboard(qtbot, win, ch, prior):
-    x = sample_poses(prior, ch, 1, random_state=11).X[0].copy()
-    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
-    px = win.posing.landmark_pixels(x)
+    px = _truth_pixels(win.posing, ch, prior, seed=11)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     win.start_search()
@@ -256,9 +260,7 @@ def test_keypoints_import_and_export_all_from_the_menu(tmp_path, qtbot, win, ch,
 
     from core.mocap.bvh import read_bvh
 
-    x = sample_poses(prior, ch, 1, random_state=4).X[0].copy()
-    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
-    px = win.posing.landmark_pixels(x)
+    px = _truth_pixels(win.posing, ch, prior, seed=4)
     order = [
         "nose",
         "neck",
@@ -338,9 +340,7 @@ def test_solve_all_photos_in_the_background(tmp_path, qtbot, win, ch, prior):
     other = tmp_path / "other.png"
     cv2.imwrite(str(other), np.full((1280, 960, 3), 150, np.uint8))
     win.open_photos([str(other)])  # now on photo 1
-    x = sample_poses(prior, ch, 1, random_state=8).X[0].copy()
-    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
-    px = win.posing.landmark_pixels(x)
+    px = _truth_pixels(win.posing, ch, prior, seed=8)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     win.select_photo(0)  # photo 0: clicks too, and left open
@@ -415,9 +415,7 @@ def test_solve_all_reaches_a_photo_opened_earlier(tmp_path, qtbot, win, ch, prio
     other = tmp_path / "other.png"
     cv2.imwrite(str(other), np.full((1280, 960, 3), 150, np.uint8))
     win.open_photos([str(other)])  # photo 1 open
-    x = sample_poses(prior, ch, 1, random_state=8).X[0].copy()
-    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
-    px = win.posing.landmark_pixels(x)
+    px = _truth_pixels(win.posing, ch, prior, seed=8)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     win.worker.cancel()
@@ -439,9 +437,7 @@ def test_solve_all_reaches_a_photo_opened_earlier(tmp_path, qtbot, win, ch, prio
 def test_a_new_session_takes_no_results_from_the_old_ones_solve_all(
     tmp_path, qtbot, win, ch, prior
 ):
-    x = sample_poses(prior, ch, 1, random_state=8).X[0].copy()
-    x[[0, 2]] = win.posing.standing_pose()[[0, 2]]
-    px = win.posing.landmark_pixels(x)
+    px = _truth_pixels(win.posing, ch, prior, seed=8)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     s = tmp_path / "s.json"
