@@ -73,6 +73,7 @@ def test_build_records_the_skeletons_and_reports_what_failed(ch, foreign, tmp_pa
     assert code == 0, err
     rep = json.loads(stdout)
     assert rep["clips_read"] == 3 and rep["skeletons"] == {"mixamo": 2, "unreal": 1}
+    assert rep["subjects"] == 1  # 02; the Unreal take names none
     assert rep["failures"][0]["clip"] == "custom/walk_subject7.bvh"
     assert "too few joints map onto the character" in rep["failures"][0]["reason"]
     db = PoseDatabase.load(out)
@@ -163,11 +164,22 @@ def test_write_foreign_makes_a_test_set_and_reads_it_back(ch, tmp_path, capsys):
     db = _database(ch, 60)
     db.save(tmp_path / "db.npz")
     code, stdout, err = run(capsys, "data", "write-foreign", tmp_path / "db.npz", "-o", tmp_path / "fs",
-                            "--figure", "mixamo-apose", "--subjects", "02", "--json")  # fmt: skip
+                            "--figure", "mixamo-apose", "--subjects", "02", "--json",
+                            "--poses", tmp_path / "paired.npz")  # fmt: skip
     assert code == 0, err
     rep = json.loads(stdout)
     assert rep["clips"] == 1 and rep["frames"] == 30 and rep["roundtrip_cm"]["mean"] < 3.0
     assert sorted(p.name for p in (tmp_path / "fs").iterdir()) == ["02_01.bvh"]
+    # the poses read back, in the held-out poses' order: eval --test-data draws the same
+    from core.dataset import train_test_split
+
+    paired = PoseDatabase.load(tmp_path / "paired.npz")
+    _, test = train_test_split(db)
+    d = np.linalg.norm(
+        forward_batch(ch, paired.pose_vectors) - forward_batch(ch, db.pose_vectors[test]), axis=2
+    )
+    assert d.mean() < 0.03 and paired.clip_skeletons.tolist() == ["mixamo"]
+    assert paired.clip_subjects.tolist() == ["02"]
     code, _, err = run(capsys, "data", "write-foreign", tmp_path / "db.npz", "-o", tmp_path / "fs",
                        "--figure", "maya")  # fmt: skip
     assert code == 2 and "unknown figure 'maya'" in err and "mixamo-apose" in err
@@ -196,3 +208,32 @@ def test_eval_on_an_external_test_set(ch, foreign, tmp_path, monkeypatch):
     assert res["nearest_training_pose_cm"]["mean"] > 1.0
     with pytest.raises(Exception, match="no such file or folder"):
         external_test_poses(tmp_path / "missing", ch)
+
+
+def test_eval_on_foreign_data_without_held_out_subjects_says_what_to_do(
+    foreign, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setenv("POSETRACE_CACHE", str(tmp_path))
+    d, _ = foreign
+    code, _, err = run(capsys, "eval", "--data", d / "unreal", "--quick")
+    assert code == 2 and "no poses of the held-out subjects" in err and "--test-data" in err
+    code, _, err = run(capsys, "eval", "--data", d / "mixamo", "--quick")  # 02_01, 02_02
+    assert code == 2 and "no training poses: every clip is of a held-out subject" in err
+
+
+def test_eval_data_on_a_foreign_database_splits_by_its_named_subjects(ch, tmp_path, monkeypatch):
+    """Foreign takes whose names say who was captured split like CMU's: the priors
+    train on subject 77's takes and are tested on subject 02's."""
+    from core.dataset import build_database
+
+    monkeypatch.setenv("POSETRACE_CACHE", str(tmp_path))
+    rng = np.random.default_rng(41)
+    for name in ("77_01", "77_02", "02_01"):
+        x = share_chain(ch, upright_poses(ch, rng, 60, 0.4), ("lowerneck", "upperneck"))
+        (tmp_path / f"{name}.bvh").write_text(figure_bvh(ch, x, mixamo(), fps=30.0))
+    db, rep = build_database(tmp_path, ch)
+    assert rep.skeletons == {"mixamo": 3} and sorted(set(db.subjects.tolist())) == ["02", "77"]
+    cfg = E.EvalConfig(n_test=3, sizes=("full",), methods=("IK", "PPCA"), photo=False)
+    res = E.run(cfg, ch, db)
+    assert res["config"]["test_subjects"] == ["02"] and res["config"]["train_poses"] == 120
+    assert all(np.isfinite(v) for v in res["table1"]["full"].values())
