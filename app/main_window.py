@@ -45,6 +45,7 @@ from PySide6.QtWidgets import (
 from app import dialogs
 from app.constraints_panel import ConstraintsPanel
 from app.photo_view import TOOL_HINTS, PhotoView
+from app.posing_tools import install as install_posing_tools
 from app.search_worker import SearchWorker
 from app.solver_panel import TERM_WORDS, SolverPanel
 from app.view3d import View3D
@@ -121,6 +122,7 @@ class MainWindow(QMainWindow):
         from app.proportions_menu import ProportionsMenu
 
         self.proportions_menu = ProportionsMenu(self)  # Proportions: the photo's figure
+        install_posing_tools(self)  # the 3D view's tools (app/posing_tools.py)
         self.photo.hint.connect(self.statusBar().showMessage)
         self.photo.failed.connect(self.show_error)
         self.photo.distance_requested.connect(lambda a, b: self._run(self._ask_distance, a, b))
