@@ -69,6 +69,9 @@ class HonestConfig:
     camera: str = "default"
     #: clicks at "labelled" (annotator) landmarks or at "mocap" points (a diagnostic)
     clicks: str = "labelled"
+    #: fit the figure's proportions with the pose (core.proportions, adult preset and
+    #: its prior); False: the standard character's bones
+    fit_proportions: bool = False
 
 
 DEFAULT = HonestConfig()
@@ -158,6 +161,10 @@ def clicks(
 ) -> ConstraintSet:
     """The case's 14 clicks as a constraint set on the solver's camera."""
     cs = ConstraintSet(ch, cameras={"photo": case.camera}, prior_weight=prior_weight)
+    if cfg.fit_proportions:
+        from core.proportions import Proportions
+
+        cs.set_proportions(Proportions.from_preset("adult", fit=True))
     names = LABELLED_JOINTS if cfg.clicks == "labelled" else MOCAP_PHOTO_POINTS
     for n, t in zip(names, case.clicks, strict=True):
         cs.add(
@@ -192,20 +199,26 @@ def _similarity(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return s * (A - ma) @ R.T + mb
 
 
-def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3) -> float:
+def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False) -> float:
     """The model's floor on this case: ``ch`` fitted to the subject's 14 points in 3D
     (the truth, similarity-aligned to the model's points, as 3D targets; IK from the
-    true pose inside the joint limits; a few rounds of align-and-fit)."""
-    pts = K.compile_points(ch, list(MOCAP_PHOTO_POINTS))
+    true pose inside the joint limits; a few rounds of align-and-fit). ``fit``: the
+    proportions fitted too (adult preset, its prior)."""
     solver = Solver(ch, None, SolveOptions(max_iterations=300, max_seconds=5.0))
-    x = case.x.copy()
+    x, body = case.x.copy(), ch
     for _ in range(rounds):
-        targets = _similarity(case.truth, K.point_positions(ch, x, pts))
+        pts = K.compile_points(body, list(MOCAP_PHOTO_POINTS))
+        targets = _similarity(case.truth, K.point_positions(body, x, pts))
         cs = ConstraintSet(ch)
+        if fit:
+            from core.proportions import proportions_of
+
+            cs.set_proportions(proportions_of(body).with_fit(True))
         for n, t in zip(MOCAP_PHOTO_POINTS, targets, strict=True):
             cs.add(Point3D(point=n, target=t, sigma=0.01))
-        x = solver.solve(cs, x0=x).x
-    return score_cm(ch, x, case)
+        r = solver.solve(cs, x0=x)
+        x, body = r.x, r.character(ch)
+    return score_cm(body, x, case)
 
 
 # --- the protocol ------------------------------------------------------------------------
@@ -267,13 +280,13 @@ def run_methods(
             t0 = time.perf_counter()
             r = solver.solve(cs, starts=starts)
             st.ms.append((time.perf_counter() - t0) * 1e3)
-            e = score_cm(ch, r.x, case)
+            e = score_cm(r.character(ch), r.x, case)
             st.errors.append(e)
             st.by_subject.setdefault(case.subject, []).append(e)
             st.iterations.append(r.iterations)
             st.converged += int(r.converged)
             st.time_limited += int(r.time_limited)
-            st.reproj.append(_reproj_px(ch, r.x, case, cfg))
+            st.reproj.append(_reproj_px(r.character(ch), r.x, case, cfg))
         out[name] = st.summary()
         if log:
             log(f"  honest photo, {name}: {out[name]['mean_cm']} cm")
@@ -300,7 +313,7 @@ def run_hypotheses(
         r = solver.solve(cs, hypotheses=n)
         ms.append((time.perf_counter() - t0) * 1e3)
         hyps = r.hypotheses or [r]
-        e = [score_cm(ch, h.x, case) for h in hyps]
+        e = [score_cm(h.character(ch), h.x, case) for h in hyps]
         first.append(e[0])
         best.append(min(e))
         found.append(len(hyps))
@@ -324,8 +337,8 @@ def run_hypotheses(
     }
 
 
-def floors(ch: Character, cases: Sequence[PhotoCase]) -> dict:
-    f = [floor_cm(ch, c) for c in cases]
+def floors(ch: Character, cases: Sequence[PhotoCase], fit: bool = False) -> dict:
+    f = [floor_cm(ch, c, fit=fit) for c in cases]
     return {"mean_cm": round(float(np.mean(f)), 3), "median_cm": round(float(np.median(f)), 3)}
 
 

@@ -33,8 +33,9 @@ name; BODY_25's big toes to ``left_toe`` / ``right_toe`` (the toe tips).
 * Skipped: BODY_25's mid-hip (the hips' midpoint, 10 cm below our pelvis joint: no
   information beyond the two hips), small toes and heels (no matching point).
 
-COCO hips are known to be annotated higher and wider than motion-capture hip
-joint centres; no correction is applied.
+Hips: ``left_hip`` / ``right_hip`` are the annotator hips (a little outside the
+motion-capture hip centres, measured on labelled photos: ``docs/landmarks.md``), so
+detector hips, trained on such labels, land where they were meant.
 
 Confidence -> sigma: ``sigma = sigma_px / c`` (``c`` clipped to [0, 1]; default
 ``sigma_px`` = 2 px, the sigma of a click), so a keypoint of confidence ``c`` weighs

@@ -413,6 +413,20 @@ class Problem:
             cache[key] = (fit.A, K.scale_map(self.ch, self.points, fit.A))
         return cache[key][1]
 
+    def without_robust(self) -> Problem | None:
+        """This problem with every robust 2D loss replaced by least squares (None when
+        it has none): the first stage of a graduated robust solve."""
+        if not any(isinstance(t, _Points2D) and t.robust for t in self.terms):
+            return None
+        terms = []
+        for t in self.terms:
+            if isinstance(t, _Points2D) and t.robust:
+                t = copy.copy(t)
+                t.code = np.zeros_like(t.code)
+                t.robust = False
+            terms.append(t)
+        return replace(self, terms=terms)
+
     def energies(self, x: np.ndarray) -> dict[str, float]:
         P, J = K.point_jacobian(self.ch, x, self.points)
         out: dict[str, float] = {}
@@ -442,6 +456,13 @@ class SolveOptions:
     fit_proportions: bool = True
     upright: UprightPrior | None = None  # the pelvis' tilt against the camera's up
     ground: GroundPrior | None = None  # both feet on one floor
+    #: robust 2D losses: refine each cold start under least squares first, then under
+    #: the robust energy (graduated non-convexity; the robust energy alone falls into
+    #: worse minima from far starts)
+    robust_from_l2: bool = True
+    #: depth-flip search: LM iterations of the pull towards a flipped limb (only there to
+    #: reach the other basin; the release refine that follows has max_iterations)
+    flip_pull_iterations: int = 100
 
 
 @dataclass
@@ -732,7 +753,10 @@ class Solver:
         )
         results = []
         planned = cands[:n_refine]
+        l2 = pb.without_robust() if self.options.robust_from_l2 else None
         for name, x in planned:
+            if l2 is not None:  # graduated: the least-squares basin first, then robust
+                x = self._refine(l2, cset, param, x, name).x
             results.append(self._refine(pb, cset, param, x, name))
             if time.perf_counter() - t0 > self.options.max_seconds:
                 break
@@ -1032,6 +1056,11 @@ class Solver:
         pool = list(results)
         cut = False
         best = min(pool, key=lambda r: r.energy)
+        puller = copy.copy(self)  # the same solver, the pull's own iteration cap
+        puller.options = replace(
+            self.options,
+            max_iterations=min(self.options.flip_pull_iterations, self.options.max_iterations),
+        )
         for name, targets in depth_flip_targets(self.ch, cset, best.x):
             if time.perf_counter() - t0 > 3 * self.options.max_seconds:
                 cut = True
@@ -1044,7 +1073,7 @@ class Solver:
             cons = guide.enabled()
             extra = scene_terms(self.options, guide.cameras, cons)
             gpb = Problem.compile(self.ch, cons, guide.cameras, extra)
-            pulled = self._refine(gpb, guide, param, best.x, name)
+            pulled = puller._refine(gpb, guide, param, best.x, name)
             pool.append(self._refine(pb, cset, param, pulled.x, name))
         pool.sort(key=lambda r: r.energy)
         chosen: list[SolveResult] = []

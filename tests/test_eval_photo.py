@@ -185,3 +185,26 @@ def test_landmark_offsets_are_the_measured_ones(ch):
     assert abs(c["upper_neck_above_upperneck_joint_m"]) < 0.01
     assert LANDMARKS["neck"] == ("upperneck", "joint")
     json.dumps(m)
+
+
+def test_a_blend_of_priors_is_their_weighted_mixture(ch):
+    from core.prior import load_prior
+    from core.prior.blend import blend
+    from core.prior.gmm import GMM
+    from core.resources import DEFAULT_PRIOR, resource_path
+
+    mfa = load_prior(resource_path(DEFAULT_PRIOR))
+    Q = mfa.sample(300, random_state=0)
+    gmm = GMM(n_components=3, max_iter=20, random_state=0).fit(Q)
+    alone = blend([mfa], [1.0])
+    np.testing.assert_allclose(alone.score_samples(Q[:20]), mfa.score_samples(Q[:20]), rtol=1e-9)
+    both = blend([mfa, gmm], [0.3, 0.7])
+    want = np.logaddexp(
+        np.log(0.3) + mfa.score_samples(Q[:20]), np.log(0.7) + gmm.score_samples(Q[:20])
+    )
+    np.testing.assert_allclose(both.score_samples(Q[:20]), want, rtol=1e-9)
+    assert both.n_components == mfa.n_components + 3
+    E, g, H = both.energy_grad_hess(Q[0])
+    assert np.isfinite(E) and g.shape == (ch.n_coords,) and H.shape == (ch.n_coords,) * 2
+    with pytest.raises(Exception, match="shares"):
+        blend([mfa, gmm], [0.0, 0.0])
