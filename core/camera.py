@@ -513,9 +513,7 @@ class OrbitCamera:
         shift = (float(dx) * R[0] + float(dy) * R[1]) * scale
         return replace(self, target=tuple(np.asarray(self.target) - shift))
 
-    def framing(
-        self, points: Any, width: int, height: int, margin: float = 0.06
-    ) -> OrbitCamera:
+    def framing(self, points: Any, width: int, height: int, margin: float = 0.06) -> OrbitCamera:
         """The same viewing direction, aimed and distanced so that every point of
         ``points`` (N,3) is inside a ``width x height`` view with ``margin`` (a fraction
         of each half-size) to spare: the figure framed whole, whatever its pose or its

@@ -144,9 +144,7 @@ def bvh_skeleton_name(head: bytes) -> str:
     flavour = bvh_flavour(head)
     if flavour != "bvh":
         return {"bvh-motionbuilder": "cmu-mb2", "bvh-daz": "cmu-daz"}[flavour]
-    names = [
-        "_".join(m.decode("utf-8", "replace").split()) for m in _BVH_JOINT.findall(head)
-    ]
+    names = ["_".join(m.decode("utf-8", "replace").split()) for m in _BVH_JOINT.findall(head)]
     if names and {b for _, b, _ in CHARACTER_SPEC} <= set(names):
         return "posetrace"
     sm, _ = match_skeleton(names)

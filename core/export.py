@@ -119,7 +119,9 @@ def tpose_rest(
     fk = forward(ch, xt)
     WT = fk.rotations
     par = ch.parents
-    off = np.array([offsets[j] if par[j] < 0 else WT[par[j]] @ offsets[j] for j in range(ch.n_joints)])
+    off = np.array(
+        [offsets[j] if par[j] < 0 else WT[par[j]] @ offsets[j] for j in range(ch.n_joints)]
+    )
     new_ends = [None if e is None else WT[j] @ e for j, e in enumerate(ends)]
     _, W = forward_batch_with_rotations(ch, X)
     Wp = np.einsum("fjab,jcb->fjac", W, WT)  # W_j(f) W_T(j)^T
@@ -172,9 +174,7 @@ def convert_clip(
     elif suffix == ".bvh":
         motion = read_bvh(src)
         skel: dict = {}
-        X, skipped = bvh_to_poses(
-            motion, ch, joint_map=joint_map, rest_frame=rest_frame, info=skel
-        )
+        X, skipped = bvh_to_poses(motion, ch, joint_map=joint_map, rest_frame=rest_frame, info=skel)
         src_fps, n_src = _fps_override(src.name) or motion.fps, motion.frames.shape[0]
     else:
         raise MocapFormatError("expected an .amc or .bvh file", str(src))

@@ -331,9 +331,7 @@ def point_scale_jacobian(
     P = np.empty((len(points), 3))
     Jac = np.empty((len(points), 3, mdl.n_pose))
     args = (mdl.k_kind, mdl.k_cstart, mdl.k_frames, mdl.k_zeros, mdl.k_ax1, mdl.k_ax2)
-    _kern.points_jacobian(
-        x, mdl.parents, offsets, *args, points.joints, poff, points.mask, P, Jac
-    )
+    _kern.points_jacobian(x, mdl.parents, offsets, *args, points.joints, poff, points.mask, P, Jac)
     Pj = np.empty((mdl.n_joints, 3))
     W = np.empty((mdl.n_joints, 3, 3))
     _kern.fk_single(x, mdl.parents, offsets, *args, W, Pj)

@@ -1006,7 +1006,7 @@ class Posing:
             other = mirror.mirror_landmark(stem)
             if other != stem:
                 c2 = copy.copy(c)
-                c2.id = f"det-{other}{base[len(stem):]}"
+                c2.id = f"det-{other}{base[len(stem) :]}"
                 new.append((c.id, c2))
         for cid, _ in new:
             self.cset.remove(cid)

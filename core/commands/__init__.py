@@ -37,8 +37,7 @@ def add_foreign_options(p) -> None:
     p.add_argument(
         "--map",
         metavar="M.json",
-        help="joint mapping file for BVH skeletons the naming tables do not know "
-        "(docs/mocap.md)",
+        help="joint mapping file for BVH skeletons the naming tables do not know (docs/mocap.md)",
     )
     p.add_argument(
         "--rest-frame",

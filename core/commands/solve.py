@@ -16,7 +16,10 @@ def register(commands, bench) -> None:
         help="solve a constraint set (JSON) for the most natural pose; write BVH/JSON",
         description="Reads a constraint set (schema in the README), solves the MAP pose under "
         "the prior and writes it as BVH (and optionally JSON with the pose vector, every "
-        "joint's world position in metres and the energies).",
+        "joint's and landmark's world position in metres, each click's solved pixel and "
+        "residual, and the energies). A camera without 'R' gets a photo's default "
+        "orientation (world Y up = image up; a warning says so). The summary line goes to "
+        "stderr.",
     )
     p.add_argument("constraints", help="constraint set JSON")
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
@@ -51,6 +54,10 @@ def register(commands, bench) -> None:
     p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
     p.add_argument(
         "--png", help="picture of the pose(s): camera view with the 2D targets, and a side view"
+    )
+    p.add_argument(
+        "--photo",
+        help="with --png: draw the camera view over this photo (the camera's image size)",
     )
     p.add_argument(
         "--starts",
@@ -119,6 +126,23 @@ def register(commands, bench) -> None:
         help="common initial pose of every method: best of the MFA component "
         "means (default) or the T-pose",
     )
+    p.add_argument(
+        "--validation",
+        action="store_true",
+        help="evaluate on the validation subjects 16 94 127 135 instead of the test subjects "
+        "(priors fitted without both): where solver fixes and models are chosen",
+    )
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        choices=["IK", "PCA", "PPCA", "GMM", "LPCA", "MFA"],
+        help="only these methods (default: all six)",
+    )
+    p.add_argument(
+        "--asf",
+        help="CMU ASF skeletons for the honest photo case (file, folder or archive; default: "
+        "POSETRACE_DATA, the database's source, or ../shared/data/cmu)",
+    )
     p.set_defaults(func=cmd_eval)
 
     p = commands.add_parser("example", help="reproducible example pictures")
@@ -156,7 +180,6 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from core.constraints import ConstraintSet
     from core.errors import ConstraintError, SketchError
     from core.export import write_character_bvh
     from core.skeleton import default_character
@@ -164,7 +187,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from core.solver import SolveOptions, Solver
 
     ch = default_character()
-    cset = ConstraintSet.load(args.constraints, ch)
+    cset = _load_constraints(args.constraints, ch)
     if args.preset is not None or args.fit is not None:  # the figure from the command line
         from core.proportions import Proportions
 
@@ -208,26 +231,66 @@ def cmd_solve(args: argparse.Namespace) -> int:
             rest=args.rest,
             proportions=args.proportions,
         )
+    if args.photo and not args.png:
+        raise ConstraintError("--photo draws under the --png picture: give --png too")
     if args.png:
-        _solutions_png(args.png, figure, cset, poses, res)
+        _solutions_png(args.png, figure, cset, poses, res, args.photo)
     out = res.to_dict(ch)
+    _annotate(out, ch, cset, res)
     if args.json_out == "-":
         print(json.dumps(out))
     elif args.json_out:
         from core.fileio import atomic_write_text
 
         atomic_write_text(args.json_out, json.dumps(out, indent=1) + "\n")
-    if args.json_out != "-":
-        terms = ", ".join(f"{k} {v:.3g}" for k, v in res.energies.items())
-        print(
-            f"energy {res.energy:.4g} ({terms}); {res.iterations} iterations, "
-            f"{res.seconds * 1e3:.1f} ms, {'converged' if res.converged else res.reason}"
-            + ("; stopped by the time cap (--max-seconds)" if res.time_limited else "")
-            + (f"; {len(poses)} hypotheses" if len(poses) > 1 else "")
-            + (_proportions_note(res.proportions, figure) if res.proportions else ""),
-            file=sys.stderr if not args.output else sys.stdout,
-        )
+    terms = ", ".join(f"{k} {v:.3g}" for k, v in res.energies.items())
+    clicks = out.get("clicks", [])
+    print(
+        f"energy {res.energy:.4g} ({terms}); {res.iterations} iterations, "
+        f"{res.seconds * 1e3:.1f} ms, {'converged' if res.converged else res.reason}"
+        + ("; stopped by the time cap (--max-seconds)" if res.time_limited else "")
+        + (f"; {len(poses)} hypotheses" if len(poses) > 1 else "")
+        + (_proportions_note(res.proportions, figure) if res.proportions else "")
+        + (
+            f"; clicks {np.mean([c['residual_px'] for c in clicks]):.2f} px from the pose "
+            f"(max {max(c['residual_px'] for c in clicks):.2f})"
+            if clicks
+            else ""
+        ),
+        file=sys.stderr,
+    )
     return 0
+
+
+def _load_constraints(path: str, ch):
+    """The constraint set, with cameras that give no orientation ('R') placed as a
+    photo's default camera (level, world Y up = image up, in front of the figure) and a
+    warning: the camera model's own default (R = identity, OpenCV axes) would have
+    world Y *down* the image, so an upright person would be solved and exported upside
+    down."""
+    from core.constraints import ConstraintSet
+    from core.errors import ConstraintError
+    from core.fileio import read_json
+    from core.posing import default_camera
+
+    raw = read_json(path, ConstraintError, "a constraint set")
+    cset = ConstraintSet.from_dict(raw, ch, str(path))
+    cams = raw.get("cameras", {}) if isinstance(raw, dict) else {}
+    for name, cd in cams.items():
+        if not isinstance(cd, dict) or "R" in cd:
+            continue
+        cam = cset.cameras[str(name)]
+        d = default_camera(ch, cam.width, cam.height)
+        t = cam.t if "t" in cd else d.t
+        cset.set_camera(str(name), cam.with_pose(d.R, t))
+        print(
+            f"{path}: camera {name!r} has no 'R'"
+            + ("" if "t" in cd else " and no 't'")
+            + ": placed as a photo's default camera (level, world Y up = image up, the "
+            "figure in front of it); give 'R' and 't' to say where the camera was",
+            file=sys.stderr,
+        )
+    return cset
 
 
 def _proportions_note(p, figure) -> str:
@@ -235,14 +298,62 @@ def _proportions_note(p, figure) -> str:
     return f"; proportions {p.preset}{fitted}, {p.heads_tall(figure):.2f} heads tall"
 
 
-def _solutions_png(path: str, ch, cset, poses, res) -> None:
+def _annotate(out: dict, ch, cset, res) -> None:
+    """Add to the result JSON, for the best pose and each hypothesis: every landmark's
+    world position by name, and each 2D click's solved pixel and residual."""
+    import numpy as np
+
+    from core import kinematics as K
+    from core.constraints import Point2D, point_to_json, resolve_point
+    from core.skeleton import LANDMARKS
+
+    names = list(LANDMARKS)
+    clicks = [c for c in cset.enabled() if isinstance(c, Point2D)]
+
+    def fill(d: dict, r) -> None:
+        body, x = r.character(ch), r.x  # the figure's own bones (fitted proportions)
+        P = K.point_positions(body, x, K.compile_points(body, names))
+        d["landmarks"] = {n: [float(v) for v in p] for n, p in zip(names, P, strict=True)}
+        if not clicks:
+            return
+        pts = K.compile_points(body, [resolve_point(body, c.point, c.label) for c in clicks])
+        Q = K.point_positions(body, x, pts)
+        d["clicks"] = []
+        for c, q in zip(clicks, Q, strict=True):
+            uv = cset.cameras[c.camera].project(q)
+            d["clicks"].append(
+                {
+                    "id": c.id,
+                    "point": point_to_json(c.point),
+                    "camera": c.camera,
+                    "target": [float(v) for v in c.target],
+                    "solved": [float(v) for v in uv],
+                    "residual_px": float(np.linalg.norm(uv - np.asarray(c.target, float))),
+                    "sigma": float(c.sigma),
+                }
+            )
+
+    fill(out, res)
+    for d, h in zip(out.get("hypotheses", []), res.hypotheses, strict=False):
+        fill(d, h)
+
+
+def _solutions_png(path: str, ch, cset, poses, res, photo: str | None = None) -> None:
     import numpy as np
 
     from core.constraints import Point2D
+    from core.errors import ConstraintError
     from core.plot import solutions_png
 
     cams = [c.camera for c in cset.enabled() if c.screen]
     cam = cset.cameras[cams[0]] if cams else None
+    background = None
+    if photo:
+        if cam is None:
+            raise ConstraintError(
+                f"--photo {photo}: the constraint set has no camera to draw it in"
+            )
+        background = _read_photo(photo, cam)
     tg = (
         [c.target for c in cset.enabled() if isinstance(c, Point2D) and c.camera == cams[0]]
         if cams
@@ -250,7 +361,33 @@ def _solutions_png(path: str, ch, cset, poses, res) -> None:
     )
     hyps = res.hypotheses or [res]
     labels = [f"#{i + 1} E={h.energy:.1f}" for i, h in enumerate(hyps)]
-    solutions_png(path, ch, poses, cam, np.array(tg) if tg else None, labels)
+    solutions_png(path, ch, poses, cam, np.array(tg) if tg else None, labels, photo=background)
+
+
+def _read_photo(path: str, cam):
+    """The photo as a BGR array, resized to the camera's image size when it differs by a
+    uniform scale (a downscaled copy); other sizes are refused (the clicks would not
+    fall on it)."""
+    import cv2
+    import numpy as np
+
+    from core.errors import ConstraintError
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConstraintError(f"--photo {path}: no such file")
+    img = cv2.imdecode(np.fromfile(str(p), dtype=np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise ConstraintError(f"--photo {path}: not an image OpenCV can read")
+    h, w = img.shape[:2]
+    if (w, h) != (cam.width, cam.height):
+        if abs(w * cam.height - h * cam.width) > max(w, h):
+            raise ConstraintError(
+                f"--photo {path}: {w}x{h} pixels, the camera's image is "
+                f"{cam.width}x{cam.height} (another aspect ratio)"
+            )
+        img = cv2.resize(img, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
+    return img
 
 
 def _read_start(path: Path, n: int):
@@ -284,6 +421,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     ch = default_character()
     mfa = _prior(args.model)
+    skeletons = _skeletons(args, db, ch, log=None if args.json else _stderr)
     log = (lambda m: print(m, file=sys.stderr, flush=True)) if not args.json else None
     if args.detect:
         from core.commands.detect import cmd_eval_detect
@@ -320,8 +458,18 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.sketch:
         from core.sketch_eval import run_sketch_eval
 
+        if args.validation:
+            raise DatasetError("--validation works with the photo protocols, not --sketch")
+
         res = run_sketch_eval(
-            ch, db, mfa, quick=args.quick, n_test=args.n_test, seed=args.seed, log=log
+            ch,
+            db,
+            mfa,
+            quick=args.quick,
+            n_test=args.n_test,
+            seed=args.seed,
+            log=log,
+            skeletons=skeletons,
         )
         print(json.dumps(res) if args.json else json.dumps(res, indent=1))
         return 0
@@ -336,6 +484,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             split=args.split,
             start=args.start,
             starts=args.starts,
+            validation=args.validation,
             log=log,
         )
     else:
@@ -345,16 +494,29 @@ def cmd_eval(args: argparse.Namespace) -> int:
             seed=args.seed,
             split=args.split,
             start=args.start,
+            validation=args.validation,
             log=log,
         )
-    res = run(cfg, ch, db, mfa, test_poses=test_poses)
+    if args.methods:
+        from dataclasses import replace
+
+        cfg = replace(cfg, methods=tuple(dict.fromkeys(args.methods)))
+    res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses)
     if test_poses is not None:
         res["config"]["test_data"] = test_info
     if args.json:
         print(json.dumps(res))
     else:
         print(markdown(res))
-        keys = ("table1", "photo", "mfa_ik_ratio_full", "nearest_training_pose_cm")
+        keys = (
+            "table1",
+            "photo",
+            "photo_ideal",
+            "photo_floor_cm",
+            "photo_hypotheses",
+            "mfa_ik_ratio_full",
+            "nearest_training_pose_cm",
+        )
         print(json.dumps({k: res[k] for k in keys if k in res}))
     return 0
 
@@ -378,6 +540,30 @@ def _check_split(db, args: argparse.Namespace) -> None:
             f"{where}: no poses of the held-out subjects ({' '.join(TEST_SUBJECTS)}): "
             "evaluate on other poses with --test-data PATH"
         )
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _skeletons(args: argparse.Namespace, db, ch, log=None) -> dict:
+    """The evaluated subjects' own skeletons (for the honest photo case); none (with a
+    message) when no ASF files can be found."""
+    from core.dataset import TEST_SUBJECTS
+    from core.evaluate import VALIDATION_SUBJECTS
+    from core.subjects import default_asf_source, load_subject_characters
+
+    src = Path(args.asf) if getattr(args, "asf", None) else default_asf_source(db.provenance)
+    if src is None or not src.exists():
+        if getattr(args, "asf", None):
+            from core.errors import DatasetError
+
+            raise DatasetError(f"{args.asf}: no such file or folder (--asf)")
+        if log:
+            log("no CMU ASF skeletons found (--asf): the honest photo case is skipped")
+        return {}
+    subjects = VALIDATION_SUBJECTS if getattr(args, "validation", False) else TEST_SUBJECTS
+    return load_subject_characters(src, subjects, ch)
 
 
 def _eval_database(path: str | None):
