@@ -198,8 +198,8 @@ dpr = img.devicePixelRatio()
 c = side_colour("left_knee")
 q = v.mapFromScene(QPointF(*p.landmark_pixels()["left_knee"]))
 x0, y0 = int(q.x() * dpr), int(q.y() * dpr)
-def fill(x):
-    k = img.pixelColor(x, y0)
+def fill(x, y=y0):
+    k = img.pixelColor(x, y)
     return abs(k.red() - c.red()) + abs(k.green() - c.green()) + abs(k.blue() - c.blue()) < 60
 # the handle's filled width across the (near vertical) leg: a run through its centre
 left = right = x0
@@ -207,7 +207,16 @@ while fill(left - 1):
     left -= 1
 while fill(right + 1):
     right += 1
-print(json.dumps({"dpr": dpr, "pixels": right - left + 1}))
+# the side-coloured area in a disk of 12 screen pixels around the knee (its handle and
+# the bones' ends): whole areas, so a half-pixel shift of the centre changes little
+r = int(12 * dpr)
+area = sum(
+    fill(x, y)
+    for y in range(y0 - r, y0 + r + 1)
+    for x in range(x0 - r, x0 + r + 1)
+    if (x - x0) ** 2 + (y - y0) ** 2 <= r * r
+)
+print(json.dumps({"dpr": dpr, "pixels": right - left + 1, "area": area}))
 """
 
 
@@ -229,4 +238,6 @@ def test_handles_keep_their_size_on_a_high_dpi_screen():
         assert got[factor]["dpr"] == float(factor)
     # HANDLE_PX = 4.5: a fill about 7 device pixels wide at ratio 1 (inside its rings)
     assert 5 <= got["1"]["pixels"] <= 10, got
-    assert 1.7 < got["2"]["pixels"] / got["1"]["pixels"] < 2.3, got
+    # twice the size to the eye: four times the area (a run across is +-1 pixel of
+    # where the centre falls)
+    assert 1.7 < (got["2"]["area"] / got["1"]["area"]) ** 0.5 < 2.3, got

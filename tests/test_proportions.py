@@ -418,7 +418,7 @@ def test_cli_solve_fits_and_exports_the_figure(std, prior, tmp_path, capsys):
     f.write_text(json.dumps(d))
     out, std_bvh, res = tmp_path / "f.bvh", tmp_path / "s.bvh", tmp_path / "r.json"
     assert main(["solve", str(f), "-o", str(out), "--json", str(res)]) == 0
-    assert "proportions chibi fitted" in capsys.readouterr().out
+    assert "proportions chibi fitted" in capsys.readouterr().err  # the summary: stderr
     r = json.loads(res.read_text())
     fitted = Proportions.from_dict(r["proportions"])
     figure = scaled_character(std, fitted)
