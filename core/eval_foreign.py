@@ -36,6 +36,23 @@ def external_test_poses(
     progress: bool = False,
 ) -> tuple[np.ndarray, dict]:
     """Every pose (N, 6+D) of a pose database or mocap path, and what it was made of."""
+    poses, _, info = external_test_set(
+        path, ch, fps=fps, joint_map=joint_map, rest_frame=rest_frame, progress=progress
+    )
+    return poses, info
+
+
+def external_test_set(
+    path: str | os.PathLike,
+    ch: Character,
+    *,
+    fps: float = 30.0,
+    joint_map=None,
+    rest_frame: int | str | None = None,
+    progress: bool = False,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Every pose (N, 6+D) of a pose database or mocap path, each pose's subject (N,)
+    where the source names one (else ""), and what it was made of."""
     p = Path(path)
     if not p.exists():
         raise DatasetError(f"--test-data: {p}: no such file or folder")
@@ -56,7 +73,7 @@ def external_test_poses(
         "fps": db.fps,
         "skeletons": dict(sorted(skeletons.items())),
     }
-    return db.pose_vectors.astype(float), info
+    return db.pose_vectors.astype(float), np.asarray(db.subjects, dtype=str), info
 
 
 def write_foreign_set(

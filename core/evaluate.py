@@ -423,16 +423,23 @@ def _split(cfg: EvalConfig, db: PoseDatabase) -> tuple[np.ndarray, np.ndarray]:
 
 
 def honest_poses(
-    cfg: EvalConfig, db: PoseDatabase, test: np.ndarray, skeletons: dict
+    cfg: EvalConfig,
+    db: PoseDatabase,
+    test: np.ndarray,
+    skeletons: dict,
+    pool: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The honest case's test poses: from the evaluated subjects with a skeleton of
-    their own (``cfg.n_test`` of them), and each one's subject."""
-    idx = test[np.isin(db.subjects[test], sorted(skeletons))]
+    their own (``cfg.n_test`` of them), and each one's subject. ``pool``: (poses,
+    subjects) of an external test set instead of ``db``'s ``test`` poses, drawn the
+    same way (a set in the held-out poses' order draws the same poses)."""
+    poses, subjects = (db.pose_vectors[test], db.subjects[test]) if pool is None else pool
+    idx = np.flatnonzero(np.isin(subjects, sorted(skeletons)))
     if len(idx) == 0:
-        return np.zeros((0, db.pose_vectors.shape[1])), np.zeros(0, dtype=str)
+        return np.zeros((0, poses.shape[1])), np.zeros(0, dtype=str)
     rng = np.random.default_rng(cfg.seed + 31)
     idx = np.sort(rng.choice(idx, min(cfg.n_test, len(idx)), replace=False))
-    return db.pose_vectors[idx], db.subjects[idx]
+    return np.asarray(poses[idx], dtype=float), np.asarray(subjects)[idx]
 
 
 def honest_photo(
@@ -443,12 +450,14 @@ def honest_photo(
     skeletons: dict,
     priors: dict,
     starts,
+    pool: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict:
     """The honest photo case (:mod:`core.eval_photo`): every method, the floor, and the
-    thorough search's hypotheses with MFA. Keys as in :func:`run`'s result."""
+    thorough search's hypotheses with MFA. Keys as in :func:`run`'s result. ``pool``:
+    see :func:`honest_poses`."""
     from core import eval_photo as EP
 
-    Xh, subj = honest_poses(cfg, db, test, skeletons)
+    Xh, subj = honest_poses(cfg, db, test, skeletons, pool)
     if len(Xh) == 0:
         return {}
     cases = EP.make_cases(ch, Xh, subj, skeletons, cfg.seed, cfg.honest)
@@ -491,27 +500,29 @@ def run(
     shipped_mfa=None,
     skeletons: dict[str, Character] | None = None,
     test_poses=None,
+    test_subjects=None,
 ) -> dict:
     """Table 1, the ideal and the honest photo case for every method and database size.
     ``skeletons``: subject -> that subject's own skeleton (:mod:`core.subjects`); the
     honest case needs them (without, only the ideal case runs). ``test_poses`` (N, 6+D):
     an external test set (``--test-data``, :mod:`core.eval_foreign`) instead of the
-    database's held-out subjects for Table 1 and the ideal photo case (no honest case:
-    it has no subjects' skeletons); the priors still train on the training subjects."""
+    database's held-out subjects; the priors still train on the training subjects.
+    Its poses are drawn as the held-out ones are (by position), so a set in the
+    held-out poses' order (``data write-foreign --poses``) is evaluated pose for pose
+    against them. ``test_subjects`` (N,): its poses' subjects; the honest case runs on
+    the poses whose subject has a skeleton in ``skeletons`` (none without them)."""
     train, test = _split(cfg, db)
     rng = np.random.default_rng(cfg.seed)
     X = db.pose_vectors[np.sort(rng.choice(test, min(cfg.n_test, len(test)), replace=False))]
-    if test_poses is not None:  # an external test set: any of its poses
+    pool = None
+    if test_poses is not None:  # an external test set: any of its poses, same draw
         n = min(cfg.n_test, len(test_poses))
-        X = np.asarray(test_poses, dtype=float)[
-            np.sort(rng.choice(len(test_poses), n, replace=False))
-        ]
-        skeletons = None
-    if test_poses is not None:  # an external test set: any of its poses
-        n = min(cfg.n_test, len(test_poses))
-        X = np.asarray(test_poses, dtype=float)[
-            np.sort(rng.choice(len(test_poses), n, replace=False))
-        ]
+        pick = np.sort(np.random.default_rng(cfg.seed).choice(len(test_poses), n, replace=False))
+        X = np.asarray(test_poses, dtype=float)[pick]
+        if test_subjects is None:
+            skeletons = None
+        else:
+            pool = (np.asarray(test_poses, dtype=float), np.asarray(test_subjects, dtype=str))
     t0 = time.perf_counter()
     out: dict = {
         "table1": {},
@@ -544,7 +555,7 @@ def run(
                     "MFA": photo_hypotheses(cfg, ch, X, priors["MFA"], starts, cfg.photo_hypotheses)
                 }
             if skeletons:
-                hon = honest_photo(cfg, ch, db, test, skeletons, priors, starts)
+                hon = honest_photo(cfg, ch, db, test, skeletons, priors, starts, pool)
                 out["details"]["photo"] = hon.pop("photo_details", {})
                 out.update(hon)
     nn = nearest_training_pose_cm(ch, db.poses[train], X[:, 6:])
@@ -577,6 +588,12 @@ def run(
         "seed": cfg.seed,
         "joints": [j.name for j in ch.joints],
     }
+    if test_poses is not None:
+        out["config"]["honest_photo"] = (
+            "the test poses' subjects' own ASF skeletons"
+            if out.get("photo")
+            else "none: no ASF skeleton of the test set's subjects"
+        )
     out["seconds"] = round(time.perf_counter() - t0, 1)
     return out
 

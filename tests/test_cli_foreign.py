@@ -210,6 +210,42 @@ def test_eval_on_an_external_test_set(ch, foreign, tmp_path, monkeypatch):
         external_test_poses(tmp_path / "missing", ch)
 
 
+def test_a_test_set_in_the_held_out_order_is_evaluated_pose_for_pose(ch, tmp_path, monkeypatch):
+    """--test-data on the held-out poses themselves, in their order (what ``data
+    write-foreign --poses`` keeps), draws the same poses as the held-out evaluation:
+    Table 1, the ideal and the honest photo case (the set names its subjects, whose
+    skeletons it uses) come out the same; without subjects there is no honest case."""
+    from test_evaluate import _database, _subject
+
+    monkeypatch.setenv("POSETRACE_CACHE", str(tmp_path))
+    cfg = E.EvalConfig(
+        n_test=3, sizes=("full",), methods=("IK", "PPCA"), photo_hypotheses=1, max_iterations=100
+    )
+    db = _database(ch)
+    _, test = E._split(cfg, db)
+    sk = {"02": _subject(ch)}
+    held = E.run(cfg, ch, db, skeletons=sk)
+    ext = E.run(
+        cfg, ch, db, skeletons=sk, test_poses=db.pose_vectors[test], test_subjects=db.subjects[test]
+    )
+    for k in ("table1", "photo_ideal", "photo", "nearest_training_pose_cm", "photo_floor_cm"):
+        assert ext[k] == held[k], k
+    assert set(held["photo"]) == {"IK", "PPCA"} and ext["photo_config"]["subjects"] == ["02"]
+    assert ext["config"]["honest_photo"] == "the test poses' subjects' own ASF skeletons"
+    bare = E.run(cfg, ch, db, skeletons=sk, test_poses=db.pose_vectors[test])
+    assert bare["table1"] == held["table1"] and bare["photo"] == {}
+    assert bare["config"]["honest_photo"].startswith("none: no ASF skeleton")
+    other = E.run(
+        cfg,
+        ch,
+        db,
+        skeletons=sk,
+        test_poses=db.pose_vectors[test],
+        test_subjects=["77"] * len(test),
+    )
+    assert other["photo"] == {} and other["photo_ideal"] == held["photo_ideal"]
+
+
 def test_eval_on_foreign_data_without_held_out_subjects_says_what_to_do(
     foreign, tmp_path, capsys, monkeypatch
 ):

@@ -442,13 +442,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
         )
         print(json.dumps(res) if args.json else json.dumps(res, indent=1))
         return 0
-    test_poses = None
+    test_poses = test_subjects = None
     if args.test_data:  # core.eval_foreign: an external test set
-        from core.eval_foreign import external_test_poses
+        from core.eval_foreign import external_test_set
 
         if args.sketch or args.split != "subjects":
             raise DatasetError("--test-data works with the Table-1 and photo protocols only")
-        test_poses, test_info = external_test_poses(
+        test_poses, test_subjects, test_info = external_test_set(
             args.test_data,
             ch,
             joint_map=joint_map_of(args),
@@ -501,7 +501,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         from dataclasses import replace
 
         cfg = replace(cfg, methods=tuple(dict.fromkeys(args.methods)))
-    res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses)
+    res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses, test_subjects=test_subjects)
     if test_poses is not None:
         res["config"]["test_data"] = test_info
     if args.json:
