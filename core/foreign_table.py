@@ -166,15 +166,20 @@ def summary(d: dict) -> str:
 
 def fill(path: Path, parts: dict[str, str]) -> None:
     """Replace the text between each ``<!-- foreign:NAME -->`` / ``<!-- /foreign:NAME -->``
-    pair of ``path`` with ``parts[NAME]``."""
+    pair of ``path`` with ``parts[NAME]`` (a document holds any of them, at least one)."""
     text = path.read_text()
+    found = 0
     for name, body in parts.items():
         pat = re.compile(
             rf"(<!-- foreign:{name} -->\n)(?:.*?\n)?(<!-- /foreign:{name} -->)", re.DOTALL
         )
-        text, n = pat.subn(lambda m, b=body: m.group(1) + b + "\n" + m.group(2), text)
-        if n == 0 and name != "summary":
-            raise SystemExit(f"{path}: no <!-- foreign:{name} --> markers")
+        text, n = pat.subn(
+            lambda m, b=body: m.group(1) + (b + "\n" if b else "") + m.group(2), text
+        )
+        found += n
+    if not found:
+        names = ", ".join(parts)
+        raise SystemExit(f"{path}: no <!-- foreign:NAME --> markers (NAME: {names})")
     path.write_text(text)
 
 

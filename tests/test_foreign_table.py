@@ -66,6 +66,9 @@ def test_tables_have_a_row_per_run_and_fill_is_repeatable(runs, tmp_path):
 def test_a_document_without_the_markers_is_refused(runs, tmp_path):
     doc = tmp_path / "doc.md"
     doc.write_text("no markers\n")
-    with pytest.raises(SystemExit, match="no <!-- foreign:sets --> markers"):
+    with pytest.raises(SystemExit, match="no <!-- foreign:NAME --> markers"):
         T.main([str(runs), "--fill", str(doc)])
     assert doc.read_text() == "no markers\n"
+    doc.write_text("<!-- foreign:summary -->\n<!-- /foreign:summary -->\n")  # one is enough
+    assert T.main([str(runs), "--fill", str(doc)]) == 0
+    assert doc.read_text().splitlines()[1].startswith("MFA / IK on the CMU held-out poses")
