@@ -120,11 +120,24 @@ def table1_table(d: dict) -> str:
     return "\n".join(lines)
 
 
+def _hypotheses(r: dict, key: str) -> str:
+    """MFA's depth hypotheses: the first (lowest energy) / the best of the three, cm."""
+    if key == "photo":  # posetrace solve's thorough search
+        h = r.get("photo_hypotheses") or {}
+        a, b = h.get("first_cm"), h.get("best_of_3_cm")
+    else:
+        h = (r.get("photo_ideal_hypotheses") or {}).get("MFA") or {}
+        a, b = h.get("first_mean_cm"), h.get("best_of_n_mean_cm")
+    return f"{a} / {b}" if a is not None and b is not None else ""
+
+
 def photo_table(d: dict) -> str:
     """The honest photo case (PA-MPJPE cm, with the floor) and the ideal one beside it."""
     lines = [
-        "| test poses | case | n | " + " | ".join(METHODS) + " | MFA / IK | best | floor cm |",
-        "|---|---|" + "---|" * (len(METHODS) + 4),
+        "| test poses | case | n | "
+        + " | ".join(METHODS)
+        + " | MFA / IK | best | MFA, 3 hypotheses: first / best | floor cm |",
+        "|---|---|" + "---|" * (len(METHODS) + 5),
     ]
     for name, r in _eval_rows(d):
         for case, key in (("honest", "photo"), ("ideal", "photo_ideal")):
@@ -135,7 +148,11 @@ def photo_table(d: dict) -> str:
             n = n if n is not None else r["config"]["n_test"]
             floor = r.get("photo_floor_cm") if key == "photo" else ""
             lines.append(
-                _row([name, case, n] + [v.get(m) for m in METHODS] + [_ratio(v), _best(v), floor])
+                _row(
+                    [name, case, n]
+                    + [v.get(m) for m in METHODS]
+                    + [_ratio(v), _best(v), _hypotheses(r, key), floor]
+                )
             )
     return "\n".join(lines)
 

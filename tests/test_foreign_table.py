@@ -21,6 +21,7 @@ def _eval(scale: float, honest: bool = True) -> dict:
     }
     if honest:
         r.update(photo={m: v + 2 for m, v in t.items()}, photo_floor_cm=1.5)
+        r["photo_hypotheses"] = {"first_cm": 4.1, "best_of_3_cm": 3.6}
         r["photo_config"] = {"n_test": 150}
     return r
 
@@ -59,7 +60,9 @@ def test_tables_have_a_row_per_run_and_fill_is_repeatable(runs, tmp_path):
     assert "| 0.833 | MFA | 2.2 |" in t1[2]  # MFA / IK = 2.5 / 3.0, the best, MFA's median
     ph = T.photo_table(d).splitlines()
     assert [x.split(" | ")[1] for x in ph[2:]] == ["honest", "ideal", "honest", "ideal"]
-    assert "| honest | 150 |" in ph[2] and ph[2].endswith("| 1.5 |")
+    assert "| honest | 150 |" in ph[2] and ph[2].endswith("| 4.1 / 3.6 | 1.5 |")
+    assert ph[3].endswith("| MFA |  |  |")  # the ideal case: no hypotheses run, no floor
+    assert all(len(x.split("|")) == len(ph[0].split("|")) for x in ph)
     assert T.summary(d).startswith("MFA / IK on the CMU held-out poses 0.83 (Table 1)")
 
 
