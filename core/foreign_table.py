@@ -91,6 +91,13 @@ def _eval_rows(d: dict):
             yield f"`{name}`", f["eval"]
 
 
+def _capped(details: dict) -> str:
+    """The methods some of whose solves the 5 s time cap cut (a loaded machine), with
+    the share of their solves it cut."""
+    cut = [f"{m} {v['time_limited']:.0%}" for m, v in details.items() if v.get("time_limited")]
+    return ", ".join(cut) or "none"
+
+
 def _best(vals: dict) -> str:
     return min(vals, key=vals.get) if vals else ""
 
@@ -104,8 +111,8 @@ def table1_table(d: dict) -> str:
     lines = [
         "| test poses | n | nearest training pose cm | "
         + " | ".join(METHODS)
-        + " | MFA / IK | best | MFA median cm |",
-        "|---|" + "---|" * (len(METHODS) + 5),
+        + " | MFA / IK | best | MFA median cm | solves cut by the time cap |",
+        "|---|" + "---|" * (len(METHODS) + 6),
     ]
     for name, r in _eval_rows(d):
         t = r["table1"]["full"]
@@ -114,7 +121,7 @@ def table1_table(d: dict) -> str:
             _row(
                 [name, r["config"]["n_test"], r["nearest_training_pose_cm"]["mean"]]
                 + [t.get(m) for m in METHODS]
-                + [_ratio(t), _best(t), med]
+                + [_ratio(t), _best(t), med, _capped(r["details"]["table1"]["full"])]
             )
         )
     return "\n".join(lines)
@@ -136,8 +143,9 @@ def photo_table(d: dict) -> str:
     lines = [
         "| test poses | case | n | "
         + " | ".join(METHODS)
-        + " | MFA / IK | best | MFA, 3 hypotheses: first / best | floor cm |",
-        "|---|---|" + "---|" * (len(METHODS) + 5),
+        + " | MFA / IK | best | MFA, 3 hypotheses: first / best | floor cm "
+        + "| solves cut by the time cap |",
+        "|---|---|" + "---|" * (len(METHODS) + 6),
     ]
     for name, r in _eval_rows(d):
         for case, key in (("honest", "photo"), ("ideal", "photo_ideal")):
@@ -152,6 +160,7 @@ def photo_table(d: dict) -> str:
                     [name, case, n]
                     + [v.get(m) for m in METHODS]
                     + [_ratio(v), _best(v), _hypotheses(r, key), floor]
+                    + [_capped(r["details"].get(key, {}))]
                 )
             )
     return "\n".join(lines)
@@ -169,7 +178,10 @@ def summary(d: dict) -> str:
             t = r[key][sub] if sub else r.get(key) or {}
             if t.get("IK") and "MFA" in t:
                 vals.append(t["MFA"] / t["IK"])
-        return f"{min(vals):.2f}-{max(vals):.2f}" if vals else "n/a"
+        if not vals:
+            return "n/a"
+        lo, hi = f"{min(vals):.2f}", f"{max(vals):.2f}"
+        return lo if lo == hi else f"{lo}-{hi}"
 
     c = d["cmu"]
     ph = c.get("photo") or {}
@@ -177,7 +189,7 @@ def summary(d: dict) -> str:
     return (
         f"MFA / IK on the CMU held-out poses {c['table1']['full']['MFA'] / c['table1']['full']['IK']:.2f} "
         f"(Table 1) and {cmu_ph} (honest photo case); on the same poses through {len(figs)} "
-        f"foreign skeletons {rng('table1', 'full')} and {rng('photo')}"
+        f"foreign skeleton{'s' if len(figs) > 1 else ''} {rng('table1', 'full')} and {rng('photo')}"
     )
 
 

@@ -14,7 +14,10 @@ def _eval(scale: float, honest: bool = True) -> dict:
     t = {m: round(scale * (3.0 - 0.1 * i), 3) for i, m in enumerate(METHODS)}
     r = {
         "table1": {"full": t},
-        "details": {"table1": {"full": {"MFA": {"median_cm": 2.2}}}},
+        "details": {
+            "table1": {"full": {"MFA": {"median_cm": 2.2}, "IK": {"time_limited": 0.0}}},
+            "photo_ideal": {"MFA": {"time_limited": 0.04}},
+        },
         "photo_ideal": {m: v + 1 for m, v in t.items()},
         "nearest_training_pose_cm": {"mean": 6.0},
         "config": {"n_test": 200},
@@ -57,11 +60,12 @@ def test_tables_have_a_row_per_run_and_fill_is_repeatable(runs, tmp_path):
     t1 = T.table1_table(d).splitlines()
     assert len(t1) == 4 and t1[2].startswith(f"| {T.CMU_ROW} | 200 | 6.0 | 3.0 |")
     assert all(len(x.split("|")) == len(t1[0].split("|")) for x in t1)
-    assert "| 0.833 | MFA | 2.2 |" in t1[2]  # MFA / IK = 2.5 / 3.0, the best, MFA's median
+    # MFA / IK = 2.5 / 3.0, the best, MFA's median, no solve cut by the time cap
+    assert t1[2].endswith("| 0.833 | MFA | 2.2 | none |")
     ph = T.photo_table(d).splitlines()
     assert [x.split(" | ")[1] for x in ph[2:]] == ["honest", "ideal", "honest", "ideal"]
-    assert "| honest | 150 |" in ph[2] and ph[2].endswith("| 4.1 / 3.6 | 1.5 |")
-    assert ph[3].endswith("| MFA |  |  |")  # the ideal case: no hypotheses run, no floor
+    assert "| honest | 150 |" in ph[2] and ph[2].endswith("| 4.1 / 3.6 | 1.5 | none |")
+    assert ph[3].endswith("| MFA |  |  | MFA 4% |")  # ideal: no hypotheses run, no floor
     assert all(len(x.split("|")) == len(ph[0].split("|")) for x in ph)
     assert T.summary(d).startswith("MFA / IK on the CMU held-out poses 0.83 (Table 1)")
 
