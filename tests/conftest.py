@@ -43,6 +43,29 @@ def private_qt_settings(tmp_path_factory):
     QSettings.setPath(QSettings.IniFormat, QSettings.UserScope, str(tmp_path_factory.mktemp("qt")))
 
 
+@pytest.fixture(autouse=True)
+def released_test_mouse():
+    """After each test, no mouse button left pressed in QTest's own state: in Qt 6 a
+    ``QTest.mouseDClick`` leaves the button down there, so a later test's
+    ``QTest.mouseMove`` would carry it and a hover would read as a drag (the overlay's
+    hover test failed after tests/test_app.py's double click, in the whole suite only)."""
+    yield
+    import sys
+
+    if "PySide6.QtTest" not in sys.modules:
+        return
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+    from PySide6.QtWidgets import QApplication, QWidget
+
+    if QApplication.instance() is None:
+        return
+    w = QWidget()
+    for b in (Qt.LeftButton, Qt.RightButton, Qt.MiddleButton):
+        QTest.mouseRelease(w, b)
+    w.deleteLater()
+
+
 class DialogScript:
     """The answers a test gives to the window's dialogs (``app.dialogs``, the one
     seam every file, input, question, message dialog and context menu goes
