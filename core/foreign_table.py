@@ -189,7 +189,7 @@ def summary(d: dict) -> str:
     return (
         f"MFA / IK on the CMU held-out poses {c['table1']['full']['MFA'] / c['table1']['full']['IK']:.2f} "
         f"(Table 1) and {cmu_ph} (honest photo case); on the same poses through {len(figs)} "
-        f"foreign skeleton{'s' if len(figs) > 1 else ''} {rng('table1', 'full')} and {rng('photo')}"
+        f"foreign skeleton{'s' if len(figs) > 1 else ''} {rng('table1', 'full')} and {rng('photo')}."
     )
 
 
