@@ -31,10 +31,12 @@ def cmu_data() -> Path:
     return DATA_DIR
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(autouse=True)
 def private_qt_settings(tmp_path_factory):
-    """Preferences (QSettings) written by tests go to a temporary folder, never to the
-    user's: a test that triggers a preference action must not change the next run."""
+    """Preferences (QSettings) written by tests go to a temporary folder of their own,
+    never to the user's and never to the next test's: the every-action test turns
+    Preferences > Detect keypoints on opening photos on, and a window opened by a later
+    test must not detect (its status bar then speaks of detection, not of the hover)."""
     try:
         from PySide6.QtCore import QSettings
     except ImportError:  # pragma: no cover - PySide6 is a dependency
