@@ -59,6 +59,11 @@ from core.skeleton import Character
 #: Priors without a density: the solver only restricts poses to their subspace.
 ZERO_ENERGY = ("pca",)
 
+#: What linear algebra raises on singular or overflowing systems: caught where it
+#: happens, so a solve ends in the best finite pose found so far (with a warning in
+#: :attr:`SolveResult.warnings`) or a ConstraintError naming the constraints.
+NUMERICAL_ERRORS = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
+
 # --- compiled constraint terms ------------------------------------------------------------
 
 
@@ -482,6 +487,16 @@ class Problem:
             terms.append(t)
         return replace(self, terms=terms)
 
+    def nonfinite_ids(self, x: np.ndarray) -> list[str]:
+        """Ids of the constraints (or scene priors) whose residuals are not finite at x."""
+        P, J = K.point_jacobian(self.ch, x, self.points)
+        bad: list[str] = []
+        for t in self.terms:
+            r, _ = t.evaluate(P, J, False)
+            per = r.reshape(len(t.ids), -1) if t.ids else r.reshape(0, 1)
+            bad += [i for i, row in zip(t.ids, per, strict=True) if not np.all(np.isfinite(row))]
+        return bad
+
     def energies(self, x: np.ndarray) -> dict[str, float]:
         P, J = K.point_jacobian(self.ch, x, self.points)
         out: dict[str, float] = {}
@@ -560,6 +575,9 @@ class SolveResult:
     #: the figure's proportions this pose is for (fitted when the set asked for a fit);
     #: None: the solver's character as it is
     proportions: Proportions | None = None
+    #: numerical failures met on the way (a PnP that could not run, singular normal
+    #: equations): the pose is the best finite one found despite them
+    warnings: list[str] = field(default_factory=list)
 
     def character(self, ch: Character) -> Character:
         """The character the pose is for (``ch`` scaled by :attr:`proportions`)."""
@@ -579,6 +597,8 @@ class SolveResult:
         }
         if self.proportions is not None:
             d["proportions"] = self.proportions.to_dict()
+        if self.warnings:
+            d["warnings"] = list(self.warnings)
         if ch is not None:
             P = K.joint_positions(self.character(ch), self.x)
             d["pose_layout"] = ["tx", "ty", "tz", "rx", "ry", "rz"] + ch.coord_names
@@ -648,12 +668,20 @@ class _Param:
 
 
 class Solver:
-    """MAP solver for one character and one prior (None: plain IK, no prior term)."""
+    """MAP solver for one character and one prior (None: plain IK, no prior term).
+
+    ``options.max_seconds`` caps a whole :meth:`solve` (every start, the depth-flip
+    search, the proportions fit): each loop checks one deadline, so a solve returns
+    within the cap plus one LM iteration."""
+
+    #: perf_counter() at which the running solve must stop (None: no solve running)
+    _deadline: float | None = None
 
     def __init__(self, ch: Character, prior: Any = None, options: SolveOptions | None = None):
         self.ch = ch
         self.prior = prior
         self.options = options or SolveOptions()
+        self._notes: list[str] = []  # the running solve's numerical warnings
         self._problem: Problem | None = None
         self._problem_ref: weakref.ref | None = None
         self._problem_version = -1
@@ -768,6 +796,33 @@ class Solver:
         limited = res.time_limited or any(r.reason == "time limit" for r in out)
         return replace(out[0], hypotheses=out if res.hypotheses else [], time_limited=limited)
 
+    # -- the time cap and numerical warnings --------------------------------------------
+    def _late(self, t0: float) -> bool:
+        """Past the running solve's deadline (else: ``t0 + max_seconds``)."""
+        end = self._deadline if self._deadline is not None else t0 + self.options.max_seconds
+        return time.perf_counter() > end
+
+    def _note(self, message: str) -> None:
+        notes = self.__dict__.setdefault("_notes", [])
+        if message not in notes:
+            notes.append(message)
+
+    def _share_run(self, other: Solver) -> None:
+        """``other`` works for this solve: the same deadline and warnings."""
+        other._deadline, other._notes = self._deadline, self.__dict__.setdefault("_notes", [])
+
+    def _nonfinite(self, pb: Problem, cset: ConstraintSet, x: np.ndarray) -> ConstraintError:
+        """The error when no start gives a finite energy, naming what is not finite."""
+        ids = pb.nonfinite_ids(x)
+        names = [cset[i].label if i in cset else i for i in ids]
+        if not names and not math.isfinite(self.prior_energy(x)):
+            names = ["the prior"]
+        what = ", ".join(names[:8]) + (f" and {len(names) - 8} more" if len(names) > 8 else "")
+        return ConstraintError(
+            f"no finite energy at any start pose (not finite: {what or 'the total energy'}); "
+            "a sigma, target or focal length far out of range?"
+        )
+
     # -- public API ------------------------------------------------------------------------
     def solve(
         self,
@@ -780,20 +835,44 @@ class Solver:
         explicit cold-start poses (default: the prior's component means)."""
         sub = self._solver_for(cset.proportions)
         if sub is not self:  # the figure's own proportions
+            if self._deadline is not None:
+                self._share_run(sub)
             return sub.solve(cset, x0=x0, hypotheses=hypotheses, starts=starts)
+        outer = self._deadline is None
+        if outer:  # not called from inside another solve: this one's cap starts now
+            # (less the last 2%: what follows the search, the result's energies and
+            # the choice of distinct hypotheses, takes at most that)
+            self._deadline = time.perf_counter() + 0.98 * self.options.max_seconds
+            self._notes = []
+        try:
+            res = self._solve_fit(cset, x0, hypotheses, starts)
+        finally:
+            if outer:
+                self._deadline = None
+        res.warnings = list(self._notes)
+        return res
+
+    def _solve_fit(self, cset, x0, hypotheses, starts) -> SolveResult:
         res = self._solve(cset, x0, hypotheses, starts)
         fit = self._fit_block(cset)
         if fit is not None:
             t0 = time.perf_counter() - res.seconds
             res = self._fitted(self.problem(cset), cset, res, fit)
-            if x0 is None:
+            if x0 is None and not self._late(t0):
                 # cold: the starts were aligned on the preset's figure; search again on
                 # the fitted one (its starts align better), refit, keep the lower energy
                 sub = self._solver_for(res.proportions)
-                again = sub._solve(cset, None, hypotheses, starts)
-                again = sub._fitted(sub.problem(cset), cset, again, sub._fit_block(cset))
+                self._share_run(sub)
+                try:
+                    again = sub._solve(cset, None, hypotheses, starts)
+                    again = sub._fitted(sub.problem(cset), cset, again, sub._fit_block(cset))
+                finally:
+                    if sub is not self:
+                        sub._deadline = None
                 if again.energy < res.energy:
                     res = replace(again, time_limited=again.time_limited or res.time_limited)
+            elif x0 is None:
+                res.time_limited = True
             res.seconds = time.perf_counter() - t0
         return res
 
@@ -816,6 +895,8 @@ class Solver:
             if x0.shape != (self.ch.n_pose,) or not np.all(np.isfinite(x0)):
                 raise ConstraintError(f"start pose must be {self.ch.n_pose} finite numbers")
             res = self._refine(pb, cset, param, self._clip(x0), "warm")
+            if not math.isfinite(res.energy):
+                raise self._nonfinite(pb, cset, res.x)
             limited = res.reason == "time limit"
             if hypotheses > 1:
                 hyps, cut = self._hypotheses(pb, cset, param, [res], hypotheses, t0)
@@ -833,14 +914,19 @@ class Solver:
         results = []
         planned = cands[:n_refine]
         l2 = pb.without_robust() if self.options.robust_from_l2 else None
+        tried = 0
         for name, x in planned:
+            if tried and self._late(t0):
+                break
+            tried += 1
             if l2 is not None:  # graduated: the least-squares basin first, then robust
                 x = self._refine(l2, cset, param, x, name).x
             results.append(self._refine(pb, cset, param, x, name))
-            if time.perf_counter() - t0 > self.options.max_seconds:
-                break
-        limited = len(results) < len(planned) or any(r.reason == "time limit" for r in results)
-        results.sort(key=lambda r: r.energy)
+        limited = tried < len(planned) or any(r.reason == "time limit" for r in results)
+        finite = [r for r in results if math.isfinite(r.energy)]
+        if not finite:
+            raise self._nonfinite(pb, cset, results[0].x)
+        results = sorted(finite, key=lambda r: r.energy)
         if hypotheses > 1:
             hyps, cut = self._hypotheses(pb, cset, param, results, hypotheses, t0)
             limited = limited or cut
@@ -888,19 +974,22 @@ class Solver:
         else:
             qs = self.start_poses()
         w = cset.prior_weight
+        t0 = time.perf_counter()
         scored = []
-        aligner = _RootAligner(self.ch, cset)
+        aligner = _RootAligner(self.ch, cset, self._note)
         for name, q in qs:
             x = aligner(np.concatenate([np.zeros(6), q]))
             r, _ = pb.residuals(x, jac=False)
-            scored.append((float(r @ r) + w * self.prior_energy(x), name, x))
+            scored.append((_score(float(r @ r) + w * self.prior_energy(x)), name, x))
         scored.sort(key=lambda c: c[0])
         # root-only Gauss-Newton on all constraints for the most promising ones
         cands = []
         for _, name, x in scored[: self.options.align_candidates]:
+            if cands and self._late(t0):
+                break
             x = self.align_root(pb, cset, x, closed_form=False)
             r, _ = pb.residuals(x, jac=False)
-            cands.append((float(r @ r) + w * self.prior_energy(x), name, x))
+            cands.append((_score(float(r @ r) + w * self.prior_energy(x)), name, x))
         cands.sort(key=lambda c: c[0])
         return [(n, x) for _, n, x in cands] + [(n, x) for _, n, x in scored[len(cands) :]]
 
@@ -912,14 +1001,21 @@ class Solver:
         Gauss-Newton steps on all constraints."""
         x = x.copy()
         if closed_form:
-            x = _RootAligner(self.ch, cset)(x)
+            x = _RootAligner(self.ch, cset, self._note)(x)
         for _ in range(self.options.root_align_iterations):
             r, J = pb.residuals(x)
-            if r.size == 0:
+            if r.size == 0 or not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
                 break
             Jr = J[:, :6]
             H = Jr.T @ Jr + 1e-6 * np.eye(6)
-            step = -np.linalg.solve(H, Jr.T @ r)
+            try:
+                step = -np.linalg.solve(H, Jr.T @ r)
+            except NUMERICAL_ERRORS as exc:
+                self._note(
+                    f"root alignment: the normal equations are singular ({exc}); the root "
+                    "stays where the closed-form alignment put it"
+                )
+                break
             if not np.all(np.isfinite(step)):
                 break
             x_new = x.copy()
@@ -976,18 +1072,22 @@ class Solver:
         y0 = param.from_full(x0)
         if bounded:
             y0 = np.clip(y0, lo + 1e-12, hi - 1e-12)
-        sol = least_squares(
-            lambda y: parts(y)[0],
-            y0,
-            jac=lambda y: parts(y)[1],
-            bounds=(lo, hi),
-            method="trf",
-            x_scale="jac",
-            max_nfev=self.options.max_iterations,
-            ftol=1e-10,
-            xtol=1e-10,
-            gtol=1e-10,
-        )
+        try:
+            sol = least_squares(
+                lambda y: parts(y)[0],
+                y0,
+                jac=lambda y: parts(y)[1],
+                bounds=(lo, hi),
+                method="trf",
+                x_scale="jac",
+                max_nfev=self.options.max_iterations,
+                ftol=1e-10,
+                xtol=1e-10,
+                gtol=1e-10,
+            )
+        except (ValueError, *NUMERICAL_ERRORS) as exc:  # non-finite residuals, singular
+            self._note(f"scipy's least_squares failed ({exc}); the start pose is returned")
+            return self._result(pb, cset, param, y0, 0, t0, False, "numerical failure", start)
         del n
         return self._result(
             pb, cset, param, sol.x, int(sol.nfev), t0, sol.status > 0, sol.message, start
@@ -1031,22 +1131,51 @@ class Solver:
                     H += w * Hs
             return E, g, H
 
+        def second_order(y):
+            """E, g, H at y, or None where they are not finite (noted)."""
+            try:
+                with np.errstate(all="ignore"):  # checked for finite values below
+                    E, g, H = evaluate(y, 2)
+            except NUMERICAL_ERRORS as exc:
+                self._note(f"the energy's derivatives failed ({type(exc).__name__}: {exc})")
+                return None
+            if not (math.isfinite(E) and np.all(np.isfinite(g)) and np.all(np.isfinite(H))):
+                self._note(
+                    "the energy's gradient or curvature is not finite (a sigma, target or "
+                    "focal length far out of range?); the search stopped at its best finite pose"
+                )
+                return None
+            return E, g, H
+
+        def energy_at(y):
+            try:
+                with np.errstate(all="ignore"):  # a non-finite energy rejects the step
+                    return evaluate(y, 0)
+            except NUMERICAL_ERRORS:
+                return math.nan
+
+        limit = t0 + opt.max_seconds  # this refine's cap, within the whole solve's
+        if self._deadline is not None:
+            limit = min(limit, self._deadline)
         y = param.from_full(x0)
         if bounded:
             y = np.clip(y, lo, hi)
-        E, g, H = evaluate(y, 2)
         lam = 1e-4
         nu = 2.0
         it = 0
         reason = "max_iterations"
         converged = False
-        if not math.isfinite(E):
+        first = second_order(y)
+        if first is None:  # the result's energy says whether the start is usable
             return self._result(
                 pb, cset, param, y, 0, t0, False, "non-finite energy at start", start
             )
+        E, g, H = first
+        t_iter = 0.0  # the last iteration's duration: one more must fit before the cap
         while it < opt.max_iterations:
             it += 1
-            if time.perf_counter() - t0 > opt.max_seconds:
+            t_start = time.perf_counter()
+            if t_start + t_iter > limit:
                 reason = "time limit"
                 break
             free = np.ones(n, dtype=bool)
@@ -1062,13 +1191,15 @@ class Solver:
             timed_out = False
             diag = np.diag(Hf).copy()
             diag = np.maximum(diag, 1e-9 * max(1.0, float(diag.max(initial=1.0))))
-            accepted = False
+            accepted = singular = False
             while True:
                 A = Hf + lam * np.diag(diag)
                 try:
                     L = np.linalg.cholesky(A)
                     df = -np.linalg.solve(L.T, np.linalg.solve(L, gf))
-                except np.linalg.LinAlgError:
+                    singular = False
+                except NUMERICAL_ERRORS:
+                    singular = True
                     lam *= 10.0
                     if lam > 1e12:
                         break
@@ -1080,7 +1211,7 @@ class Solver:
                     y_new = np.clip(y_new, lo, hi)
                     step = y_new - y
                 pred = -(g @ step) - 0.5 * step @ (H @ step)
-                E_new = evaluate(y_new, 0)
+                E_new = energy_at(y_new)
                 if math.isfinite(E_new) and E_new < E:
                     rho = (E - E_new) / pred if pred > 0 else 0.0
                     lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
@@ -1089,7 +1220,7 @@ class Solver:
                     break
                 lam *= nu
                 nu *= 2.0
-                if time.perf_counter() - t0 > opt.max_seconds:
+                if time.perf_counter() > limit:
                     timed_out = True
                     break
                 if lam > 1e12:
@@ -1097,6 +1228,12 @@ class Solver:
             if not accepted:
                 if timed_out:
                     reason = "time limit"
+                elif singular:
+                    reason = "singular normal equations"
+                    self._note(
+                        "the normal equations stayed singular under any damping; the search "
+                        "stopped at its best finite pose"
+                    )
                 else:
                     reason, converged = "no further decrease", True
                 break
@@ -1104,7 +1241,12 @@ class Solver:
             small_step = np.linalg.norm(step) < opt.tol_step * (1.0 + np.linalg.norm(y))
             y = y_new
             E_old = E
-            E, g, H = evaluate(y, 2)
+            nxt = second_order(y)
+            if nxt is None:  # y has the finite energy E_new: the best pose so far
+                reason = "numerical failure"
+                break
+            E, g, H = nxt
+            t_iter = time.perf_counter() - t_start
             if dE <= opt.tol_energy * max(1.0, abs(E_old)) or small_step:
                 reason, converged = "converged", True
                 break
@@ -1141,7 +1283,7 @@ class Solver:
             max_iterations=min(self.options.flip_pull_iterations, self.options.max_iterations),
         )
         for name, targets in depth_flip_targets(self.ch, cset, best.x):
-            if time.perf_counter() - t0 > 3 * self.options.max_seconds:
+            if self._late(t0):
                 cut = True
                 break
             # pull the limb to its mirrored place (user constraints + guides), let go
@@ -1154,7 +1296,7 @@ class Solver:
             gpb = Problem.compile(self.ch, cons, guide.cameras, extra)
             pulled = puller._refine(gpb, guide, param, best.x, name)
             pool.append(self._refine(pb, cset, param, pulled.x, name))
-        pool.sort(key=lambda r: r.energy)
+        pool = sorted((r for r in pool if math.isfinite(r.energy)), key=lambda r: r.energy)
         chosen: list[SolveResult] = []
         Ps = []
         for r in pool:
@@ -1169,6 +1311,11 @@ class Solver:
         return chosen, cut
 
 
+def _score(energy: float) -> float:
+    """A start's energy for sorting: a non-finite one sorts last."""
+    return energy if math.isfinite(energy) else math.inf
+
+
 _COMPILED = False
 
 
@@ -1178,6 +1325,8 @@ def _compile_kernels(ch: Character) -> None:
     global _COMPILED
     if _COMPILED:
         return
+    import cv2  # noqa: F401  (the root aligner's PnP: its first import takes ~0.1 s)
+
     x = ch.neutral_pose()
     K.joint_positions(ch, x)
     K.point_jacobian(ch, x, K.compile_points(ch, [ch.names[0]]))
@@ -1192,8 +1341,9 @@ class _RootAligner:
     PnP (SQPnP) when >= 4 2D points share a camera, Kabsch when >= 3 3D points,
     otherwise the pelvis 4 m in front of the camera of the first 2D constraint."""
 
-    def __init__(self, ch: Character, cset: ConstraintSet):
+    def __init__(self, ch: Character, cset: ConstraintSet, note=None):
         self.ch = ch
+        self.note = note or (lambda message: None)
         cons = cset.enabled()
         p3 = [c for c in cons if isinstance(c, (Point3D, Fixed))]
         p2: dict[str, list[Point2D]] = {}
@@ -1209,6 +1359,7 @@ class _RootAligner:
         cam_name, cs2 = max(p2.items(), key=lambda kv: len(kv[1]), default=(None, []))
         if len(cs2) >= 4:
             self.mode = "pnp"
+            self.cam_name = cam_name
             self.cam = cset.cameras[cam_name]
             self.pts = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in cs2])
             self.B = np.array([c.target for c in cs2], dtype=np.float64)
@@ -1230,7 +1381,14 @@ class _RootAligner:
         if self.mode == "kabsch":
             A = K.point_positions(self.ch, x, self.pts)
             ca, cb = A.mean(0), self.B.mean(0)
-            U, _, Vt = np.linalg.svd((A - ca).T @ (self.B - cb))
+            try:
+                U, _, Vt = np.linalg.svd((A - ca).T @ (self.B - cb))
+            except NUMERICAL_ERRORS as exc:
+                self.note(
+                    f"the root could not be aligned to the {len(self.B)} 3D points ({exc}); "
+                    "the search started from the origin"
+                )
+                return x
             d = np.sign(np.linalg.det(Vt.T @ U.T))
             R = Vt.T @ np.diag([1, 1, d]) @ U.T
             x[3:6] = matrix_to_rotvec(R)
@@ -1239,7 +1397,17 @@ class _RootAligner:
         if self.mode == "pnp":
             cam = self.cam
             A = K.point_positions(self.ch, x, self.pts)  # body points, root at the origin
-            ok, rvec, tvec = cv2.solvePnP(A, self.B, cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
+            try:
+                ok, rvec, tvec = cv2.solvePnP(A, self.B, cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
+            except cv2.error as exc:  # e.g. all the clicks at one pixel (no spread)
+                self.mode = "none"  # the same points fail for every start: try once
+                why = getattr(exc, "err", "") or str(exc).strip().splitlines()[-1]
+                self.note(
+                    f"camera {self.cam_name!r}: PnP could not place the body from its "
+                    f"{len(self.B)} 2D points (OpenCV: {why}; the points are at one place "
+                    "in the image?); the search started with the body in front of the camera"
+                )
+                ok = False
             if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
                 Rc = rotvec_to_matrix(rvec.reshape(3))  # body -> camera
                 tc = tvec.reshape(3)

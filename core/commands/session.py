@@ -296,6 +296,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
                 # posed: solved with the figure pinned down (the window's rule too); the
                 # pose is stored with its figure's (fitted) proportions
                 s.set_result(i, res, status="posed" if determined(cset) else "todo")
+                for w in res.warnings:
+                    bar.write(
+                        f"posetrace: warning: items[{i}] {s.items[i].image}: {w}", file=sys.stderr
+                    )
             except PosetraceError as exc:
                 failed += 1
                 bar.write(f"posetrace: items[{i}] {s.items[i].image}: {exc}", file=sys.stderr)

@@ -166,6 +166,16 @@ def register(commands, bench) -> None:
     p.add_argument("--starts", type=int, help="cold starts refined (default: the solver's)")
     p.set_defaults(func=cmd_bench_solve)
 
+    p = bench.add_parser(
+        "solve-cap", help="random constraint sets: solves past --max-seconds, finite energies"
+    )
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.add_argument("--n", type=int, default=60, help="random constraint sets")
+    p.add_argument("--max-seconds", type=float, default=0.5, help="the solver's time cap")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_bench_solve_cap)
+
 
 def _prior(path: str | None):
     from core.prior import load_prior
@@ -243,6 +253,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         from core.fileio import atomic_write_text
 
         atomic_write_text(args.json_out, json.dumps(out, indent=1) + "\n")
+    for w in res.warnings:  # numerical trouble the solver went around
+        print(f"posetrace: warning: {args.constraints}: {w}", file=sys.stderr)
     terms = ", ".join(f"{k} {v:.3g}" for k, v in res.energies.items())
     clicks = out.get("clicks", [])
     print(
@@ -607,5 +619,18 @@ def cmd_bench_solve(args: argparse.Namespace) -> int:
     if args.starts is not None and args.starts < 1:
         raise ConstraintError(f"--starts must be >= 1, got {args.starts}")
     out = bench_solve(_prior(args.model), n=args.n, backend=args.backend, starts=args.starts)
+    print(json.dumps(out) if args.json else json.dumps(out, indent=1))
+    return 0
+
+
+def cmd_bench_solve_cap(args: argparse.Namespace) -> int:
+    from core.bench_solve_cap import bench_solve_cap
+    from core.errors import ConstraintError
+
+    if args.n < 1 or not args.max_seconds > 0:
+        raise ConstraintError("--n must be >= 1 and --max-seconds > 0")
+    out = bench_solve_cap(
+        _prior(args.model), n=args.n, max_seconds=args.max_seconds, seed=args.seed
+    )
     print(json.dumps(out) if args.json else json.dumps(out, indent=1))
     return 0
