@@ -38,8 +38,8 @@ import numpy as np
 
 from core import __version__
 from core.dataset import TEST_SUBJECTS, PoseDatabase, load_or_build, train_test_split
-from core.errors import DatasetError
-from core.fileio import atomic_write_text
+from core.errors import DatasetError, ModelFormatError, PosetraceError
+from core.fileio import atomic_write_text, read_json
 from core.prior.mfa import MFA
 from core.prior_features import pose_features
 from core.skeleton import Character
@@ -372,6 +372,86 @@ def sidecar_path(model_path: str | os.PathLike) -> Path:
     return Path(model_path).with_suffix(".json")
 
 
+_NUMBER = (int, float)
+#: Sidecar fields the grid reads back, and their JSON types (None: may be null).
+_SIDECAR_FIELDS: dict[str, tuple] = {
+    "n_components": (int,),
+    "n_factors": (int,),
+    "features": (str,),
+    "psi": (str,),
+    "seed": (int,),
+    "iterations": (int,),
+    "converged": (bool,),
+    "interrupted": (bool,),
+    "train_loglik_per_pose": _NUMBER,
+    "heldout_loglik_per_pose": _NUMBER,
+    "training_seconds": _NUMBER,
+    "seconds_per_iteration": (*_NUMBER, type(None)),
+}
+_SIDECAR_OPTIONAL: dict[str, tuple] = {
+    "psi_floor": _NUMBER,
+    "max_iter": (int,),
+    "heldout_loglik_median": (*_NUMBER, type(None)),
+    "model_bytes": (int,),
+    "split": (dict,),
+    "data": (dict,),
+    "recon": (dict,),
+}
+_RECON_FIELDS = {"MFA": _NUMBER, "IK": _NUMBER, "seed": (int,)}
+
+
+def read_sidecar(path: str | os.PathLike) -> dict:
+    """A model's sidecar as the grid reads it back (to reuse a fitted model): through
+    the bounded JSON path, with every field the grid and its table use checked for
+    type, so a damaged or hand-edited sidecar is one ModelFormatError naming the file
+    and the field (the grid then fits the model again) instead of a KeyError later."""
+    d = read_json(path, ModelFormatError, "a model sidecar")
+
+    def bad(field_: str, want: str, v: Any) -> ModelFormatError:
+        got = type(v).__name__ if not isinstance(v, (int, float)) else repr(v)
+        return ModelFormatError(f"{path}: field {field_!r}: expected {want}, got {got}")
+
+    def check(where: str, v: Any, types: tuple) -> None:
+        ok = isinstance(v, types) and not (isinstance(v, bool) and bool not in types)
+        if ok and isinstance(v, float) and not math.isfinite(v):
+            ok = False
+        if not ok:
+            raise bad(
+                where, " or ".join("null" if t is type(None) else t.__name__ for t in types), v
+            )
+
+    if not isinstance(d, dict):
+        raise ModelFormatError(f"{path}: a model sidecar is a JSON object, got {type(d).__name__}")
+    for key, types in _SIDECAR_FIELDS.items():
+        if key not in d:
+            raise ModelFormatError(f"{path}: field {key!r} is missing")
+        check(key, d[key], types)
+    for key, types in _SIDECAR_OPTIONAL.items():
+        if key in d:
+            check(key, d[key], types)
+    for key in ("split", "data"):
+        for sub, v in d.get(key, {}).items():
+            if sub in ("train_poses", "test_poses", "frames"):
+                check(f"{key}.{sub}", v, (int,))
+    subjects = d.get("split", {}).get("validation_subjects", [])
+    if not isinstance(subjects, list) or not all(isinstance(u, str) for u in subjects):
+        raise bad("split.validation_subjects", "a list of subject names", subjects)
+    for rkey, rec in d.get("recon", {}).items():
+        check(f"recon.{rkey}", rec, (dict,))
+        for f, types in _RECON_FIELDS.items():
+            if f not in rec:
+                raise ModelFormatError(f"{path}: field 'recon.{rkey}.{f}' is missing")
+            check(f"recon.{rkey}.{f}", rec[f], types)
+        for f, v in rec.items():
+            if f.endswith("_per_pose"):
+                check(f"recon.{rkey}.{f}", v, (list,))
+                for e in v:
+                    check(f"recon.{rkey}.{f}[]", e, _NUMBER)
+            elif f not in _RECON_FIELDS:
+                check(f"recon.{rkey}.{f}", v, (*_NUMBER, type(None)))
+    return d
+
+
 def save(model: MFA, info: dict, path: str | os.PathLike) -> Path:
     """Write the model (atomic) and its sidecar (atomic); returns the sidecar path."""
     path = Path(path)
@@ -470,12 +550,14 @@ def grid(
         model = None
         if path.is_file() and side.is_file():
             try:
-                info = json.loads(side.read_text())
+                info = read_sidecar(side)
                 if _same_config(info, cfg, data):
                     model = load_prior(path)
                 else:
                     info = None
-            except (OSError, ValueError, Exception):  # noqa: BLE001 - refit a broken entry
+            except (OSError, PosetraceError) as exc:  # a broken entry: fit it again
+                if log:
+                    log(f"not reusing {path.name}: {exc}")
                 info = None
         if model is None:
             if log:
@@ -485,7 +567,7 @@ def grid(
             if model.interrupted_:
                 raise KeyboardInterrupt
             save(model, info, path)
-            info = json.loads(side.read_text())
+            info = read_sidecar(side)
         else:
             if log:
                 log(f"reusing {path}")

@@ -273,6 +273,15 @@ def test_grid_prints_table_and_reuses_models(db_path, tmp_path, capsys):
     code, out2, err = run(capsys, *argv)
     assert code == 0 and err.count("reusing") == 2
     assert out2 == out
+    # a damaged sidecar (a hand edit, a cut write) is fitted again, not a KeyError later
+    side = sorted((tmp_path / "g").glob("*.json"))[0]
+    info = json.loads(side.read_text())
+    info["recon"] = [1, 2]
+    side.write_text(json.dumps(info))
+    code, out3, err = run(capsys, *argv)
+    assert code == 0 and "Traceback" not in err
+    assert f"not reusing {side.with_suffix('.npz').name}: {side}: field 'recon': expected dict" in err
+    assert err.count("fitting") == 1 and err.count("posetrace: reusing") == 1
 
 
 # --- sample -----------------------------------------------------------------------------
