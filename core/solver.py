@@ -835,9 +835,13 @@ class Solver:
         explicit cold-start poses (default: the prior's component means)."""
         sub = self._solver_for(cset.proportions)
         if sub is not self:  # the figure's own proportions
-            if self._deadline is not None:
-                self._share_run(sub)
-            return sub.solve(cset, x0=x0, hypotheses=hypotheses, starts=starts)
+            if self._deadline is None:
+                return sub.solve(cset, x0=x0, hypotheses=hypotheses, starts=starts)
+            self._share_run(sub)  # inside a running solve: its deadline and warnings
+            try:
+                return sub.solve(cset, x0=x0, hypotheses=hypotheses, starts=starts)
+            finally:
+                sub._deadline = None
         outer = self._deadline is None
         if outer:  # not called from inside another solve: this one's cap starts now
             # (less the last 2%: what follows the search, the result's energies and
@@ -1168,7 +1172,7 @@ class Solver:
         first = second_order(y)
         if first is None:  # the result's energy says whether the start is usable
             return self._result(
-                pb, cset, param, y, 0, t0, False, "non-finite energy at start", start
+                pb, cset, param, y, 0, t0, False, "numerical failure at start", start
             )
         E, g, H = first
         t_iter = 0.0  # the last iteration's duration: one more must fit before the cap
