@@ -127,7 +127,15 @@ def test_handles_scale_with_the_screen(qtbot, ch, prior, dialogs, tmp_path):
 
 
 def test_hovering_a_point_names_it(qtbot, ch, prior, dialogs, tmp_path):
+    from PySide6.QtWidgets import QApplication
+
     win = _window(qtbot, ch, prior, dialogs, tmp_path)
+    # QTest.mouseMove moves the cursor, and the platform sends the move to the window
+    # under it: a window an earlier test left open (its close refused over unsaved
+    # work, as tests/test_app.py's do) must not be there
+    for other in QApplication.topLevelWidgets():
+        if other is not win and other.isVisible():
+            other.hide()
     before = _grab(win)
     x, y = _at(win, win.posing.landmark_pixels()["left_knee"])
     Point = type(win.photo.mapFromScene(QPointF(0, 0)))
