@@ -19,7 +19,9 @@ an iteration cap. Here (``"photo"``), for each held-out test pose:
 * **no camera**: the solver gets the default camera of the photo's size
   (:func:`core.posing.default_camera`, focal = image diagonal, level, in front), so
   neither the focal length nor the camera's orientation or place;
-* **the app's click sigma** (2 px, :data:`core.constraints.DEFAULT_SIGMA`).
+* **the app's click sigma** (4 px, :data:`core.constraints.DEFAULT_SIGMA`), and the
+  figure as the user gets it: the standard adult in the window (``"photo"``), the adult
+  with Fit proportions in ``posetrace solve``'s thorough search (``"photo_hypotheses"``).
 
 Score: PA-MPJPE (cm) over 14 motion-capture points (head centre, upper neck, the joint
 centres of shoulders, elbows, wrists, hips, knees, ankles:
@@ -70,8 +72,11 @@ class HonestConfig:
     #: clicks at "labelled" (annotator) landmarks or at "mocap" points (a diagnostic)
     clicks: str = "labelled"
     #: fit the figure's proportions with the pose (core.proportions, adult preset and
-    #: its prior); False: the standard character's bones
+    #: its prior); False: the standard character's bones (the window's default)
     fit_proportions: bool = False
+    #: the same for the thorough search (``photo_hypotheses``): ``posetrace solve``'s
+    #: default for a set of photo clicks that names no proportions
+    solve_fit_proportions: bool = True
 
 
 DEFAULT = HonestConfig()
@@ -344,6 +349,8 @@ def floors(ch: Character, cases: Sequence[PhotoCase], fit: bool = False) -> dict
 
 __all__ = [
     "HonestConfig",
+    "case_image",
+    "case_png",
     "PhotoCase",
     "clicks",
     "floor_cm",
@@ -367,17 +374,35 @@ def case_png(
     labels: Sequence[str] | None = None,
     sketch: Character | None = None,
     cell: tuple[int, int] = (360, 420),
+    figures: Sequence[Character] | None = None,
 ) -> None:
+    """:func:`case_image` written as a PNG."""
+    from core.plot import write_png
+
+    write_png(path, case_image(ch, case, poses, labels, sketch, cell, figures))
+
+
+def case_image(
+    ch: Character,
+    case: PhotoCase,
+    poses: Sequence[np.ndarray],
+    labels: Sequence[str] | None = None,
+    sketch: Character | None = None,
+    cell: tuple[int, int] = (360, 420),
+    figures: Sequence[Character] | None = None,
+) -> np.ndarray:
     """One column per solved pose: top, the photo as the solver saw it (its camera, the
     clicks as green dots, the subject's true skeleton grey); bottom, the same from 90
     degrees to the side of the camera, the truth similarity-aligned onto the pose so
     that what the photo cannot show (depth, lean) shows. ``sketch``: the subject's
-    skeleton (for the truth drawn in grey; default: none)."""
+    skeleton (for the truth drawn in grey; default: none). ``figures``: each pose's
+    own figure (fitted proportions; default ``ch``). Returns the BGR image."""
     import cv2
 
-    from core.plot import _ground, _photo_crop, draw_pose, view_camera, write_png
+    from core.plot import _ground, _photo_crop, draw_pose, view_camera
 
     w, h = cell
+    figs = list(figures) if figures is not None else [ch] * len(poses)
     grey = (175, 175, 175)
     canvas = np.full((2 * h, len(poses) * w, 3), 255, np.uint8)
     crop_cam, (s, off) = _photo_crop(ch, poses, case.camera, case.clicks, w, h)
@@ -385,7 +410,7 @@ def case_png(
     true_uv = None
     if sketch is not None:
         true_uv = case.true_camera.project(K.joint_positions(sketch, case.x)) * s + off
-    for i, x in enumerate(poses):
+    for i, (x, fig) in enumerate(zip(poses, figs, strict=True)):
         x = np.asarray(x, dtype=float)
         top = np.full((h, w, 3), 255, np.uint8)
         if true_uv is not None:
@@ -393,10 +418,10 @@ def case_png(
                 if jt.parent >= 0:
                     a, b = true_uv[jt.parent], true_uv[j]
                     cv2.line(top, tuple(a.astype(int)), tuple(b.astype(int)), grey, 5, cv2.LINE_AA)
-        draw_pose(top, ch, x, crop_cam)
+        draw_pose(top, fig, x, crop_cam)
         for u, v in case.clicks * s + off:
             cv2.circle(top, (int(u), int(v)), 4, (40, 170, 40), -1, cv2.LINE_AA)
-        P = K.joint_positions(ch, x)
+        P = K.joint_positions(fig, x)
         fwd = case.camera.R[2]
         az = float(np.degrees(np.arctan2(fwd[0], fwd[2]))) + 270.0
         side = np.full((h, w, 3), 255, np.uint8)
@@ -409,7 +434,7 @@ def case_png(
                 if jt.parent >= 0:
                     a, b = uv[jt.parent], uv[j]
                     cv2.line(side, tuple(a.astype(int)), tuple(b.astype(int)), grey, 5, cv2.LINE_AA)
-        draw_pose(side, ch, x, scam)
+        draw_pose(side, fig, x, scam)
         if labels is not None:
             cv2.putText(
                 top, str(labels[i]), (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
@@ -422,4 +447,4 @@ def case_png(
         canvas[:h, i * w : (i + 1) * w] = top
         canvas[h:, i * w : (i + 1) * w] = side
         canvas[:, (i + 1) * w - 1] = 0
-    write_png(path, canvas)
+    return canvas

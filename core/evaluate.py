@@ -39,7 +39,7 @@ import json
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -458,21 +458,27 @@ def honest_photo(
         ch, cases, priors, starts, _options(cfg), cfg.honest, cfg.prior_weight, cfg.log
     )
     out: dict = {"photo": {m: v["mean_cm"] for m, v in res.items()}, "photo_details": res}
-    fl = EP.floors(ch, cases)
+    fl = EP.floors(ch, cases, fit=cfg.honest.fit_proportions)
     out["photo_floor_cm"] = fl["mean_cm"]
     out["photo_floor"] = fl
     if "MFA" in priors and cfg.photo_hypotheses > 1:
         if cfg.log:
             cfg.log(f"honest photo case, MFA thorough search ({cfg.thorough_starts} starts)")
+        solve_cfg = replace(cfg.honest, fit_proportions=cfg.honest.solve_fit_proportions)
         out["photo_hypotheses"] = EP.run_hypotheses(
             ch,
             cases,
             priors["MFA"],
             thorough_options(cfg),
             cfg.photo_hypotheses,
-            cfg.honest,
+            solve_cfg,
             cfg.prior_weight,
         )
+        if solve_cfg.fit_proportions != cfg.honest.fit_proportions:  # its own floor
+            out["photo_hypotheses"]["floor_cm"] = EP.floors(
+                ch, cases, fit=solve_cfg.fit_proportions
+            )["mean_cm"]
+        out["photo_hypotheses"]["fit_proportions"] = solve_cfg.fit_proportions
     if "MFA" in res and "IK" in res and res["IK"]["mean_cm"] > 0:
         out["photo_mfa_ik_ratio"] = round(res["MFA"]["mean_cm"] / res["IK"]["mean_cm"], 3)
     out["photo_config"] = {
@@ -507,7 +513,7 @@ def run(
             np.sort(rng.choice(len(test_poses), n, replace=False))
         ]
         skeletons = None
-    if test_poses is not None:  # an external test set: any of its poses
+    if test_poses is not None:  # drawn again (kept: the --test-data numbers in the docs)
         n = min(cfg.n_test, len(test_poses))
         X = np.asarray(test_poses, dtype=float)[
             np.sort(rng.choice(len(test_poses), n, replace=False))

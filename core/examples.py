@@ -60,3 +60,65 @@ def hypotheses_example(
         "error_vs_truth_cm": [round(100 * mpjpe(K.joint_positions(ch, h.x), G), 1) for h in hyps],
         "png": str(path),
     }
+
+
+def honest_example(
+    path: str,
+    ch: Character,
+    db: PoseDatabase,
+    prior,
+    skeletons: dict[str, Character],
+    seed: int = 3,
+    n_candidates: int = 9,
+) -> dict:
+    """Three poses of the honest photo case (:mod:`core.eval_photo`: held-out subjects
+    on their own skeletons, annotator clicks with noise, the photo's default camera),
+    solved as ``posetrace solve`` does (10 starts, depth flips, adult proportions
+    fitted): the best, the median and the worst of ``n_candidates`` by the first
+    hypothesis' PA-MPJPE, each as the photo (clicks green, truth grey) over a side view
+    (the truth aligned onto the pose)."""
+    from dataclasses import replace
+
+    from core import eval_photo as EP
+    from core.evaluate import EvalConfig, _split, honest_poses, thorough_options
+    from core.plot import write_png
+
+    if not skeletons:
+        raise RuntimeError("the honest example needs the test subjects' ASF skeletons (--asf)")
+    cfg = EvalConfig(n_test=n_candidates, seed=seed)
+    _, test = _split(cfg, db)
+    X, subj = honest_poses(cfg, db, test, skeletons)
+    cases = EP.make_cases(ch, X, subj, skeletons, seed, cfg.honest)
+    hc = replace(cfg.honest, fit_proportions=cfg.honest.solve_fit_proportions)
+    solver = Solver(ch, prior, thorough_options(cfg))
+    rows = []
+    for case in cases:
+        r = solver.solve(EP.clicks(ch, case, hc), hypotheses=3)
+        best = (r.hypotheses or [r])[0]
+        fig = best.character(ch)
+        rows.append((EP.score_cm(fig, best.x, case), case, best, fig))
+    rows.sort(key=lambda t: t[0])
+    picked = [rows[0], rows[len(rows) // 2], rows[-1]]
+    images, out = [], []
+    for what, (err, case, res, fig) in zip(("best", "median", "worst"), picked, strict=True):
+        floor = EP.floor_cm(ch, case, fit=True)
+        label = f"{what}: subject {case.subject}, {err:.1f} cm (floor {floor:.1f})"
+        images.append(
+            EP.case_image(ch, case, [res.x], [label], skeletons[case.subject], figures=[fig])
+        )
+        out.append(
+            {
+                "which": what,
+                "subject": case.subject,
+                "pa_mpjpe_cm": round(err, 2),
+                "floor_cm": round(floor, 2),
+                "swapped": [list(p) for p in case.swapped],
+                "image": [case.true_camera.width, case.true_camera.height],
+            }
+        )
+    write_png(path, np.hstack(images))
+    return {
+        "cases": out,
+        "candidates_pa_mpjpe_cm": [round(t[0], 2) for t in rows],
+        "png": str(path),
+    }

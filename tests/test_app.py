@@ -17,6 +17,7 @@ from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
+from core.constraints import DEFAULT_SIGMA  # noqa: E402
 from core.prior import load_prior  # noqa: E402
 from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
 from core.sample import sample_poses  # noqa: E402
@@ -169,11 +170,12 @@ def test_a_refused_sigma_is_shown_and_nothing_changes(win):
     cid = p.set_point2d("head", (480.0, 300.0))
     _type_sigma(win, cid, "abc")
     assert "not a number" in win.last_error
-    assert p.cset[cid].sigma == 2.0
-    assert win.constraints.row(cid).text(2) == "2"  # the value that stands
+    assert p.cset[cid].sigma == DEFAULT_SIGMA["point2d"]
+    # the value that stands
+    assert win.constraints.row(cid).text(2) == f"{DEFAULT_SIGMA['point2d']:g}"
     _type_sigma(win, cid, "-4")
     assert "sigma" in win.last_error
-    assert win.posing.cset[cid].sigma == 2.0
+    assert win.posing.cset[cid].sigma == DEFAULT_SIGMA["point2d"]
     _type_sigma(win, cid, "6")
     assert win.posing.cset[cid].sigma == 6.0
     assert win.constraints.row(cid).text(2) == "6"

@@ -172,7 +172,7 @@ def test_the_sigma_minimum_is_per_type_and_documented(tmp_path):
     d["constraints"][2]["sigma"] = min_sigma("point3d")  # at the minimum: accepted
     assert _load_cset(tmp_path, d)
     text = (Path(__file__).parents[1] / "docs" / "limits.md").read_text()
-    assert "sigma" in text and "0.002 px" in text
+    assert "sigma" in text and "0.004 px (point2d)" in text
 
 
 def test_camera_fields_are_checked_for_type_and_size(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 
 from core import kinematics as K
 from core.cli import main
-from core.constraints import ConstraintSet, Point2D
+from core.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D
 from core.posing import default_camera
 from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
@@ -80,7 +80,8 @@ def test_json_has_each_clicks_solved_pixel_and_the_landmarks(ch, tmp_path, capsy
     for c in d["clicks"]:
         r = np.linalg.norm(np.subtract(c["solved"], c["target"]))
         assert c["residual_px"] == pytest.approx(r) and c["residual_px"] < 10
-        assert c["point"] in PHOTO_JOINTS and c["camera"] == "photo" and c["sigma"] == 2.0
+        assert c["point"] in PHOTO_JOINTS and c["camera"] == "photo"
+        assert c["sigma"] == DEFAULT_SIGMA["point2d"]
     # the landmark and the click of the same point agree
     cam = default_camera(ch, 800, 600)
     wrist = next(c for c in d["clicks"] if c["point"] == "left_wrist")

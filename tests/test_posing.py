@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from core.constraints import DEFAULT_SIGMA
 from core.errors import ConstraintError
 from core.posing import ADOPT_RELATIVE_GAIN, PHOTO, Posing, default_camera, search
 from core.prior import load_prior
@@ -290,7 +291,8 @@ def test_a_detector_keypoint_is_corrected_by_dragging_it(posing):
     posing.drag_to((650.0, 420.0))
     posing.end_drag()
     wrist = [c for c in posing.cset if c.point == "left_wrist"]
-    assert len(wrist) == 1 and wrist[0].source is None and wrist[0].sigma == 2.0
+    assert len(wrist) == 1 and wrist[0].source is None
+    assert wrist[0].sigma == DEFAULT_SIGMA["point2d"]
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - [650, 420]) < 1.0
 
 

@@ -13,7 +13,7 @@ import synth
 from core import kinematics as K
 from core.camera import PinholeCamera
 from core.cli import main
-from core.constraints import ConstraintSet, Fixed, Point2D
+from core.constraints import DEFAULT_SIGMA, ConstraintSet, Fixed, Point2D
 from core.errors import ConstraintError
 from core.fileio import atomic_write_text
 from core.skeleton import PHOTO_JOINTS, default_character
@@ -58,7 +58,7 @@ def test_zero_sigma_is_an_error_and_a_missing_one_the_default(ch, tmp_path, caps
     assert "constraints[2]" in err and "field 'sigma'" in err and "positive" in err
     del d["constraints"][2]["sigma"]
     cs = ConstraintSet.from_dict(d, ch)
-    assert list(cs)[2].sigma == 2.0  # DEFAULT_SIGMA["point2d"]
+    assert list(cs)[2].sigma == DEFAULT_SIGMA["point2d"]
     with pytest.raises(ConstraintError, match="field 'sigma'"):
         ConstraintSet(ch).add(Fixed(point="head", target=(0, 1.6, 0), sigma=0.0))
 

@@ -49,7 +49,9 @@ def register(commands, bench) -> None:
         "--fit",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="Fit proportions with the pose (default: the set's, else the preset's)",
+        help="Fit proportions with the pose (default: the set's, else the preset's; a set "
+        "of photo clicks without proportions: the adult's, fitted; --no-fit: the standard "
+        "adult)",
     )
     p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
     p.add_argument(
@@ -148,10 +150,13 @@ def register(commands, bench) -> None:
     p = commands.add_parser("example", help="reproducible example pictures")
     p.add_argument(
         "what",
-        choices=["hypotheses", "sketch"],
+        choices=["hypotheses", "sketch", "honest"],
         help="hypotheses: the depth-ambiguity picture (docs/images/hypotheses_example.png, seed 5); "
-        "sketch: strokes, Hough segments and solutions (docs/images/sketch_example.png, seed 7)",
+        "sketch: strokes, Hough segments and solutions (docs/images/sketch_example.png, seed 7); "
+        "honest: three honest photo-case poses, photo and side view "
+        "(docs/images/honest_cases.png, seed 3)",
     )
+    p.add_argument("--asf", help="CMU ASF skeletons (honest; default as posetrace eval's)")
     p.add_argument("-o", "--output", required=True, help="output PNG")
     p.add_argument("--data", help="pose database .npz or mocap path")
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
@@ -194,6 +199,13 @@ def cmd_solve(args: argparse.Namespace) -> int:
         p = Proportions.from_preset(args.preset) if args.preset else cset.proportions
         p = p or Proportions()
         cset.set_proportions(p if args.fit is None else p.with_fit(args.fit))
+    elif cset.proportions is None and _photo_clicks(cset):
+        # photo clicks of a figure of unknown proportions: the adult's, fitted with the
+        # pose (docs/evaluation.md: 6.31 -> 6.04 cm on the honest photo case); --no-fit
+        # keeps the standard adult
+        from core.proportions import Proportions
+
+        cset.set_proportions(Proportions.from_preset("adult", fit=True))
     try:  # sketches written by hand or by an older algorithm get their constraints
         rederive_sketches(cset)
     except SketchError as exc:
@@ -291,6 +303,13 @@ def _load_constraints(path: str, ch):
             file=sys.stderr,
         )
     return cset
+
+
+def _photo_clicks(cset) -> bool:
+    """Whether the set has enabled 2D point clicks (a person clicked on a photo)."""
+    from core.constraints import Point2D
+
+    return any(isinstance(c, Point2D) for c in cset.enabled())
 
 
 def _proportions_note(p, figure) -> str:
@@ -587,6 +606,13 @@ def cmd_example(args: argparse.Namespace) -> int:
     from core.skeleton import default_character
 
     ch, db, prior = default_character(), _eval_database(args.data), _prior(args.model)
+    if args.what == "honest":
+        from core.examples import honest_example
+
+        seed = 3 if args.seed is None else args.seed
+        out = honest_example(args.output, ch, db, prior, _skeletons(args, db, ch), seed=seed)
+        print(json.dumps(out))
+        return 0
     if args.what == "sketch":
         from core.sketch_eval import example_from_database
 
