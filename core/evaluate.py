@@ -641,9 +641,11 @@ def markdown(res: dict) -> str:
                 ),
                 "",
             )
+            fit = ", proportions fitted" if hy.get("fit_proportions") else ""
             lines.append(
-                f"| MFA, thorough search ({hy['starts']} starts + flips) | first {hy['first_cm']}"
-                f" / best of {n} {best} | | {floor} | | | {hy['median_ms']} | |"
+                f"| MFA, thorough search ({hy['starts']} starts + flips{fit}) | first "
+                f"{hy['first_cm']} / best of {n} {best} | | {hy.get('floor_cm', floor)} | | | "
+                f"{hy['median_ms']} | |"
             )
     return "\n".join(lines)
 

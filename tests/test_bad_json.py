@@ -151,7 +151,7 @@ def _load_cset(tmp_path, d):
         (lambda c: c.update(target=[1, 2e6]), r"field 'target': must be within \+-1e\+06"),
         (lambda c: c.update(sigma=[1]), r"field 'sigma': expected a number, got \[1\]"),
         (lambda c: c.update(sigma=True), r"field 'sigma': expected a number"),
-        (lambda c: c.update(sigma=1e-12), r"field 'sigma': 1e-12 is below the minimum 0.002"),
+        (lambda c: c.update(sigma=1e-12), r"field 'sigma': 1e-12 is below the minimum 0.004"),
         (lambda c: c.update(id=[1]), r"field 'id': expected a non-empty string"),
     ],
 )

@@ -120,3 +120,22 @@ def test_png_over_the_photo(ch, tmp_path, capsys, photo_set):
     ):
         assert main(["solve", str(f), "--no-flips", *bad]) == 2
         assert msg in capsys.readouterr().err
+
+
+def test_photo_clicks_fit_adult_proportions_unless_told_otherwise(tmp_path, capsys, photo_set):
+    """A set of photo clicks that names no figure is solved with the adult's proportions
+    fitted (the honest photo case, docs/evaluation.md); --no-fit and a set's own
+    proportions are kept."""
+    d = json.loads(json.dumps(photo_set[0]))
+    d.pop("proportions", None)
+    f = _write(tmp_path, d)
+    assert main(["solve", str(f), "--no-flips", "--json", "-"]) == 0
+    cap = capsys.readouterr()
+    assert "proportions adult fitted" in cap.err
+    assert json.loads(cap.out)["proportions"]["fit"] is True
+    assert main(["solve", str(f), "--no-flips", "--no-fit", "--json", "-"]) == 0
+    cap = capsys.readouterr()
+    assert "fitted" not in cap.err and json.loads(cap.out)["proportions"]["fit"] is False
+    own = dict(d, proportions={"preset": "adult", "fit": False})
+    assert main(["solve", str(_write(tmp_path, own, "own.json")), "--no-flips"]) == 0
+    assert "fitted" not in capsys.readouterr().err

@@ -36,14 +36,15 @@ def frame(p: Posing, name: str) -> np.ndarray:
     return K.world_transforms(p.character, p.x)[1][p.character.joint_index(name)]
 
 
-def clicked(ch, prior, seed=4) -> tuple[Posing, dict]:
-    """A photo with the 14 joints of a natural pose clicked where they are."""
+def clicked(ch, prior, seed=4, sigma=None) -> tuple[Posing, dict]:
+    """A photo with the 14 joints of a natural pose clicked where they are (``sigma``:
+    the clicks'; default the window's)."""
     p = Posing.for_image(ch, prior, 960, 1280)
     x = sample_poses(prior, ch, 1, random_state=seed).X[0].copy()
     x[[0, 2]] = p.standing_pose()[[0, 2]]
     px = p.landmark_pixels(x)
     for n in PHOTO_JOINTS:
-        p.set_point2d(n, px[n])
+        p.set_point2d(n, px[n], sigma=sigma)
     p.x = x  # solved from where the clicks came from: the clicks are met
     p.solve()
     return p, px
@@ -163,7 +164,9 @@ def test_turned_joints_below_turn_along(ch, prior):
 
 
 def test_mirror_pose_mirrors_the_pose_and_its_constraints_as_one_edit(ch, prior):
-    p, _ = clicked(ch, prior)
+    # exact clicks held at 2 px: what the mirror keeps is measured, not how far the
+    # window's looser 4 px clicks let the prior move the figure (2.8 cm; under 2 at 2 px)
+    p, _ = clicked(ch, prior, sigma=2.0)
     n0 = len(p.cset)
     p.pin("right_ankle")
     p.rotate_joint((0, 1, 0), 10, joint="lfemur")

@@ -96,6 +96,9 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
     ph = res["photo_hypotheses"]
     assert {"first_cm", "best_of_3_cm"} <= set(ph) and ph["starts"] == 10
     assert ph["best_of_3_cm"] <= ph["first_cm"] + 1e-9  # the best is never worse
+    # posetrace solve's search fits the proportions: its floor (the shorter legs fitted)
+    # is below the standard figure's
+    assert ph["fit_proportions"] is True and 0 < ph["floor_cm"] < res["photo_floor_cm"]
     assert res["photo_config"]["subjects"] == ["02"] and res["photo_config"]["n_test"] == 3
     assert res["config"]["test_subjects"] == ["02"] and res["config"]["starts_refined"] == 3
     assert len(res["details"]["table1"]["full"]["MFA"]["per_joint_cm"]) == len(ch.joints)
@@ -159,3 +162,23 @@ def test_nearest_training_pose_matches_brute_force(ch):
     np.testing.assert_allclose(got, brute, rtol=1e-9)
     assert np.all(got > 0)
     np.testing.assert_allclose(E.nearest_training_pose_cm(ch, train, train[:5]), 0, atol=1e-9)
+
+
+def test_the_honest_example_draws_the_best_median_and_worst_case(ch, tmp_path):
+    import cv2
+
+    from core.examples import honest_example
+
+    prior = load_prior(resource_path(DEFAULT_PRIOR))
+    f = tmp_path / "honest.png"
+    out = honest_example(str(f), ch, _database(ch), prior, {"02": _subject(ch)}, n_candidates=3)
+    assert [c["which"] for c in out["cases"]] == ["best", "median", "worst"]
+    errs = [c["pa_mpjpe_cm"] for c in out["cases"]]
+    assert errs == sorted(errs) and errs[0] > 0 and out["candidates_pa_mpjpe_cm"][0] == errs[0]
+    assert all(0 <= c["floor_cm"] < 5 for c in out["cases"])
+    img = cv2.imread(str(f))
+    assert img.shape == (2 * 420, 3 * 360, 3)
+    for col in range(3):  # each column has a drawn photo view and side view
+        for row in range(2):
+            cell = img[row * 420 : (row + 1) * 420, col * 360 : (col + 1) * 360]
+            assert (cell.min(axis=2) < 200).mean() > 0.01, (row, col)
