@@ -90,6 +90,10 @@ class EvalConfig:
     max_iterations: int = 1000
     starts: int = 3  # cold starts refined (SolveOptions.candidates; the interactive default)
     honest: HonestConfig = field(default_factory=HonestConfig)
+    #: the honest case's scene priors (core.solver.UprightPrior / GroundPrior; off by
+    #: default: they did not help on the validation subjects, docs/evaluation.md)
+    upright: object | None = None
+    ground: object | None = None
     #: the honest case's thorough search (posetrace solve's): cold starts refined
     thorough_starts: int = 10
     validation: bool = False  # evaluate on VALIDATION_SUBJECTS (see the module doc)
@@ -267,6 +271,11 @@ def _options(cfg: EvalConfig, starts: int | None = None) -> SolveOptions:
         candidates=n,
         align_candidates=max(SolveOptions().align_candidates, n),
     )
+
+
+def _scene(cfg: EvalConfig, options: SolveOptions) -> SolveOptions:
+    """``options`` with the honest case's scene priors (``cfg.upright``, ``cfg.ground``)."""
+    return replace(options, upright=cfg.upright, ground=cfg.ground)
 
 
 def table1(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
@@ -455,8 +464,9 @@ def honest_photo(
     if cfg.log:
         cfg.log(f"honest photo case on {len(cases)} poses of subjects {sorted(set(subj))}")
     res = EP.run_methods(
-        ch, cases, priors, starts, _options(cfg), cfg.honest, cfg.prior_weight, cfg.log
-    )
+        ch, cases, priors, starts, _scene(cfg, _options(cfg)), cfg.honest, cfg.prior_weight,
+        cfg.log,
+    )  # fmt: skip
     out: dict = {"photo": {m: v["mean_cm"] for m, v in res.items()}, "photo_details": res}
     fl = EP.floors(ch, cases, fit=cfg.honest.fit_proportions)
     out["photo_floor_cm"] = fl["mean_cm"]
@@ -469,7 +479,7 @@ def honest_photo(
             ch,
             cases,
             priors["MFA"],
-            thorough_options(cfg),
+            _scene(cfg, thorough_options(cfg)),
             cfg.photo_hypotheses,
             solve_cfg,
             cfg.prior_weight,
@@ -486,6 +496,8 @@ def honest_photo(
         "subjects": sorted(set(subj.tolist())),
         "swapped_pairs": sum(len(c.swapped) for c in cases),
         **{k: v for k, v in cfg.honest.__dict__.items()},
+        "upright": cfg.upright is not None,
+        "ground": cfg.ground is not None,
     }
     return out
 

@@ -182,3 +182,32 @@ def test_the_honest_example_draws_the_best_median_and_worst_case(ch, tmp_path):
         for row in range(2):
             cell = img[row * 420 : (row + 1) * 420, col * 360 : (col + 1) * 360]
             assert (cell.min(axis=2) < 200).mean() > 0.01, (row, col)
+
+
+def test_the_honest_case_variants_of_the_command_line():
+    from argparse import Namespace
+
+    from core.commands.solve import _honest_variant
+    from core.errors import DatasetError
+
+    base = E.EvalConfig()
+    assert base.honest.sigma_px == 4.0 and not base.honest.fit_proportions
+    assert base.honest.solve_fit_proportions and base.upright is None
+    a = Namespace(
+        click_sigma=6.0,
+        fit_proportions=False,
+        click_loss="cauchy",
+        loss_scale=5.0,
+        upright=True,
+        ground=False,
+        solver_camera="focal",
+        photo_hypotheses=1,
+    )
+    cfg = _honest_variant(base, a)
+    h = cfg.honest
+    assert (h.sigma_px, h.loss, h.loss_scale, h.camera) == (6.0, "cauchy", 5.0, "focal")
+    assert not h.fit_proportions and not h.solve_fit_proportions
+    assert cfg.upright is not None and cfg.ground is None and cfg.photo_hypotheses == 1
+    assert E._scene(cfg, E._options(cfg)).upright is cfg.upright
+    with pytest.raises(DatasetError, match="--photo-hypotheses"):
+        _honest_variant(base, Namespace(photo_hypotheses=0))

@@ -145,6 +145,37 @@ def register(commands, bench) -> None:
         help="CMU ASF skeletons for the honest photo case (file, folder or archive; default: "
         "POSETRACE_DATA, the database's source, or ../shared/data/cmu)",
     )
+    g = p.add_argument_group(
+        "honest photo case variants (the per-fix rows of docs/evaluation.md; defaults: what "
+        "the window and posetrace solve do)"
+    )
+    g.add_argument("--click-sigma", type=positive_float, help="the clicks' sigma, px (default 4)")
+    g.add_argument(
+        "--fit-proportions",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="fit adult proportions in the methods' solves (default: off, as the window) "
+        "and the thorough search's (default: on, as posetrace solve)",
+    )
+    g.add_argument(
+        "--click-loss", choices=["l2", "cauchy", "geman-mcclure"], help="the clicks' loss"
+    )
+    g.add_argument("--loss-scale", type=positive_float, help="robust loss scale, sigmas (3)")
+    g.add_argument("--upright", action="store_true", help="the upright prior on the root")
+    g.add_argument("--ground", action="store_true", help="the both-feet-on-the-floor prior")
+    g.add_argument(
+        "--solver-camera",
+        choices=["default", "focal", "true"],
+        default="default",
+        help="diagnostic: the photo's default camera (default), with the true focal, or "
+        "the true camera",
+    )
+    g.add_argument(
+        "--photo-hypotheses",
+        type=int,
+        default=3,
+        help="hypotheses of the thorough search (1: no thorough search, faster)",
+    )
     p.set_defaults(func=cmd_eval)
 
     p = commands.add_parser("example", help="reproducible example pictures")
@@ -520,6 +551,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         from dataclasses import replace
 
         cfg = replace(cfg, methods=tuple(dict.fromkeys(args.methods)))
+    cfg = _honest_variant(cfg, args)
     res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses)
     if test_poses is not None:
         res["config"]["test_data"] = test_info
@@ -538,6 +570,36 @@ def cmd_eval(args: argparse.Namespace) -> int:
         )
         print(json.dumps({k: res[k] for k in keys if k in res}))
     return 0
+
+
+def _honest_variant(cfg, args: argparse.Namespace):
+    """The eval's config with the honest case's variants of the command line."""
+    from dataclasses import replace
+
+    from core.errors import DatasetError
+    from core.solver import GroundPrior, UprightPrior
+
+    if getattr(args, "photo_hypotheses", 3) < 1:
+        raise DatasetError(f"--photo-hypotheses must be >= 1, got {args.photo_hypotheses}")
+    h = cfg.honest
+    if getattr(args, "click_sigma", None) is not None:
+        h = replace(h, sigma_px=args.click_sigma)
+    if getattr(args, "fit_proportions", None) is not None:
+        h = replace(
+            h, fit_proportions=args.fit_proportions, solve_fit_proportions=args.fit_proportions
+        )
+    if getattr(args, "click_loss", None):
+        h = replace(h, loss=args.click_loss)
+    if getattr(args, "loss_scale", None) is not None:
+        h = replace(h, loss_scale=args.loss_scale)
+    h = replace(h, camera=getattr(args, "solver_camera", "default"))
+    return replace(
+        cfg,
+        honest=h,
+        photo_hypotheses=getattr(args, "photo_hypotheses", 3),
+        upright=UprightPrior() if getattr(args, "upright", False) else None,
+        ground=GroundPrior() if getattr(args, "ground", False) else None,
+    )
 
 
 def _check_split(db, args: argparse.Namespace) -> None:
