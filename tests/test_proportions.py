@@ -477,7 +477,8 @@ def test_posing_drags_with_fixed_scales_and_refits_on_release(std, prior, tmp_pa
     posing.end_drag()
     assert posing.proportions.key() != fitted.key()  # refitted on release
     assert posing.proportions.fit
-    assert _reprojection(std, posing.result, cam, y) < 1.0
+    # the dragged click holds at the window's sigma (4 px; the others at 1 px): 1.04 px
+    assert _reprojection(std, posing.result, cam, y) < 1.5
     # undo brings back the figure with its pose
     posing.undo()
     assert posing.proportions.key() == fitted.key()
@@ -672,7 +673,8 @@ def test_cli_solve_preset_and_fit_flags(std, prior, tmp_path, capsys):
     cs.save(f)  # no proportions in the file
     out = tmp_path / "r.json"
     assert main(["solve", str(f), "--json", str(out), "--no-flips"]) == 0
-    assert "proportions" not in json.loads(out.read_text())
+    r = json.loads(out.read_text())  # photo clicks without a figure: the adult, fitted
+    assert r["proportions"]["preset"] == "adult" and r["proportions"]["fit"]
     assert (
         main(["solve", str(f), "--json", str(out), "--no-flips", "--preset", "chibi", "--no-fit"])
         == 0
