@@ -48,11 +48,11 @@ READ_VERSIONS = (1, 2)
 
 #: Default sigmas: pixels for screen-space terms, metres for 3D terms, unitless for
 #: orientation (1 - cos). Chosen so that a satisfied constraint dominates the prior
-#: (see ``posetrace eval`` for how they were picked). A click's 4 px: on the honest photo
-#: case (annotators' clicks with 3 px noise, validation subjects, docs/evaluation.md)
-#: 4 px gives 6.31 cm PA-MPJPE against 7.28 at 2 px (3 px: worse, 6 px: no better).
+#: (see ``posetrace eval`` for how they were picked). A click's 2 px: 4 px is 1.15 cm
+#: better on the honest photo case (docs/evaluation.md) but leaves the window's figure
+#: visibly off the clicks on real photos, so the window keeps 2 px.
 DEFAULT_SIGMA = {
-    "point2d": 4.0,
+    "point2d": 2.0,
     "point3d": 0.01,
     "distance3d": 0.01,
     "distance2d": 2.0,

@@ -19,7 +19,7 @@ an iteration cap. Here (``"photo"``), for each held-out test pose:
 * **no camera**: the solver gets the default camera of the photo's size
   (:func:`core.posing.default_camera`, focal = image diagonal, level, in front), so
   neither the focal length nor the camera's orientation or place;
-* **the app's click sigma** (4 px, :data:`core.constraints.DEFAULT_SIGMA`), and the
+* **the app's click sigma** (2 px, :data:`core.constraints.DEFAULT_SIGMA`), and the
   figure as the user gets it: the standard adult in the window (``"photo"``), the adult
   with Fit proportions in ``posetrace solve``'s thorough search (``"photo_hypotheses"``).
 

@@ -381,8 +381,7 @@ def test_solve_all_photos_in_the_background(tmp_path, qtbot, win, ch, prior, dia
     qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
     assert [it.status for it in win.session.items] == ["posed", "posed"]
     got = win.posing.landmark_pixels(np.asarray(win.session.items[1].pose))
-    # within two click sigmas (the window's, 4 px)
-    assert max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS) < 2 * DEFAULT_SIGMA["point2d"]
+    assert max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS) < 5
 
 
 def test_the_sample_photo_opens(qtbot, ch, prior):

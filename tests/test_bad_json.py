@@ -151,7 +151,7 @@ def _load_cset(tmp_path, d):
         (lambda c: c.update(target=[1, 2e6]), r"field 'target': must be within \+-1e\+06"),
         (lambda c: c.update(sigma=[1]), r"field 'sigma': expected a number, got \[1\]"),
         (lambda c: c.update(sigma=True), r"field 'sigma': expected a number"),
-        (lambda c: c.update(sigma=1e-12), r"field 'sigma': 1e-12 is below the minimum 0.004"),
+        (lambda c: c.update(sigma=1e-12), r"field 'sigma': 1e-12 is below the minimum 0.002"),
         (lambda c: c.update(id=[1]), r"field 'id': expected a non-empty string"),
     ],
 )
@@ -172,7 +172,7 @@ def test_the_sigma_minimum_is_per_type_and_documented(tmp_path):
     d["constraints"][2]["sigma"] = min_sigma("point3d")  # at the minimum: accepted
     assert _load_cset(tmp_path, d)
     text = (Path(__file__).parents[1] / "docs" / "limits.md").read_text()
-    assert "sigma" in text and "0.004 px (point2d)" in text
+    assert "sigma" in text and "0.002 px" in text
 
 
 def test_camera_fields_are_checked_for_type_and_size(tmp_path):

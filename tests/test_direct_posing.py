@@ -164,8 +164,8 @@ def test_turned_joints_below_turn_along(ch, prior):
 
 
 def test_mirror_pose_mirrors_the_pose_and_its_constraints_as_one_edit(ch, prior):
-    # exact clicks held at 2 px: what the mirror keeps is measured, not how far the
-    # window's looser 4 px clicks let the prior move the figure (2.8 cm; under 2 at 2 px)
+    # exact clicks held at 2 px: what the mirror keeps is measured, not how far looser
+    # clicks let the prior move the figure (2.8 cm at 4 px)
     p, _ = clicked(ch, prior, sigma=2.0)
     n0 = len(p.cset)
     p.pin("right_ankle")

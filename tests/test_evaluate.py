@@ -191,7 +191,7 @@ def test_the_honest_case_variants_of_the_command_line():
     from core.errors import DatasetError
 
     base = E.EvalConfig()
-    assert base.honest.sigma_px == 4.0 and not base.honest.fit_proportions
+    assert base.honest.sigma_px == 2.0 and not base.honest.fit_proportions
     assert base.honest.solve_fit_proportions and base.upright is None
     a = Namespace(
         click_sigma=6.0,

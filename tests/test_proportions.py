@@ -477,8 +477,7 @@ def test_posing_drags_with_fixed_scales_and_refits_on_release(std, prior, tmp_pa
     posing.end_drag()
     assert posing.proportions.key() != fitted.key()  # refitted on release
     assert posing.proportions.fit
-    # the dragged click holds at the window's sigma (4 px; the others at 1 px): 1.04 px
-    assert _reprojection(std, posing.result, cam, y) < 1.5
+    assert _reprojection(std, posing.result, cam, y) < 1.0
     # undo brings back the figure with its pose
     posing.undo()
     assert posing.proportions.key() == fitted.key()
