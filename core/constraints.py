@@ -48,7 +48,9 @@ READ_VERSIONS = (1, 2)
 
 #: Default sigmas: pixels for screen-space terms, metres for 3D terms, unitless for
 #: orientation (1 - cos). Chosen so that a satisfied constraint dominates the prior
-#: (see ``posetrace eval`` for how they were picked).
+#: (see ``posetrace eval`` for how they were picked). A click's 2 px: 4 px is 1.15 cm
+#: better on the honest photo case (docs/evaluation.md) but leaves the window's figure
+#: visibly off the clicks on real photos, so the window keeps 2 px.
 DEFAULT_SIGMA = {
     "point2d": 2.0,
     "point3d": 0.01,

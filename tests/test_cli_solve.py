@@ -10,7 +10,7 @@ import pytest
 
 from core import kinematics as K
 from core.cli import main
-from core.constraints import ConstraintSet, Point2D
+from core.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D
 from core.posing import default_camera
 from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
@@ -80,7 +80,8 @@ def test_json_has_each_clicks_solved_pixel_and_the_landmarks(ch, tmp_path, capsy
     for c in d["clicks"]:
         r = np.linalg.norm(np.subtract(c["solved"], c["target"]))
         assert c["residual_px"] == pytest.approx(r) and c["residual_px"] < 10
-        assert c["point"] in PHOTO_JOINTS and c["camera"] == "photo" and c["sigma"] == 2.0
+        assert c["point"] in PHOTO_JOINTS and c["camera"] == "photo"
+        assert c["sigma"] == DEFAULT_SIGMA["point2d"]
     # the landmark and the click of the same point agree
     cam = default_camera(ch, 800, 600)
     wrist = next(c for c in d["clicks"] if c["point"] == "left_wrist")
@@ -119,3 +120,22 @@ def test_png_over_the_photo(ch, tmp_path, capsys, photo_set):
     ):
         assert main(["solve", str(f), "--no-flips", *bad]) == 2
         assert msg in capsys.readouterr().err
+
+
+def test_photo_clicks_fit_adult_proportions_unless_told_otherwise(tmp_path, capsys, photo_set):
+    """A set of photo clicks that names no figure is solved with the adult's proportions
+    fitted (the honest photo case, docs/evaluation.md); --no-fit and a set's own
+    proportions are kept."""
+    d = json.loads(json.dumps(photo_set[0]))
+    d.pop("proportions", None)
+    f = _write(tmp_path, d)
+    assert main(["solve", str(f), "--no-flips", "--json", "-"]) == 0
+    cap = capsys.readouterr()
+    assert "proportions adult fitted" in cap.err
+    assert json.loads(cap.out)["proportions"]["fit"] is True
+    assert main(["solve", str(f), "--no-flips", "--no-fit", "--json", "-"]) == 0
+    cap = capsys.readouterr()
+    assert "fitted" not in cap.err and json.loads(cap.out)["proportions"]["fit"] is False
+    own = dict(d, proportions={"preset": "adult", "fit": False})
+    assert main(["solve", str(_write(tmp_path, own, "own.json")), "--no-flips"]) == 0
+    assert "fitted" not in capsys.readouterr().err

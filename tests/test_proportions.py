@@ -672,7 +672,8 @@ def test_cli_solve_preset_and_fit_flags(std, prior, tmp_path, capsys):
     cs.save(f)  # no proportions in the file
     out = tmp_path / "r.json"
     assert main(["solve", str(f), "--json", str(out), "--no-flips"]) == 0
-    assert "proportions" not in json.loads(out.read_text())
+    r = json.loads(out.read_text())  # photo clicks without a figure: the adult, fitted
+    assert r["proportions"]["preset"] == "adult" and r["proportions"]["fit"]
     assert (
         main(["solve", str(f), "--json", str(out), "--no-flips", "--preset", "chibi", "--no-fit"])
         == 0
