@@ -85,7 +85,8 @@ class DetectController(QObject):
         self.overlay = _Overlay(self)
         window.photo.scene().addItem(self.overlay)
         window.photo.viewport().installEventFilter(self)
-        window.session.changed.connect(self._session_changed)
+        self._session = None
+        self.follow_session(window.session)
 
     # ------------------------------------------------------------------ actions
     def _build_actions(self) -> None:
@@ -147,6 +148,20 @@ class DetectController(QObject):
             else "photos you open are no longer detected",
             8000,
         )
+
+    def follow_session(self, session) -> None:
+        """Listen to ``session`` (the window's, also after File > Open session, which
+        replaces it): photos added to it are detected when the preference is on. The
+        old session's queued photos are dropped; they are not in the window any more."""
+        if session is self._session:
+            return
+        if self._session is not None:
+            self._session.changed.disconnect(self._session_changed)
+            if self.running():
+                self.close()
+                self._serial += 1  # a late reply for the old session is ignored
+        self._session = session
+        session.changed.connect(self._session_changed)
 
     def _session_changed(self, kind: str, index: Any) -> None:
         if kind == "added" and self.on_open() and index is not None:

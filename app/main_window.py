@@ -1238,6 +1238,7 @@ class MainWindow(QMainWindow):
         ignored)."""
         self._stop_batch()  # the old session's photos
         self.session = s
+        self.detect.follow_session(s)  # on-open detection listens to the new session
         self._session_serial += 1
         self.index = None
         self._posings.clear()

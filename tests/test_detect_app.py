@@ -191,3 +191,32 @@ def test_pick_the_detected_person_by_clicking_on_them(qtbot, ch, prior, tmp_path
     finally:
         w.detect.close()
         w.wait_for_search()
+
+
+@needs_detector
+def test_detect_on_open_still_works_after_file_open_session(win, tmp_path, dialogs):
+    """The preference follows the window's session: after File > Open session the
+    photos opened through File > Open photos are detected (they were not: the
+    controller listened to the session the window started with)."""
+    from core.session import Session
+
+    saved = tmp_path / "saved.json"
+    s = Session.new(win.character)
+    s.add_images([win.session.resolve_image(0)])
+    s.save(saved)
+    _menu_action(win, "Detect keypoints on opening photos").trigger()
+    try:
+        dialogs.answer("open_file", str(saved), title="Open session")
+        dialogs.answer("question", "discard")  # the fixture's photo is unsaved work
+        win.actions["open_session"].trigger()
+        assert win.session.path is not None and Path(win.session.path) == saved
+        other = tmp_path / "after_open.jpg"
+        shutil.copy(SAMPLE, other)
+        dialogs.answer("open_files", [str(other)], title="Open photos")
+        win.actions["open"].trigger()
+        assert win.session.items[win.index].image.endswith("after_open.jpg")
+        assert win.detect.running()
+        assert win.detect.wait(120_000)
+        assert len(win.detect.detected_points()) >= 10
+    finally:
+        win.detect.set_on_open(False)
