@@ -217,30 +217,78 @@ node { calculator: "PoseDetectionCpu" input_stream: "IMAGE:image"
 """
 _LANDMARK_GRAPH = """
 input_stream: "image"
-input_stream: "detection"
+input_stream: "roi"
 output_stream: "landmarks"
 output_stream: "world_landmarks"
-node { calculator: "ImagePropertiesCalculator" input_stream: "IMAGE_CPU:image"
-       output_stream: "SIZE:image_size" }
-node { calculator: "PoseDetectionToRoi" input_stream: "DETECTION:detection"
-       input_stream: "IMAGE_SIZE:image_size" output_stream: "ROI:roi" }
+output_stream: "aux"
 node { calculator: "PoseLandmarkByRoiCpu" input_stream: "IMAGE:image" input_stream: "ROI:roi"
        output_stream: "LANDMARKS:landmarks" output_stream: "WORLD_LANDMARKS:world_landmarks"
+       output_stream: "AUXILIARY_LANDMARKS:aux"
        input_side_packet: "MODEL_COMPLEXITY:model_complexity"
        input_side_packet: "ENABLE_SEGMENTATION:enable_segmentation" }
 """
+
+#: A region of interest for the landmark model: centre x, y and side in pixels,
+#: rotation in radians (BlazePose's ``NormalizedRect``, in pixels).
+Roi = tuple[float, float, float, float]
+
+
+def _roi_from_points(x0: float, y0: float, x1: float, y1: float) -> Roi:
+    """BlazePose's ``PoseDetectionToRoi`` / ``PoseLandmarksToRoi``: centred on the hips'
+    midpoint (x0, y0), side 2.5 x its distance to the body circle's point (x1, y1),
+    rotated so that the body is upright."""
+    rad = math.hypot(x1 - x0, y1 - y0)
+    rot = math.pi / 2 - math.atan2(-(y1 - y0), x1 - x0)
+    rot -= 2 * math.pi * math.floor((rot + math.pi) / (2 * math.pi))
+    return (x0, y0, 2.5 * rad, rot)
+
+
+def _quality(p: DetectedPerson) -> float:
+    """Mean visibility of the mapped landmarks (which of two views of one person wins)."""
+    return float(np.mean(p.confidence[[INDEX[n] for n in MAPPING]]))
+
+
+_SAME = [INDEX[n] for n in MAPPING] + [INDEX["nose"]]
+
+
+def _same_person(p: DetectedPerson, q: DetectedPerson) -> bool:
+    """Two results are one person when most of their joints coincide (within 0.1 of
+    the larger box's longer side): boxes alone would merge people standing close."""
+    d = np.linalg.norm(p.keypoints[_SAME] - q.keypoints[_SAME], axis=1)
+    tol = 0.1 * max(p.box[2], p.box[3], q.box[2], q.box[3])
+    return float(np.mean(d < tol)) > SAME_PERSON_FRACTION
+
+
+#: Fraction of coinciding joints above which two results are one person.
+SAME_PERSON_FRACTION = 0.5
 
 
 class BlazePose:
     """BlazePose full on CPU, several people per photo (see the module doc).
 
+    ``levels``: the person detector's tiling (1: the whole photo only); ``hog``: also
+    OpenCV's HOG people detector's boxes as regions; ``faces``: also a region below
+    each face OpenCV's face cascade finds; ``refine``: landmark passes
+    after the first, each on the region the previous one's landmarks give (as
+    BlazePose's tracking does between video frames).
+
     No work in ``__init__``: the two MediaPipe graphs are built on first use (about
     1 s to import MediaPipe). Not thread-safe: one instance per thread or process.
     """
 
-    def __init__(self, levels: int = 3, max_people: int | None = None):
+    def __init__(
+        self,
+        levels: int = 4,
+        max_people: int | None = None,
+        hog: bool = True,
+        faces: bool = True,
+        refine: int = 1,
+    ):
         self.levels = levels
         self.max_people = max_people
+        self.hog = hog
+        self.faces = faces
+        self.refine = refine
         self._graphs: tuple[Any, Any] | None = None
         self._lock = threading.Lock()
 
@@ -286,39 +334,82 @@ class BlazePose:
             out.append([(x, y, min(x + side, w), min(y + side, h)) for y in ys for x in xs])
         return out
 
-    def _level(self, rgb: np.ndarray, windows) -> list[tuple[float, tuple, Any]]:
-        """Person detections in these windows, in full-photo coordinates, as
-        (score, face box in pixels, Detection), best first."""
-        from mediapipe.framework.formats import detection_pb2
-
+    def _level(self, rgb: np.ndarray, windows) -> list[tuple[float, Roi]]:
+        """Person detections in these windows as (score, region in full-photo pixels),
+        best first."""
         det, _ = self._ensure()
-        h, w = rgb.shape[:2]
         found = []
         for x0, y0, x1, y1 in windows:
             res = det.process({"image": np.ascontiguousarray(rgb[y0:y1, x0:x1])})
             tw, th = x1 - x0, y1 - y0
             for d in res.detections or []:
-                full = detection_pb2.Detection()
-                full.CopyFrom(d)
-                bb = full.location_data.relative_bounding_box
-                bb.xmin = (bb.xmin * tw + x0) / w
-                bb.ymin = (bb.ymin * th + y0) / h
-                bb.width = bb.width * tw / w
-                bb.height = bb.height * th / h
-                for k in full.location_data.relative_keypoints:
-                    k.x = (k.x * tw + x0) / w
-                    k.y = (k.y * th + y0) / h
-                box = (bb.xmin * w, bb.ymin * h, bb.width * w, bb.height * h)
-                found.append((float(d.score[0]), box, full))
+                k = d.location_data.relative_keypoints
+                roi = _roi_from_points(
+                    k[0].x * tw + x0, k[0].y * th + y0, k[1].x * tw + x0, k[1].y * th + y0
+                )
+                found.append((float(d.score[0]), roi))
         found.sort(key=lambda f: -f[0])
         return found
 
-    def _landmarks(self, rgb: np.ndarray, score: float, d) -> DetectedPerson | None:
+    def _hog(self, rgb: np.ndarray) -> list[tuple[float, Roi]]:
+        """OpenCV's HOG people detector (Dalal & Triggs): upright people it finds
+        whom BlazePose's face-driven detector misses (small, turned away, faces
+        hidden). The photo is enlarged to 400 px on its shorter side first."""
+        import cv2
+
+        hog = cv2.HOGDescriptor()
+        hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+        h, w = rgb.shape[:2]
+        s = max(1.0, 400 / min(h, w))
+        img = cv2.resize(rgb, None, fx=s, fy=s) if s > 1 else rgb
+        rects, weights = hog.detectMultiScale(img, winStride=(8, 8), padding=(16, 16), scale=1.05)
+        out = []
+        for (x, y, bw, bh), wt in zip(rects, np.ravel(weights), strict=False):
+            x, y, bw, bh = x / s, y / s, bw / s, bh / s
+            out.append((float(wt), (x + bw / 2, y + bh / 2, float(bh), 0.0)))
+        return out
+
+    def _faces(self, rgb: np.ndarray) -> list[tuple[float, Roi]]:
+        """OpenCV's frontal-face cascade (Viola & Jones), a face-only fallback: a
+        region hung below each face (hips 3.5 face heights under it, 8 face heights
+        across; the landmark pass after it recentres on the body it finds). The photo
+        is enlarged to 480 px on its shorter side first."""
+        import cv2
+
+        cascade = cv2.CascadeClassifier(
+            str(Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml")
+        )
+        if cascade.empty():
+            return []
+        gray = cv2.equalizeHist(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        h, w = gray.shape
+        s = max(1.0, 480 / min(h, w))
+        g = cv2.resize(gray, None, fx=s, fy=s) if s > 1 else gray
+        rects = cascade.detectMultiScale(g, scaleFactor=1.1, minNeighbors=5, minSize=(20, 20))
+        out = []
+        for x, y, bw, bh in rects if len(rects) else []:
+            x, y, bw, bh = x / s, y / s, bw / s, bh / s
+            out.append((0.0, (x + bw / 2, y + bh / 2 + 3.5 * bh, 8.0 * bh, 0.0)))
+        return out
+
+    def _landmarks(self, rgb: np.ndarray, score: float, roi: Roi) -> DetectedPerson | None:
+        """The landmark model on a region, ``refine`` times more on the region its own
+        landmarks give; ``None`` when it says nobody is there."""
+        from mediapipe.framework.formats import rect_pb2
+
         _, lmk = self._ensure()
         h, w = rgb.shape[:2]
-        out = lmk.process({"image": rgb, "detection": d})
-        if out.landmarks is None or out.world_landmarks is None:
-            return None  # the landmark model says nobody is there
+        for step in range(self.refine + 1):
+            cx, cy, side, rot = roi
+            rect = rect_pb2.NormalizedRect(
+                x_center=cx / w, y_center=cy / h, width=side / w, height=side / h, rotation=rot
+            )
+            out = lmk.process({"image": rgb, "roi": rect})
+            if out.landmarks is None or out.world_landmarks is None:
+                return None  # the landmark model says nobody is there
+            if step < self.refine:
+                a = out.aux.landmark
+                roi = _roi_from_points(a[0].x * w, a[0].y * h, a[1].x * w, a[1].y * h)
         lm = out.landmarks.landmark
         kp = np.array([[p.x * w, p.y * h] for p in lm])
         vis = np.array([p.visibility for p in lm])
@@ -326,50 +417,47 @@ class BlazePose:
         world = np.array([[p.x, p.y, p.z] for p in out.world_landmarks.landmark])
         return DetectedPerson(kp, np.clip(vis, 0.0, 1.0), world, _box(kp, pres > 0.5, w, h), score)
 
+    def regions(self, rgb: np.ndarray) -> list[tuple[float, Roi]]:
+        """Every candidate region: the person detector's on each level, coarse to fine
+        (only the whole photo's when one person is wanted and it finds someone), then
+        HOG's and the face fallback's (for one person: only when the detector found
+        nobody)."""
+        h, w = rgb.shape[:2]
+        out: list[tuple[float, Roi]] = []
+        for windows in self._tiles(w, h):
+            out.extend(self._level(rgb, windows))
+            if self.max_people == 1 and out:
+                return out
+        if self.hog:
+            out.extend(self._hog(rgb))
+        if self.faces:
+            out.extend(self._faces(rgb))
+        return out
+
     def detect(self, image: np.ndarray | str | os.PathLike) -> list[DetectedPerson]:
         """The people in an RGB uint8 image (or an image file), largest first.
 
-        Levels run coarse to fine; a finer level's detection whose face lies inside
-        a person already found is that person's part seen in a tile, and is dropped.
-        With ``max_people == 1`` the finer levels run only when the whole photo
-        shows nobody."""
+        The landmark model runs on every candidate region; results that are one
+        person (most joints coincide, :func:`_same_person`) are merged, the one with
+        the most visible joints kept (non-maximum suppression on the landmarks, not
+        on boxes: people standing close keep their own)."""
         rgb = read_rgb(image) if not isinstance(image, np.ndarray) else _checked(image)
-        h, w = rgb.shape[:2]
-        people: list[DetectedPerson] = []
-        faces: list[tuple] = []
         with self._lock:
             self._ensure()
-            for windows in self._tiles(w, h):
-                for score, face, d in self._level(rgb, windows):
-                    cx, cy = face[0] + 0.5 * face[2], face[1] + 0.5 * face[3]
-                    if any(_iou(face, f) > 0.3 for f in faces):
-                        continue
-                    if any(_grown(p.box, 0.1).__contains__((cx, cy)) for p in people):
-                        continue
-                    p = self._landmarks(rgb, score, d)
-                    if p is None or any(_iou(p.box, q.box) > 0.5 for q in people):
-                        continue
-                    faces.append(face)
-                    people.append(p)
-                if self.max_people == 1 and people:
-                    break
+            found = []
+            for score, roi in self.regions(rgb):
+                p = self._landmarks(rgb, score, roi)
+                if p is not None:
+                    found.append((_quality(p), p))
+        found.sort(key=lambda f: -f[0])
+        people: list[DetectedPerson] = []
+        for _q, p in found:
+            if not any(_same_person(p, q) for q in people):
+                people.append(p)
         people.sort(key=lambda p: -p.area)
         if self.max_people is not None:
             people = people[: self.max_people]
         return people
-
-
-class _Box:
-    def __init__(self, x0, y0, x1, y1):
-        self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
-
-    def __contains__(self, xy) -> bool:
-        return self.x0 <= xy[0] <= self.x1 and self.y0 <= xy[1] <= self.y1
-
-
-def _grown(box, frac: float) -> _Box:
-    x, y, bw, bh = box
-    return _Box(x - frac * bw, y - frac * bh, x + (1 + frac) * bw, y + (1 + frac) * bh)
 
 
 def _checked(rgb: np.ndarray) -> np.ndarray:

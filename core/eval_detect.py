@@ -2,8 +2,9 @@
 posetrace makes of them.
 
 Real photos (the labelled people of a photos folder with ``annotations.json``): every
-photo is detected (all people); each labelled person is matched to the detected person
-whose box overlaps its labelled box most (IoU > 0.1, else a *failure*). Against the
+photo is detected (all people); labelled and detected people are paired one to one by
+box overlap, the most overlapping pair first (IoU > 0.1; a labelled person left without
+a partner is a *failure*). Against the
 labels: per joint median error in pixels and PCK@0.1, a joint being correct when within
 0.1 x the longer side of the labelled box (Yang & Ramanan's PCK; MPII gives no box: the labelled joints' box grown by 10%); the joints of a
 failed person count as misses. Each dataset labels its own hips and shoulders: the
@@ -102,6 +103,29 @@ def label_box(rec: dict) -> tuple[float, float, float, float]:
     return (float(lo[0]), float(lo[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
 
 
+def match_people(recs: list[dict], people: list[D.DetectedPerson]) -> dict[int, int]:
+    """Labelled person -> detected person, one to one by box overlap: the pair that
+    overlaps most first (IoU > 0.1; the labels' boxes only, never their joints). A
+    labelled person left without a partner is a detection failure."""
+    pairs = sorted(
+        (
+            (D._iou(tuple(rec["bbox"]), p.box), r, k)
+            for r, rec in enumerate(recs)
+            for k, p in enumerate(people)
+        ),
+        reverse=True,
+    )
+    match: dict[int, int] = {}
+    used: set[int] = set()
+    for iou, r, k in pairs:
+        if iou <= 0.1:
+            break
+        if r not in match and k not in used:
+            match[r] = k
+            used.add(k)
+    return match
+
+
 def real_photos(ch, solver, photos: Path, detector: D.BlazePose, progress=None) -> dict:
     ann = json.loads((photos / "annotations.json").read_text())
     for r in ann:
@@ -120,21 +144,15 @@ def real_photos(ch, solver, photos: Path, detector: D.BlazePose, progress=None) 
         t_detect = time.perf_counter() - t0
         h, w = D.read_rgb(photos / image).shape[:2]
         cam = default_camera(ch, w, h)
-        taken: set[int] = set()
-        for rec in sorted(recs, key=lambda r: -r["bbox"][2] * r["bbox"][3]):
+        match = match_people(recs, people)
+        for r, rec in enumerate(recs):
             joints = {n: v for n, v in rec["joints"].items() if n in SCORED}
             thr = 0.1 * max(rec["bbox"][2], rec["bbox"][3])
-            ious = [
-                D._iou(tuple(rec["bbox"]), p.box) if k not in taken else 0.0
-                for k, p in enumerate(people)
-            ]
-            if not ious or max(ious) <= 0.1:
+            if r not in match:
                 failures += 1
                 hits.extend([False] * len(joints))
                 continue
-            k = int(np.argmax(ious))
-            taken.add(k)
-            p = people[k]
+            p = people[match[r]]
             for n, (x, y, _f) in joints.items():
                 e = float(np.hypot(*(p.keypoints[D.INDEX[n]] - (x, y))))
                 errs[n].append(e)
