@@ -88,6 +88,59 @@ def test_real_photo_landmarks_match_the_labels():
     assert len(hits) >= 10 and np.mean(hits) >= 0.8
 
 
+@needs_detector
+@needs_photos
+def test_crowded_photo_every_labelled_person_found():
+    """A COCO photo of 5 labelled people (BlazePose's whole-photo detector finds 1,
+    the tiles 4): with HOG boxes, the face fallback and the refining pass all 5 are
+    paired with a detected person of their own, most joints within 10% of the box."""
+    from core.eval_detect import SCORED, label_box, match_people
+
+    ann = json.loads((PHOTOS / "annotations.json").read_text())
+    recs = [dict(r, bbox=list(label_box(r))) for r in ann if r["image"] == "coco/000000197388.jpg"]
+    assert len(recs) == 5
+    with D.BlazePose() as det:
+        people = det.detect(PHOTOS / recs[0]["image"])
+    match = match_people(recs, people)
+    assert sorted(match) == list(range(5))
+    hits = []
+    for i, r in enumerate(recs):
+        p, thr = people[match[i]], 0.1 * max(r["bbox"][2:])
+        hits += [
+            np.linalg.norm(p.keypoints[D.INDEX[n]] - v[:2]) <= thr
+            for n, v in r["joints"].items()
+            if n in SCORED
+        ]
+    assert np.mean(hits) >= 0.75
+
+
+def test_one_person_seen_from_several_regions_is_one_person(monkeypatch):
+    """Non-maximum suppression on the landmarks: results whose joints coincide are one
+    person (the most visible kept); a neighbour whose box overlaps stays a person."""
+    a = _person(0.7)
+    dup = _person(0.9)
+    dup.keypoints = dup.keypoints + 5.0  # the same person, from another region
+    near = _person(0.8)
+    near.keypoints = near.keypoints + [100.0, 0.0]  # beside them, boxes overlapping
+    near.box = (400.0, 100.0, 400.0, 800.0)
+    results = iter([a, dup, near, None])
+    det = D.BlazePose()
+    monkeypatch.setattr(det, "_ensure", lambda: None)
+    monkeypatch.setattr(det, "regions", lambda rgb: [(0.9, (0, 0, 1, 0))] * 4)
+    monkeypatch.setattr(det, "_landmarks", lambda rgb, score, roi: next(results))
+    people = det.detect(np.zeros((64, 64, 3), np.uint8))
+    assert len(people) == 2
+    assert any(p is dup for p in people) and any(p is near for p in people)
+    assert D._iou(people[0].box, people[1].box) > 0.5  # boxes alone would have merged them
+
+
+def test_region_from_hips_and_body_circle_is_upright_and_25_times_the_radius():
+    cx, cy, side, rot = D._roi_from_points(100.0, 200.0, 100.0, 100.0)  # circle point above
+    assert (cx, cy) == (100.0, 200.0) and side == pytest.approx(250.0)
+    assert rot == pytest.approx(0.0)
+    assert D._roi_from_points(100.0, 200.0, 200.0, 200.0)[3] == pytest.approx(np.pi / 2)
+
+
 def test_unreadable_and_missing_images_are_named(tmp_path):
     bad = tmp_path / "bad.jpg"
     bad.write_bytes(b"not an image")
