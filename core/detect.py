@@ -50,8 +50,12 @@ DEFAULT_MIN_CONFIDENCE = 0.5
 #: is 3.7% of the detected box's diagonal; 2% trusts the detector a little more.
 SIGMA_PER_BOX = 0.02
 MIN_SIGMA_PX = 2.0
-#: 1 - cos(angle) of a limb direction from the world landmarks (0.15 is ~32 degrees).
-DEPTH_SIGMA = 0.15
+#: 1 - cos(angle) of a limb direction from the world landmarks (0.05 is ~18 degrees).
+#: Tuned on 24 validation renders (held-out-subject poses that are not the 50 of
+#: ``posetrace eval --detect``, other cameras): the first hypothesis' PA-MPJPE was
+#: 9.7 cm without the term, 9.4 at 0.15, 9.4 at 0.1, 8.2 at 0.05, 8.1 at 0.035 and
+#: 8.2 at 0.02; the weakest of the equally good ones is kept.
+DEPTH_SIGMA = 0.05
 
 LANDMARKS33 = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner",
