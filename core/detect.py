@@ -263,6 +263,20 @@ def _same_person(p: DetectedPerson, q: DetectedPerson) -> bool:
     return float(np.mean(d < tol)) > SAME_PERSON_FRACTION
 
 
+def _part_of(p: DetectedPerson, q: DetectedPerson) -> bool:
+    """``p`` is a partial view of the more visible person ``q`` (a tile that shows part
+    of a body makes the landmark model guess a small whole body inside it): its box
+    lies over 80% inside ``q``'s, which is over twice as large, and ``q``'s mapped
+    points are at least 0.05 more visible on average."""
+    ix = max(0.0, min(p.box[0] + p.box[2], q.box[0] + q.box[2]) - max(p.box[0], q.box[0]))
+    iy = max(0.0, min(p.box[1] + p.box[3], q.box[1] + q.box[3]) - max(p.box[1], q.box[1]))
+    return (
+        ix * iy > 0.8 * max(p.area, 1e-9)
+        and q.area > 2.0 * p.area
+        and _quality(q) >= _quality(p) + 0.05
+    )
+
+
 #: Fraction of coinciding joints above which two results are one person.
 SAME_PERSON_FRACTION = 0.5
 
@@ -456,7 +470,7 @@ class BlazePose:
         found.sort(key=lambda f: -f[0])
         people: list[DetectedPerson] = []
         for _q, p in found:
-            if not any(_same_person(p, q) for q in people):
+            if not any(_same_person(p, q) or _part_of(p, q) for q in people):
                 people.append(p)
         people.sort(key=lambda p: -p.area)
         if self.max_people is not None:
@@ -503,8 +517,9 @@ def detect(
 
 
 def choose(people: list[DetectedPerson], person: str | int | tuple[float, float] = "largest"):
-    """``"largest"`` (index 0), an index, or a pixel ``(x, y)``: the person whose box
-    holds it (the smallest such box), else the one with a landmark nearest to it."""
+    """``"largest"`` (index 0), an index, or a pixel ``(x, y)``: of the people whose box
+    holds it, the largest of those whose mapped points are the most visible (within
+    0.05), else the one with a landmark nearest to it."""
     if not people:
         raise DetectError("nobody detected")
     if isinstance(person, str):
@@ -517,8 +532,9 @@ def choose(people: list[DetectedPerson], person: str | int | tuple[float, float]
         return people[int(person)]
     x, y = (float(v) for v in person)
     inside = [p for p in people if p.contains(x, y)]
-    if inside:
-        return min(inside, key=lambda p: p.area)
+    if inside:  # a partial or hidden body is less visible, or as visible and smaller
+        best = max(_quality(p) for p in inside)
+        return max((p for p in inside if _quality(p) >= best - 0.05), key=lambda p: p.area)
     return min(people, key=lambda p: float(np.min(np.linalg.norm(p.keypoints - (x, y), axis=1))))
 
 

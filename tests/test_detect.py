@@ -56,8 +56,17 @@ def _person(conf=0.9) -> D.DetectedPerson:
 
 @needs_detector
 def test_sample_photo_one_person_with_landmarks_world_and_box(sample_people):
-    assert len(sample_people) == 1  # tiles of the figure are not extra people
+    # The largest result is the whole figure; the tiles that show part of it can give
+    # a partial body as well (kept: in crowds such boxes are other people). Those lie
+    # mostly inside the figure's box, and a click on the figure picks the figure.
     p = sample_people[0]
+    assert len(sample_people) <= 3
+    for q in sample_people[1:]:
+        ix = min(q.box[0] + q.box[2], p.box[0] + p.box[2]) - max(q.box[0], p.box[0])
+        iy = min(q.box[1] + q.box[3], p.box[1] + p.box[3]) - max(q.box[1], p.box[1])
+        assert ix * iy > 0.6 * q.area and q.area < 0.5 * p.area
+    hips = p.keypoints[[D.INDEX["left_hip"], D.INDEX["right_hip"]]].mean(0)
+    assert D.choose(sample_people, tuple(hips)) is p
     assert p.keypoints.shape == (33, 2) and p.world.shape == (33, 3)
     assert np.all((0 <= p.confidence) & (p.confidence <= 1))
     x, y, w, h = p.box
