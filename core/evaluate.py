@@ -39,7 +39,7 @@ import json
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +90,10 @@ class EvalConfig:
     max_iterations: int = 1000
     starts: int = 3  # cold starts refined (SolveOptions.candidates; the interactive default)
     honest: HonestConfig = field(default_factory=HonestConfig)
+    #: the honest case's scene priors (core.solver.UprightPrior / GroundPrior; off by
+    #: default: they did not help on the validation subjects, docs/evaluation.md)
+    upright: object | None = None
+    ground: object | None = None
     #: the honest case's thorough search (posetrace solve's): cold starts refined
     thorough_starts: int = 10
     validation: bool = False  # evaluate on VALIDATION_SUBJECTS (see the module doc)
@@ -267,6 +271,11 @@ def _options(cfg: EvalConfig, starts: int | None = None) -> SolveOptions:
         candidates=n,
         align_candidates=max(SolveOptions().align_candidates, n),
     )
+
+
+def _scene(cfg: EvalConfig, options: SolveOptions) -> SolveOptions:
+    """``options`` with the honest case's scene priors (``cfg.upright``, ``cfg.ground``)."""
+    return replace(options, upright=cfg.upright, ground=cfg.ground)
 
 
 def table1(cfg: EvalConfig, ch: Character, X: np.ndarray, priors: dict, starts) -> dict:
@@ -455,24 +464,31 @@ def honest_photo(
     if cfg.log:
         cfg.log(f"honest photo case on {len(cases)} poses of subjects {sorted(set(subj))}")
     res = EP.run_methods(
-        ch, cases, priors, starts, _options(cfg), cfg.honest, cfg.prior_weight, cfg.log
-    )
+        ch, cases, priors, starts, _scene(cfg, _options(cfg)), cfg.honest, cfg.prior_weight,
+        cfg.log,
+    )  # fmt: skip
     out: dict = {"photo": {m: v["mean_cm"] for m, v in res.items()}, "photo_details": res}
-    fl = EP.floors(ch, cases)
+    fl = EP.floors(ch, cases, fit=cfg.honest.fit_proportions)
     out["photo_floor_cm"] = fl["mean_cm"]
     out["photo_floor"] = fl
     if "MFA" in priors and cfg.photo_hypotheses > 1:
         if cfg.log:
             cfg.log(f"honest photo case, MFA thorough search ({cfg.thorough_starts} starts)")
+        solve_cfg = replace(cfg.honest, fit_proportions=cfg.honest.solve_fit_proportions)
         out["photo_hypotheses"] = EP.run_hypotheses(
             ch,
             cases,
             priors["MFA"],
-            thorough_options(cfg),
+            _scene(cfg, thorough_options(cfg)),
             cfg.photo_hypotheses,
-            cfg.honest,
+            solve_cfg,
             cfg.prior_weight,
         )
+        if solve_cfg.fit_proportions != cfg.honest.fit_proportions:  # its own floor
+            out["photo_hypotheses"]["floor_cm"] = EP.floors(
+                ch, cases, fit=solve_cfg.fit_proportions
+            )["mean_cm"]
+        out["photo_hypotheses"]["fit_proportions"] = solve_cfg.fit_proportions
     if "MFA" in res and "IK" in res and res["IK"]["mean_cm"] > 0:
         out["photo_mfa_ik_ratio"] = round(res["MFA"]["mean_cm"] / res["IK"]["mean_cm"], 3)
     out["photo_config"] = {
@@ -480,6 +496,8 @@ def honest_photo(
         "subjects": sorted(set(subj.tolist())),
         "swapped_pairs": sum(len(c.swapped) for c in cases),
         **{k: v for k, v in cfg.honest.__dict__.items()},
+        "upright": cfg.upright is not None,
+        "ground": cfg.ground is not None,
     }
     return out
 
@@ -507,7 +525,7 @@ def run(
             np.sort(rng.choice(len(test_poses), n, replace=False))
         ]
         skeletons = None
-    if test_poses is not None:  # an external test set: any of its poses
+    if test_poses is not None:  # drawn again (kept: the --test-data numbers in the docs)
         n = min(cfg.n_test, len(test_poses))
         X = np.asarray(test_poses, dtype=float)[
             np.sort(rng.choice(len(test_poses), n, replace=False))
@@ -635,9 +653,11 @@ def markdown(res: dict) -> str:
                 ),
                 "",
             )
+            fit = ", proportions fitted" if hy.get("fit_proportions") else ""
             lines.append(
-                f"| MFA, thorough search ({hy['starts']} starts + flips) | first {hy['first_cm']}"
-                f" / best of {n} {best} | | {floor} | | | {hy['median_ms']} | |"
+                f"| MFA, thorough search ({hy['starts']} starts + flips{fit}) | first "
+                f"{hy['first_cm']} / best of {n} {best} | | {hy.get('floor_cm', floor)} | | | "
+                f"{hy['median_ms']} | |"
             )
     return "\n".join(lines)
 

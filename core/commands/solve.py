@@ -49,7 +49,9 @@ def register(commands, bench) -> None:
         "--fit",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="Fit proportions with the pose (default: the set's, else the preset's)",
+        help="Fit proportions with the pose (default: the set's, else the preset's; a set "
+        "of photo clicks without proportions: the adult's, fitted; --no-fit: the standard "
+        "adult)",
     )
     p.add_argument("--start", help="warm start: a JSON result or a pose vector file")
     p.add_argument(
@@ -143,15 +145,49 @@ def register(commands, bench) -> None:
         help="CMU ASF skeletons for the honest photo case (file, folder or archive; default: "
         "POSETRACE_DATA, the database's source, or ../shared/data/cmu)",
     )
+    g = p.add_argument_group(
+        "honest photo case variants (the per-fix rows of docs/evaluation.md; defaults: what "
+        "the window and posetrace solve do)"
+    )
+    g.add_argument("--click-sigma", type=positive_float, help="the clicks' sigma, px (default: the window's, 2)")
+    g.add_argument(
+        "--fit-proportions",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="fit adult proportions in the methods' solves (default: off, as the window) "
+        "and the thorough search's (default: on, as posetrace solve)",
+    )
+    g.add_argument(
+        "--click-loss", choices=["l2", "cauchy", "geman-mcclure"], help="the clicks' loss"
+    )
+    g.add_argument("--loss-scale", type=positive_float, help="robust loss scale, sigmas (3)")
+    g.add_argument("--upright", action="store_true", help="the upright prior on the root")
+    g.add_argument("--ground", action="store_true", help="the both-feet-on-the-floor prior")
+    g.add_argument(
+        "--solver-camera",
+        choices=["default", "focal", "true"],
+        default="default",
+        help="diagnostic: the photo's default camera (default), with the true focal, or "
+        "the true camera",
+    )
+    g.add_argument(
+        "--photo-hypotheses",
+        type=int,
+        default=3,
+        help="hypotheses of the thorough search (1: no thorough search, faster)",
+    )
     p.set_defaults(func=cmd_eval)
 
     p = commands.add_parser("example", help="reproducible example pictures")
     p.add_argument(
         "what",
-        choices=["hypotheses", "sketch"],
+        choices=["hypotheses", "sketch", "honest"],
         help="hypotheses: the depth-ambiguity picture (docs/images/hypotheses_example.png, seed 5); "
-        "sketch: strokes, Hough segments and solutions (docs/images/sketch_example.png, seed 7)",
+        "sketch: strokes, Hough segments and solutions (docs/images/sketch_example.png, seed 7); "
+        "honest: three honest photo-case poses, photo and side view "
+        "(docs/images/honest_cases.png, seed 3)",
     )
+    p.add_argument("--asf", help="CMU ASF skeletons (honest; default as posetrace eval's)")
     p.add_argument("-o", "--output", required=True, help="output PNG")
     p.add_argument("--data", help="pose database .npz or mocap path")
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
@@ -204,6 +240,13 @@ def cmd_solve(args: argparse.Namespace) -> int:
         p = Proportions.from_preset(args.preset) if args.preset else cset.proportions
         p = p or Proportions()
         cset.set_proportions(p if args.fit is None else p.with_fit(args.fit))
+    elif cset.proportions is None and _photo_clicks(cset):
+        # photo clicks of a figure of unknown proportions: the adult's, fitted with the
+        # pose (docs/evaluation.md: 6.31 -> 6.04 cm on the honest photo case); --no-fit
+        # keeps the standard adult
+        from core.proportions import Proportions
+
+        cset.set_proportions(Proportions.from_preset("adult", fit=True))
     try:  # sketches written by hand or by an older algorithm get their constraints
         rederive_sketches(cset)
     except SketchError as exc:
@@ -303,6 +346,13 @@ def _load_constraints(path: str, ch):
             file=sys.stderr,
         )
     return cset
+
+
+def _photo_clicks(cset) -> bool:
+    """Whether the set has enabled 2D point clicks (a person clicked on a photo)."""
+    from core.constraints import Point2D
+
+    return any(isinstance(c, Point2D) for c in cset.enabled())
 
 
 def _proportions_note(p, figure) -> str:
@@ -513,6 +563,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         from dataclasses import replace
 
         cfg = replace(cfg, methods=tuple(dict.fromkeys(args.methods)))
+    cfg = _honest_variant(cfg, args)
     res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses)
     if test_poses is not None:
         res["config"]["test_data"] = test_info
@@ -531,6 +582,36 @@ def cmd_eval(args: argparse.Namespace) -> int:
         )
         print(json.dumps({k: res[k] for k in keys if k in res}))
     return 0
+
+
+def _honest_variant(cfg, args: argparse.Namespace):
+    """The eval's config with the honest case's variants of the command line."""
+    from dataclasses import replace
+
+    from core.errors import DatasetError
+    from core.solver import GroundPrior, UprightPrior
+
+    if getattr(args, "photo_hypotheses", 3) < 1:
+        raise DatasetError(f"--photo-hypotheses must be >= 1, got {args.photo_hypotheses}")
+    h = cfg.honest
+    if getattr(args, "click_sigma", None) is not None:
+        h = replace(h, sigma_px=args.click_sigma)
+    if getattr(args, "fit_proportions", None) is not None:
+        h = replace(
+            h, fit_proportions=args.fit_proportions, solve_fit_proportions=args.fit_proportions
+        )
+    if getattr(args, "click_loss", None):
+        h = replace(h, loss=args.click_loss)
+    if getattr(args, "loss_scale", None) is not None:
+        h = replace(h, loss_scale=args.loss_scale)
+    h = replace(h, camera=getattr(args, "solver_camera", "default"))
+    return replace(
+        cfg,
+        honest=h,
+        photo_hypotheses=getattr(args, "photo_hypotheses", 3),
+        upright=UprightPrior() if getattr(args, "upright", False) else None,
+        ground=GroundPrior() if getattr(args, "ground", False) else None,
+    )
 
 
 def _check_split(db, args: argparse.Namespace) -> None:
@@ -599,6 +680,13 @@ def cmd_example(args: argparse.Namespace) -> int:
     from core.skeleton import default_character
 
     ch, db, prior = default_character(), _eval_database(args.data), _prior(args.model)
+    if args.what == "honest":
+        from core.examples import honest_example
+
+        seed = 3 if args.seed is None else args.seed
+        out = honest_example(args.output, ch, db, prior, _skeletons(args, db, ch), seed=seed)
+        print(json.dumps(out))
+        return 0
     if args.what == "sketch":
         from core.sketch_eval import example_from_database
 
