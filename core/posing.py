@@ -277,12 +277,22 @@ class Posing:
         self._redo.clear()
 
     def _restore(self, st: _State) -> None:
+        # the alternatives belong to the constraints: undoing a pick among them (Tab)
+        # or anything else that left the constraints as they are keeps them
+        keep = self.hypotheses if st.constraints == self.cset.to_dict() else []
         self.cset = ConstraintSet.from_dict(st.constraints, self._standard, "undo")
         self.x = st.x.copy()
         self._touched()
         self.result = None
+        if keep:
+            self.hypotheses = keep
+            self.hypothesis_index = int(
+                np.argmin([_mpjpe(self.character, h.x, self.x) for h in keep])
+            )
         self.changed.emit("constraints")
         self.changed.emit("pose")
+        if keep:
+            self.changed.emit("hypotheses")
 
     def can_undo(self) -> bool:
         return bool(self._undo)

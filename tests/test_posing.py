@@ -184,6 +184,10 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
         j = posing.cycle_hypothesis()
         assert j == (i + 1) % len(posing.hypotheses)
         assert np.array_equal(posing.x, posing.hypotheses[j].x)
+        # undoing the pick goes back to the pose before it, the alternatives kept
+        hyps = list(posing.hypotheses)
+        assert posing.undo() and posing.hypotheses == hyps and posing.hypothesis_index == i
+        assert posing.redo() and posing.hypotheses == hyps and posing.hypothesis_index == j
     req2 = posing.search_request()
     posing.set_point2d("head", px["head"] + 5)
     assert not posing.offer(req2, res)  # the user edited meanwhile

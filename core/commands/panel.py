@@ -59,7 +59,7 @@ def bench_panel(moves: int = 100) -> dict:
     for n in PHOTO_JOINTS:
         uv = cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
         win.posing.set_point2d(n, uv)
-    win.wait_for_search(60)
+    win.wait_for_search(60_000)
     app.processEvents()
     p = win.posing
     start = p.landmark_pixels()["left_wrist"]
