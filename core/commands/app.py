@@ -202,19 +202,14 @@ def cmd_bench_drag(args: argparse.Namespace) -> int:
     return 0
 
 
-def bench_window(moves: int = 60) -> dict:
-    """GUI-thread time per mouse move of a drag in the window (14 clicks held, the view
-    through the photo camera on), from the mouse event to the repainted photo view,
-    idle and with a search running; the same drag with the camera view off first, as the
-    baseline in this process (``camera_view_cost_median``: on / off); and the camera
-    view's own render time per frame (``overlay_frame_ms``)."""
+def sample_window_clicked():
+    """(QApplication, MainWindow) on the sample photo with its 14 joints clicked where
+    its sidecar's true pose projects them, the search done: the benches' window."""
     import os
 
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     import numpy as np
-    from PySide6.QtCore import QPoint, QPointF, Qt
-    from PySide6.QtTest import QTest
     from PySide6.QtWidgets import QApplication
 
     from app.main_window import MainWindow
@@ -238,6 +233,23 @@ def bench_window(moves: int = 60) -> dict:
             n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
         )
     win.wait_for_search(60_000)
+    return app, win
+
+
+def bench_window(moves: int = 60) -> dict:
+    """GUI-thread time per mouse move of a drag in the window (14 clicks held, the view
+    through the photo camera on), from the mouse event to the repainted photo view,
+    idle and with a search running; the same drag with the camera view off first, as the
+    baseline in this process (``camera_view_cost_median``: on / off); and the camera
+    view's own render time per frame (``overlay_frame_ms``)."""
+    import os
+
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtTest import QTest
+
+    app, win = sample_window_clicked()
     overlay = win.posing_tools.camera_view
     vp = win.photo.viewport()
     out: dict = {"clicks": len(win.posing.cset)}

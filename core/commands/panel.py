@@ -37,29 +37,10 @@ def bench_panel(moves: int = 100) -> dict:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     import numpy as np
-    from PySide6.QtWidgets import QApplication
 
-    from app.main_window import MainWindow
-    from core import kinematics as K
-    from core.camera import PinholeCamera
-    from core.commands.app import _stats
-    from core.prior import load_prior
-    from core.resources import DEFAULT_PRIOR, resource_path
-    from core.skeleton import PHOTO_JOINTS, default_character
+    from core.commands.app import _stats, sample_window_clicked
 
-    app = QApplication.instance() or QApplication([])
-    ch = default_character()
-    win = MainWindow(ch, load_prior(resource_path(DEFAULT_PRIOR)))
-    win.resize(1500, 900)
-    win.show()
-    photo = resource_path("photos/mannequin_kick.jpg")
-    side = json.loads(photo.with_suffix(".json").read_text())
-    win.open_photos([str(photo)])
-    truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
-    for n in PHOTO_JOINTS:
-        uv = cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
-        win.posing.set_point2d(n, uv)
-    win.wait_for_search(60_000)
+    app, win = sample_window_clicked()
     app.processEvents()
     p = win.posing
     start = p.landmark_pixels()["left_wrist"]
