@@ -74,6 +74,7 @@ class DetectController(QObject):
         self.min_confidence = D.DEFAULT_MIN_CONFIDENCE
         self.depth = True
         self._proc: subprocess.Popen | None = None
+        self._readers: list[threading.Thread] = []
         self._queue: list[str] = []
         self._busy: str | None = None
         self._serial = 0
@@ -223,6 +224,11 @@ class DetectController(QObject):
         if proc is not None and proc.poll() is None:
             proc.kill()
             proc.wait()
+        # the reader thread sees the end of the pipe and stops: joined, so it cannot
+        # emit into this object while Qt deletes it (at exit)
+        for t in self._readers:
+            t.join(timeout=5)
+        self._readers = []
 
     def close(self) -> None:
         self._queue.clear()
@@ -239,7 +245,10 @@ class DetectController(QObject):
                 text=True,
             )
             serial = self._serial
-            threading.Thread(target=self._read, args=(self._proc, serial), daemon=True).start()
+            reader = threading.Thread(target=self._read, args=(self._proc, serial), daemon=True)
+            reader.start()
+            alive = [t for t in self._readers if t.is_alive()]
+            self._readers = alive + [reader]
         return self._proc
 
     def _read(self, proc: subprocess.Popen, serial: int) -> None:  # reader thread

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from pathlib import Path
 
@@ -44,9 +45,20 @@ def build_window(args: argparse.Namespace | None = None):
 
 def run(args: argparse.Namespace | None = None) -> int:
     """Open the window (:func:`build_window`) and run until it closes."""
+    from PySide6.QtCore import QEvent
     from PySide6.QtWidgets import QApplication
 
     win = build_window(args)
-    code = int(QApplication.instance().exec())
+    app = QApplication.instance()
+    code = int(app.exec())
+    # tear down now, in order, while Qt and EGL are whole: the GL contexts, the reader
+    # threads (closeEvent did both; again in case the loop ended another way), then the
+    # widgets, so nothing is left to finalizers at interpreter exit
+    win.release_renderers()
+    win.detect.close()
+    win.worker.shutdown()
+    win.deleteLater()
+    app.sendPostedEvents(None, QEvent.DeferredDelete)
     del win
+    gc.collect()
     return code

@@ -1473,12 +1473,20 @@ class MainWindow(QMainWindow):
             return False
         return ans == "discard" or self.save_session()
 
+    def release_renderers(self) -> None:
+        """Free every GL context the window made (3D view, thumbnails, camera view)
+        now, while Qt and EGL are whole, not in finalizers at interpreter exit."""
+        self.view3d.close_renderer()
+        tools = getattr(self, "posing_tools", None)
+        if tools is not None:
+            tools.release_renderers()
+
     def closeEvent(self, event) -> None:
         if not self.confirm_unsaved():
             event.ignore()
             return
         self.autosave_timer.stop()
-        self.view3d.close_renderer()
+        self.release_renderers()
         self.detect.close()
         self.worker.shutdown()  # no waiting: finished results are already stored
         super().closeEvent(event)

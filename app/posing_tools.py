@@ -105,6 +105,11 @@ class PosingTools(QObject):
         self._build_actions()
         self._switched(window.posing)
 
+    def release_renderers(self) -> None:
+        """The thumbnails' and the camera view's GL contexts (the window closes)."""
+        self.strip.close_renderer()
+        self.camera_view.close()
+
     # ------------------------------------------------------------------ menus
     def _menu(self, title: str):
         """The window's menu of that title (``&Edit``), made if it has none."""

@@ -43,6 +43,7 @@ class SearchWorker(QObject):
         self._queue: list[tuple[Any, SearchRequest]] = []
         self._busy: tuple[Any, SearchRequest] | None = None
         self._retried: SearchRequest | None = None  # resubmitted once after a crash
+        self._readers: list[threading.Thread] = []
         self._reply.connect(self._on_reply)
 
     # ------------------------------------------------------------------ process
@@ -56,7 +57,9 @@ class SearchWorker(QObject):
             stdout=subprocess.PIPE,
         )
         write_message(self._proc.stdin, self._args)
-        threading.Thread(target=self._read, args=(self._proc,), daemon=True).start()
+        reader = threading.Thread(target=self._read, args=(self._proc,), daemon=True)
+        reader.start()
+        self._readers = [t for t in self._readers if t.is_alive()] + [reader]
 
     def _read(self, proc: subprocess.Popen) -> None:  # reader thread
         while True:
@@ -82,6 +85,12 @@ class SearchWorker(QObject):
                 pass
             proc.kill()
             proc.wait()
+        # the reader threads see the end of the pipe and stop: join them, so none of them
+        # is still emitting into this object while Qt deletes it at exit (a segfault,
+        # seen once in CI as exit code -11 after Quit)
+        for t in self._readers:
+            t.join(timeout=5)
+        self._readers = []
 
     # ------------------------------------------------------------------ queue
     def submit(self, tag: Any, request: SearchRequest, first: bool = False) -> None:

@@ -360,6 +360,8 @@ def test_posetrace_starts_the_window(photo, monkeypatch):
                 w.session.path = None
         QApplication.instance().exit(0)
 
+    # a timer needs an application: alone (pytest -k) this test is the first to make one
+    QApplication.instance() or QApplication([])
     QTimer.singleShot(1500, quit_soon)
     assert main(["open", str(photo)]) == 0
     assert seen and seen[0] == (True, 1)
@@ -483,3 +485,30 @@ def test_a_new_session_takes_no_results_from_the_old_ones_solve_all(
     assert not win.session.dirty
     win.wait_for_search(60_000)
     assert not win.session.dirty  # the old batch's results did not land here
+
+
+def test_closing_the_window_frees_gl_and_stops_reader_threads(qtbot, win, ch, prior, dialogs):
+    """Quit frees every GL context (3D view, thumbnails, camera view) and joins the
+    threads that read the search and detection processes: a thread left emitting into
+    the window while Qt deletes it, or a context freed by a finalizer at interpreter
+    exit, ended ``posetrace`` with a segfault (exit -11) after Quit, once in CI."""
+    import threading
+
+    px = _truth_pixels(win.posing, ch, prior, seed=11)
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(n, px[n])
+    win.posing_tools.set_camera_view(True)
+    win.start_search()
+    assert win.wait_for_search()
+    qtbot.waitUntil(lambda: win.posing_tools.strip._renderer is not None, timeout=20_000)
+    qtbot.waitUntil(lambda: win.posing_tools.camera_view._renderer is not None, timeout=20_000)
+    assert win.view3d._renderer is not None
+    readers = list(win.worker._readers)
+    assert readers and all(t.is_alive() for t in readers)
+    dialogs.answer("question", "discard")
+    assert win.close()
+    assert win.view3d._renderer is None
+    assert win.posing_tools.strip._renderer is None
+    assert win.posing_tools.camera_view._renderer is None
+    assert not any(t.is_alive() for t in readers)
+    assert not [t for t in threading.enumerate() if t in readers]

@@ -227,7 +227,7 @@ def test_window_opens_draws_and_quits_on_a_real_x_server(desktop, tmp_path, caps
     t0 = time.monotonic()
     app = subprocess.Popen(
         _posetrace() + ["open", str(SAMPLE)],
-        env=_desktop_env(desktop.display),
+        env=_desktop_env(desktop.display, PYTHONFAULTHANDLER="1"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
