@@ -280,7 +280,9 @@ def test_grid_prints_table_and_reuses_models(db_path, tmp_path, capsys):
     side.write_text(json.dumps(info))
     code, out3, err = run(capsys, *argv)
     assert code == 0 and "Traceback" not in err
-    assert f"not reusing {side.with_suffix('.npz').name}: {side}: field 'recon': expected dict" in err
+    assert (
+        f"not reusing {side.with_suffix('.npz').name}: {side}: field 'recon': expected dict" in err
+    )
     assert err.count("fitting") == 1 and err.count("posetrace: reusing") == 1
 
 
