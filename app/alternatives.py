@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.render_service import render_service
 from core.camera import OrbitCamera
 from core.events import switch_model
 from core.posing import Posing
@@ -154,7 +155,10 @@ class AlternativesStrip(QWidget):
             P, W = K.world_transforms(ch, x)
             pts = self._renderer.mannequin.vertices(P, W)[0]
             framed = orbit.framing(pts, THUMB.width(), THUMB.height(), margin=0.04)
-            rgb = np.ascontiguousarray(self._renderer.render(x, framed, show_floor=False))
+            r = self._renderer
+            # on the render thread, where every GL context of the window is used
+            rgb = render_service().call(lambda: r.render(x, framed, show_floor=False))
+            rgb = np.ascontiguousarray(rgb)
         except (RuntimeError, ValueError) as exc:
             self.failed = str(exc)
             return None
@@ -166,6 +170,6 @@ class AlternativesStrip(QWidget):
         self.chosen.emit(i)
 
     def close_renderer(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        r, self._renderer = self._renderer, None
+        if r is not None:
+            render_service().call(r.close)

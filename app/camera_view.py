@@ -23,6 +23,7 @@ from PySide6.QtCore import QObject, Qt, QTimer
 from PySide6.QtGui import QImage, QPixmap, QTransform
 from PySide6.QtWidgets import QGraphicsPixmapItem
 
+from app.render_service import render_service
 from core.events import switch_model
 from core.posing import Posing
 
@@ -56,6 +57,7 @@ class CameraView(QObject):
         photo_view.scene().addItem(self.item)
         self._last_ms = 0.0
         self._last_end = 0.0
+        self._in_flight = False  # a drag's frame is on the render thread
         self._small = False  # the picture on screen is a drag's reduced one
         self._later = QTimer(self)
         self._later.setSingleShot(True)
@@ -97,54 +99,99 @@ class CameraView(QObject):
 
     def render(self) -> np.ndarray:
         """RGBA (h, w, 4): the character through the photo's camera, transparent
-        elsewhere (raises RuntimeError without OpenGL)."""
+        elsewhere, rendered now (raises RuntimeError without OpenGL)."""
+        return render_service().call(self._frame_job())
+
+    def _frame_job(self):
+        """A function rendering the overlay as it is now, on the render thread
+        (:mod:`app.render_service`); its inputs are taken here, on the GUI thread."""
         from app.render3d import SkeletonRenderer
 
         p = self.posing
         w, h = self.render_size()
-        if self._renderer is None:
-            self._renderer = SkeletonRenderer(p.character, w, h, antialias=False)
-        elif self._renderer.ch is not p.character:
-            self._renderer.set_character(p.character)
-        self._renderer.resize(w, h)
-        self._renderer.antialias = p.dragging is None
+        ch, x, cam = p.character, p.x.copy(), p.camera
+        antialias = p.dragging is None
         highlight = [p.selected] if p.selected else []
-        return self._renderer.render(
-            p.x, p.camera, highlight=highlight, show_floor=False, rgba=True
-        )
+        if self._renderer is None:
+            self._renderer = SkeletonRenderer(ch, w, h, antialias=False)  # GL: on render
+        r = self._renderer
+
+        def job() -> np.ndarray:
+            r.set_character(ch)
+            r.resize(w, h)
+            r.antialias = antialias
+            return r.render(x, cam, highlight=highlight, show_floor=False, rgba=True)
+
+        return job
 
     def refresh(self) -> None:
         if not self.enabled or self.posing is None:
             return
         t = time.perf_counter()
-        warm = self._renderer is not None  # the first frame also makes the context
-        if self.posing.dragging is not None:
+        dragging = self.posing.dragging is not None
+        if dragging:
             wait = min(PACE * self._last_ms, MAX_WAIT_MS) / 1e3 - (t - self._last_end)
-            if wait > 0:  # drawn again once the mouse had its share of the time
+            if wait > 0 or self._in_flight:  # drawn again once the last frame is shown
                 if not self._later.isActive():
-                    self._later.start(int(1e3 * wait) + 1)
+                    self._later.start(int(1e3 * max(wait, 0.0)) + 1)
                 return
         self._later.stop()
-        try:
-            rgba = self.render()
-        except (RuntimeError, ValueError) as exc:
-            self.failed = str(exc)
-            self.item.setVisible(False)
-            return
-        h, w = rgba.shape[:2]
-        img = QImage(rgba.data, w, h, 4 * w, QImage.Format_RGBA8888).copy()
-        self.item.setPixmap(QPixmap.fromImage(img))
         cam = self.posing.camera
-        self.item.setTransform(QTransform.fromScale(cam.width / w, cam.height / h))
-        self.item.setVisible(True)
-        self._small = self.posing.dragging is not None
-        self._last_end = time.perf_counter()
+        try:
+            job = self._frame_job()
+        except (RuntimeError, ValueError) as exc:
+            self._failed(exc)
+            return
+        if dragging:
+            # on the render thread, shown when ready: the mouse never waits for OpenGL
+            self._in_flight = True
+            render_service().submit(
+                ("camera_view", id(self)), job, lambda res, ms: self._ready(res, ms, cam, True)
+            )
+            return
+        warm = self._renderer is not None and self._renderer._renderer is not None
+        try:
+            rgba = render_service().call(job)
+        except (RuntimeError, ValueError) as exc:
+            self._failed(exc)
+            return
+        self._show(rgba, cam, False)
         if warm:
-            self._last_ms = 1e3 * (self._last_end - t)
+            self._last_ms = 1e3 * (time.perf_counter() - t)
             self.frame_ms.append(self._last_ms)
             del self.frame_ms[:-1000]
 
+    def _failed(self, exc: Exception) -> None:
+        self.failed = str(exc)
+        self.item.setVisible(False)
+
+    def _ready(self, res, ms: float, cam, small: bool) -> None:
+        """A frame from the render thread (GUI thread)."""
+        self._in_flight = False
+        if not self.enabled or self.posing is None:
+            return
+        if self.posing.dragging is None:  # let go meanwhile: release drew it full size
+            if self._small:
+                self.refresh()
+            return
+        if isinstance(res, Exception):
+            self._failed(res)
+            return
+        self._show(res, cam, small)
+        self._last_ms = ms
+        self.frame_ms.append(ms)
+        del self.frame_ms[:-1000]
+
+    def _show(self, rgba: np.ndarray, cam, small: bool) -> None:
+        h, w = rgba.shape[:2]
+        img = QImage(rgba.data, w, h, 4 * w, QImage.Format_RGBA8888).copy()
+        self.item.setPixmap(QPixmap.fromImage(img))
+        self.item.setTransform(QTransform.fromScale(cam.width / w, cam.height / h))
+        self.item.setVisible(True)
+        self._small = small
+        self._last_end = time.perf_counter()
+
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        r, self._renderer = self._renderer, None
+        if r is not None:
+            render_service().call(r.close)  # where its context is used

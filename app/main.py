@@ -57,6 +57,9 @@ def run(args: argparse.Namespace | None = None) -> int:
     win.release_renderers()
     win.detect.close()
     win.worker.shutdown()
+    from app.render_service import render_service
+
+    render_service().shutdown()
     win.deleteLater()
     app.sendPostedEvents(None, QEvent.DeferredDelete)
     del win

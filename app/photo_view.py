@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtCore import QLineF, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QImage, QPainter, QPainterPath, QPen, QPixmap
-from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPixmapItem, QGraphicsScene, QGraphicsView
 
 from core import plot
 from core.constraints import Distance2D, Fixed, Orientation2D, Point3D
@@ -65,6 +65,7 @@ class PhotoView(QGraphicsView):
 
     def __init__(self, posing: Posing, parent=None) -> None:
         super().__init__(parent)
+        self.overlay_paints = 0  # how often the overlay was drawn on screen
         self.setScene(QGraphicsScene(self))
         self.setRenderHints(QPainter.Antialiasing | QPainter.SmoothPixmapTransform)
         self.setTransformationAnchor(QGraphicsView.AnchorUnderMouse)
@@ -72,6 +73,10 @@ class PhotoView(QGraphicsView):
         self.setBackgroundBrush(QBrush(QColor(45, 45, 48)))
         self.setMouseTracking(True)
         self._pixmap = QGraphicsPixmapItem()
+        # the photo scaled to the screen once per zoom, not at every repaint: a drag
+        # repaints at each mouse move, and smooth-scaling a 1280 px photo each time was
+        # a third of the GUI thread's time per move (bench drag --window)
+        self._pixmap.setCacheMode(QGraphicsItem.DeviceCoordinateCache)
         self.scene().addItem(self._pixmap)
         self.tool = "drag"
         #: the limb the Sketch limb tool draws (None: guessed from the pose)
@@ -294,6 +299,7 @@ class PhotoView(QGraphicsView):
         return img
 
     def drawForeground(self, painter: QPainter, rect) -> None:
+        self.overlay_paints += 1  # counted: bench drag --window checks each move is drawn
         s = 1.0 / max(self.transform().m11(), 1e-6)  # one screen pixel in scene units
         self.paint_overlay(painter, s * self.ui_scale(), hover=self._hover)
 
@@ -307,8 +313,9 @@ class PhotoView(QGraphicsView):
         J = p.camera.project(p.joint_positions())
         ch = p.character
         painter.setRenderHint(QPainter.Antialiasing, True)
-        # alternatives, faint and thin (no outline: they must not compete)
-        if len(p.hypotheses) > 1:
+        # alternatives, faint and thin (no outline: they must not compete); not while
+        # dragging: they are of the constraints before the drag (a search follows it)
+        if len(p.hypotheses) > 1 and p.dragging is None:
             for i, h in enumerate(p.hypotheses):
                 if i == p.hypothesis_index:
                     continue
@@ -368,22 +375,25 @@ class PhotoView(QGraphicsView):
     def _bones(
         self, painter: QPainter, ch, J: np.ndarray, width: float, alpha: int = 255, outline=True
     ) -> None:
-        segs = [
-            (jt.name, QPointF(*J[jt.parent]), QPointF(*J[j]))
-            for j, jt in enumerate(ch.joints)
-            if jt.parent >= 0 and np.all(np.isfinite(J[j])) and np.all(np.isfinite(J[jt.parent]))
-        ]
+        finite = np.isfinite(J).all(axis=1)
+        by_colour: dict[int, list[QLineF]] = {}  # one drawLines per colour, not per bone
+        every: list[QLineF] = []
+        for j, jt in enumerate(ch.joints):
+            if jt.parent >= 0 and finite[j] and finite[jt.parent]:
+                a, b = J[jt.parent], J[j]
+                line = QLineF(a[0], a[1], b[0], b[1])
+                every.append(line)
+                by_colour.setdefault(QColor(side_colour(jt.name)).rgb(), []).append(line)
         if outline:  # a light halo, then a dark edge (1.5 px a side), under every bone
             px = width / 3.0  # one (scaled) screen pixel: bones are 3 wide
             for colour, extra in ((QColor(255, 255, 255, 120), 5.0), (QColor(0, 0, 0, 200), 3.0)):
                 painter.setPen(QPen(colour, width + extra * px, Qt.SolidLine, Qt.RoundCap))
-                for _, a, b in segs:
-                    painter.drawLine(a, b)
-        for name, a, b in segs:
-            col = QColor(side_colour(name))
+                painter.drawLines(every)
+        for rgb, lines in by_colour.items():
+            col = QColor.fromRgb(rgb)
             col.setAlpha(alpha)
             painter.setPen(QPen(col, width, Qt.SolidLine, Qt.RoundCap))
-            painter.drawLine(a, b)
+            painter.drawLines(lines)
 
     def _constraints(self, painter: QPainter, px: dict, s: float) -> None:
         p = self.posing

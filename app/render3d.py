@@ -218,6 +218,8 @@ class SkeletonRenderer:
             color, _ = self._draw(rgba)
         except Exception as e:  # a lost context, a driver error: say what failed
             raise RuntimeError(f"3D view: OpenGL rendering failed ({type(e).__name__}: {e})") from e
+        finally:
+            _release_current(self._renderer)
         return np.ascontiguousarray(color if rgba else color[:, :, :3])
 
     def _camera_for(self, camera: OrbitCamera | PinholeCamera) -> PinholeCamera:
@@ -525,6 +527,19 @@ def _upload_instances(renderer: Any, prim: Any) -> None:
     glBindBuffer(GL_ARRAY_BUFFER, prim._buffers[1])
     glBufferData(GL_ARRAY_BUFFER, data.nbytes, data, GL_DYNAMIC_DRAW)
     glBindBuffer(GL_ARRAY_BUFFER, 0)
+
+
+def _release_current(r: Any) -> None:
+    """Make no context current on this thread after a frame: an EGL context current on
+    one thread cannot be made current on another (EGL_BAD_ACCESS), and the window
+    renders on its render thread (:mod:`app.render_service`) while a test or a script
+    may render the same renderer from its own."""
+    platform = getattr(r, "_platform", None)
+    if type(platform).__name__ != "EGLPlatform" or platform._egl_display is None:
+        return
+    from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
+
+    eglMakeCurrent(platform._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
 
 
 def _delete_offscreen(r: Any) -> None:

@@ -18,6 +18,7 @@ from PySide6.QtGui import QColor, QImage, QPainter, QPen
 from PySide6.QtWidgets import QWidget
 
 from app.mannequin import Mannequin
+from app.render_service import render_service
 from core import kinematics as K
 from core.camera import OrbitCamera
 from core.constraints import Point3D
@@ -65,6 +66,7 @@ class View3D(QWidget):
         self._mode: str | None = None  # "orbit", "pan", "turn" while a button is down
         self._dirty = True
         self._last_ms = 0.0
+        self.frame_ms: list[float] = []  # render-thread ms of the frames made while dragging
         self._small = False  # the picture on screen is a drag's reduced one
         self._size = None  # the widget size the picture was rendered for
         #: keep the figure framed as the pose changes (the orbit and zoom stay); a pan
@@ -162,9 +164,26 @@ class View3D(QWidget):
     # ------------------------------------------------------------------ rendering
     def render_image(self, scale: float = 1.0) -> np.ndarray:
         """The current view as an RGB array (what the widget shows; ``scale``: at that
-        fraction of the widget's size, as while dragging)."""
-        w = max(int(self.width() * scale), 16)
-        h = max(int(self.height() * scale), 16)
+        fraction of the widget's size, as while dragging), rendered now."""
+        job = self._frame_job(scale)
+        if job is not None:
+            try:
+                return render_service().call(job)
+            except Exception as exc:  # no GL context here: draw lines instead
+                self._fall_back(exc)
+        w, h = self._frame_size(scale)
+        return self._line_image(w, h)
+
+    def _frame_size(self, scale: float) -> tuple[int, int]:
+        return max(int(self.width() * scale), 16), max(int(self.height() * scale), 16)
+
+    def _frame_job(self, scale: float):
+        """A function that renders the view as it is now, on the render thread
+        (:mod:`app.render_service`); what it needs is taken here, on the GUI thread,
+        so the view may change while it runs.  None once OpenGL failed."""
+        if self._fallback is not None:
+            return None
+        w, h = self._frame_size(scale)
         p = self.posing
         targets = [np.asarray(c.target) for c in p.cset.enabled() if isinstance(c, Point3D)]
         # the points held in 3D (pins, 3D targets) and the selected joint; 2D clicks are
@@ -177,27 +196,51 @@ class View3D(QWidget):
             }
             | ({p.selected} if p.selected else set())
         )
-        if self._fallback is None:
-            try:
-                if self._renderer is None:
-                    from app.render3d import SkeletonRenderer
+        ch, x, orbit = p.character, p.x.copy(), self.orbit
+        # multisampling costs 2.5x on software GL: off while the user drags
+        antialias = p.dragging is None and self._mode is None
+        t3d = np.array(targets) if targets else None
+        if self._renderer is None:
+            from app.render3d import SkeletonRenderer
 
-                    self._renderer = SkeletonRenderer(p.character, w, h)
-                else:
-                    self._renderer.set_character(p.character)  # the photo's (fitted) figure
-                self._renderer.resize(w, h)
-                # multisampling costs 2.5x on software GL: off while the user drags
-                self._renderer.antialias = p.dragging is None and self._mode is None
-                return self._renderer.render(
-                    p.x,
-                    self.orbit,
-                    highlight=names,
-                    targets3d=np.array(targets) if targets else None,
-                )
-            except Exception as exc:  # no GL context here: draw lines instead
-                self._fallback = str(exc)
-                self.hint.emit(f"3D view: OpenGL unavailable ({exc}); showing lines")
-        return self._line_image(w, h)
+            self._renderer = SkeletonRenderer(ch, w, h)  # no GL yet: that is render's
+        r = self._renderer
+
+        def job() -> np.ndarray:
+            r.set_character(ch)  # the photo's (fitted) figure
+            r.resize(w, h)
+            r.antialias = antialias
+            return r.render(x, orbit, highlight=names, targets3d=t3d)
+
+        return job
+
+    def _fall_back(self, exc: Exception) -> None:
+        if self._fallback is None:
+            self._fallback = str(exc)
+            self.hint.emit(f"3D view: OpenGL unavailable ({exc}); showing lines")
+
+    def _show(self, rgb: np.ndarray, small: bool, size) -> None:
+        rgb = np.ascontiguousarray(rgb)
+        h, w = rgb.shape[:2]
+        self._image = QImage(rgb.data, w, h, 3 * w, QImage.Format_RGB888).copy()
+        self._dirty, self._small, self._size = False, small, size
+
+    def _frame_ready(self, res, ms: float, size) -> None:
+        """A frame from the render thread (GUI thread)."""
+        if self.posing.dragging is None and self._mode != "turn":
+            self.update()  # let go meanwhile: the still frame is drawn full size instead
+            return
+        if isinstance(res, Exception):
+            self._fall_back(res)
+            self._dirty = True
+        else:
+            dirty = self._dirty  # the pose moved again meanwhile: that frame follows
+            self._show(res, True, size)
+            self._dirty = dirty
+            self._last_ms = ms
+            self.frame_ms.append(ms)
+            del self.frame_ms[:-1000]
+        self.update()
 
     def _line_image(self, w: int, h: int) -> np.ndarray:
         from core.plot import draw_pose
@@ -209,13 +252,21 @@ class View3D(QWidget):
     def paintEvent(self, event) -> None:
         busy = self.posing.dragging is not None or self._mode == "turn"
         stale = self._image is None or (not busy and (self._small or self._size != self.size()))
-        if self._dirty or stale:
+        if busy and self._dirty and self._image is not None and self._fallback is None:
+            # while the user drags, the frame is rendered on the render thread and shown
+            # when it is ready (the picture on screen meanwhile is the last one): the
+            # mouse and the photo never wait for OpenGL
+            job = self._frame_job(DRAG_SCALE)
+            if job is not None:
+                self._dirty = False
+                size = self.size()
+                render_service().submit(
+                    ("view3d", id(self)), job, lambda res, ms: self._frame_ready(res, ms, size)
+                )
+        elif self._dirty or stale:
             t = time.perf_counter()
             warm = self._renderer is not None  # the first frame also makes the context
-            rgb = np.ascontiguousarray(self.render_image(DRAG_SCALE if busy else 1.0))
-            h, w = rgb.shape[:2]
-            self._image = QImage(rgb.data, w, h, 3 * w, QImage.Format_RGB888).copy()
-            self._dirty, self._small, self._size = False, busy, self.size()
+            self._show(self.render_image(DRAG_SCALE if busy else 1.0), busy, self.size())
             if warm:
                 self._last_ms = 1e3 * (time.perf_counter() - t)
         painter = QPainter(self)
@@ -349,6 +400,6 @@ class View3D(QWidget):
         super().closeEvent(event)
 
     def close_renderer(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        r, self._renderer = self._renderer, None
+        if r is not None:
+            render_service().call(r.close)  # where its context is used

@@ -87,8 +87,10 @@ ADOPT_RELATIVE_GAIN = 1e-3
 #: the detector's points (core.detect).
 CLICK_SOURCES = (None, "keypoints", "detect")
 
-#: LM iterations per mouse move while dragging (a warm solve usually needs < 10).
-DRAG_ITERATIONS = 20
+#: LM iterations per mouse move while dragging: with 8 the dragged point stays as near
+#: the mouse as with 20 (``posetrace bench drag``'s ``tracking_px``: the next move
+#: continues from this pose) at about half the time per move; release solves in full.
+DRAG_ITERATIONS = 8
 
 #: 2D points (a 3D point counts twice) before the background search runs (see
 #: :meth:`Posing.determined`).
@@ -183,11 +185,12 @@ class Posing:
     def _points(self) -> dict[str, K.PointSet]:
         return self._figure_parts()[2]
 
-    def _figure_parts(self) -> tuple[Any, Character, dict]:
+    def _figure_parts(self) -> tuple[Any, Character, dict, K.PointSet]:
         p = self.cset.proportions
         if self._figure is None or self._figure[0] is not p:
             ch = scaled_character(self._standard, p) if p is not None else self._standard
-            self._figure = (p, ch, {n: K.compile_points(ch, [n]) for n in LANDMARKS})
+            every = K.compile_points(ch, list(LANDMARKS))  # all at once: one FK, one projection
+            self._figure = (p, ch, {n: K.compile_points(ch, [n]) for n in LANDMARKS}, every)
         return self._figure
 
     @property
@@ -208,12 +211,9 @@ class Posing:
     def landmark_pixels(self, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Every landmark's pixel in the photo for pose ``x`` (default: on screen)."""
         xv = self.x if x is None else x
-        fk = K.forward(self.character, xv)
-        cam = self.camera
-        return {
-            n: cam.project(K.point_positions(self.character, xv, p, fk)[0])
-            for n, p in self._points.items()
-        }
+        every = self._figure_parts()[3]
+        uv = self.camera.project(K.point_positions(self.character, xv, every))
+        return dict(zip(LANDMARKS, uv, strict=True))
 
     def pick(self, pixel: Sequence[float], radius: float) -> str | None:
         """The landmark nearest ``pixel`` within ``radius`` pixels, or None.  A landmark

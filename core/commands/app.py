@@ -83,12 +83,13 @@ def bench_drag(moves: int = 60) -> dict:
                 posing.set_point2d(n, px[n])
         start = posing.landmark_pixels()["left_wrist"]
         path = start + np.outer(np.linspace(0, 1, moves), [-120.0, -200.0])
-        warm, cold, its = [], [], []
+        warm, cold, its, lag = [], [], [], []
         posing.begin_drag("left_wrist")
         for p in path:
             t = time.perf_counter()
             its.append(posing.drag_to(p).iterations)
             warm.append(1e3 * (time.perf_counter() - t))
+            lag.append(float(np.linalg.norm(posing.landmark_pixels()["left_wrist"] - p)))
         posing.end_drag()
         for p in path[:: max(1, moves // 20)]:  # the baseline: a cold solve per move
             posing.cset.update(posing.constraint_on("left_wrist"), target=tuple(p))
@@ -103,6 +104,12 @@ def bench_drag(moves: int = 60) -> dict:
             "cold_over_warm_median": round(c["median_ms"] / max(w["median_ms"], 1e-9), 1),
             "iterations_per_move_mean": round(float(np.mean(its)), 2),
             "warm_ms_per_iteration": round(float(np.sum(warm) / max(np.sum(its), 1)), 3),
+            # how near the mouse the dragged point is after each move (px): what the
+            # iteration cap per move (core.posing.DRAG_ITERATIONS) must not lose
+            "tracking_px": {
+                "median": round(float(np.median(lag)), 2),
+                "p95": round(float(np.percentile(lag, 95)), 2),
+            },
         }
     out["figure"] = _bench_figure(ch, prior, moves)
     std14 = out["14"]
@@ -266,12 +273,17 @@ def bench_window(moves: int = 60) -> dict:
         QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, start)
         ms = []
         n0 = len(overlay.frame_ms)
+        paints0 = win.photo.overlay_paints
         for k in range(moves):
             t = time.perf_counter()
             QTest.mouseMove(vp, start + QPoint(3 * (k % 20), -2 * (k % 20)))
-            vp.repaint()
-            app.processEvents()
+            app.processEvents()  # what the event loop does next: the repaint, the timers
             ms.append(1e3 * (time.perf_counter() - t))
+        # every move was drawn on the photo (once each: a repaint() here as well as the
+        # update the move posts drew it twice)
+        out.setdefault("photo_paints_per_move", {})[case] = round(
+            (win.photo.overlay_paints - paints0) / moves, 2
+        )
         if case != "camera_view_off":
             frames += overlay.frame_ms[n0:]
             pm = overlay.item.pixmap()

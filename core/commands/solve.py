@@ -149,7 +149,11 @@ def register(commands, bench) -> None:
         "honest photo case variants (the per-fix rows of docs/evaluation.md; defaults: what "
         "the window and posetrace solve do)"
     )
-    g.add_argument("--click-sigma", type=positive_float, help="the clicks' sigma, px (default: the window's, 2)")
+    g.add_argument(
+        "--click-sigma",
+        type=positive_float,
+        help="the clicks' sigma, px (default: the window's, 2)",
+    )
     g.add_argument(
         "--fit-proportions",
         action=argparse.BooleanOptionalAction,
