@@ -24,6 +24,8 @@ The pose prior stays on joint angles: a figurine's pose is judged as a human pos
 
 from __future__ import annotations
 
+import functools
+
 import json
 import math
 import os
@@ -253,6 +255,9 @@ class Proportions:
             raise _fail("proportions.fit", f"expected true or false, got {self.fit!r}")
         if not isinstance(self.tie_sides, bool):
             raise _fail("proportions.tie_sides", f"expected true or false, got {self.tie_sides!r}")
+        # computed once: the solver asks for it at every drag step (it was 6% of one)
+        key = tuple(round(float(full[k]), 12) for k in KEYS)
+        object.__setattr__(self, "_key", key)
 
     # --- construction -----------------------------------------------------------------
     @classmethod
@@ -331,7 +336,7 @@ class Proportions:
 
     def key(self) -> tuple[float, ...]:
         """The scales as a tuple (what the geometry depends on)."""
-        return tuple(round(float(self.scales[k]), 12) for k in KEYS)
+        return self._key
 
     def bone_multipliers(self, ch: Character) -> np.ndarray:
         """(J,) length multiplier of each bone of ``ch`` (the standard character's
@@ -402,7 +407,12 @@ def proportions_of(ch: Character) -> Proportions:
     """The proportions ``ch`` was scaled by (the standard adult for an unscaled one):
     its scales; preset and flags are those it was first made with (a character is its
     geometry, shared by every proportions of the same scales)."""
-    return getattr(ch, "_proportions", None) or Proportions()
+    return getattr(ch, "_proportions", None) or _standard()
+
+
+@functools.cache
+def _standard() -> Proportions:
+    return Proportions()
 
 
 def scaled_character(ch: Character, p: Proportions | None) -> Character:
@@ -582,14 +592,19 @@ class ProportionPrior:
 
 def proportion_prior(p: Proportions) -> ProportionPrior:
     """Variables and prior of a fit of ``p``: the height and one per segment (tied
-    sides) or per half (``tie_sides`` false)."""
-    preset = PRESETS[p.preset]
+    sides) or per half (``tie_sides`` false). Shared: read it, do not change it."""
+    return _proportion_prior(p.preset, p.tie_sides)
+
+
+@functools.lru_cache(maxsize=32)
+def _proportion_prior(preset_name: str, tie_sides: bool) -> ProportionPrior:
+    preset = PRESETS[preset_name]
     spread = adult_spread()
     groups: list[tuple[str, ...]] = [(HEIGHT,)]
     names = [HEIGHT]
     for seg, sides in SEGMENTS.items():
         keys = tuple(_key(seg, s) for s in sides)
-        if p.tie_sides or len(keys) == 1:
+        if tie_sides or len(keys) == 1:
             groups.append(keys)
             names.append(seg)
         else:
@@ -607,8 +622,12 @@ def proportion_prior(p: Proportions) -> ProportionPrior:
 
 def prior_energy(p: Proportions) -> float:
     """The proportion prior's energy of ``p``'s scales under its own preset's prior."""
-    pr = proportion_prior(p)
-    return pr.energy(_group_logs(p, pr))
+    cached = p.__dict__.get("_prior_energy")  # once per proportions: every drag step asks
+    if cached is None:
+        pr = proportion_prior(p)
+        cached = pr.energy(_group_logs(p, pr))
+        object.__setattr__(p, "_prior_energy", cached)
+    return cached
 
 
 def _group_logs(p: Proportions, pr: ProportionPrior) -> np.ndarray:
