@@ -25,7 +25,6 @@ The pose prior stays on joint angles: a figurine's pose is judged as a human pos
 from __future__ import annotations
 
 import functools
-
 import json
 import math
 import os
