@@ -80,6 +80,11 @@ AUTOSAVE_MS = 20_000
 BATCH_SECONDS = 10.0  # each photo's search cap in Solve all (posetrace session solve's)
 
 
+#: while dragging, the residual column and the solver panel are redrawn at most this
+#: often (ms): about 15 times a second instead of at every mouse move
+FEEDBACK_MS = 66
+
+
 class MainWindow(QMainWindow):
     """posetrace's window (see the module docstring)."""
 
@@ -102,6 +107,12 @@ class MainWindow(QMainWindow):
         self._store_timer.setSingleShot(True)
         self._store_timer.setInterval(400)
         self._store_timer.timeout.connect(self._store_current)
+        # while dragging, the residuals and the panel follow at most every FEEDBACK_MS
+        # (the mouse moves faster than anyone reads numbers); at once otherwise
+        self._feedback_timer = QTimer(self)
+        self._feedback_timer.setSingleShot(True)
+        self._feedback_timer.setInterval(FEEDBACK_MS)
+        self._feedback_timer.timeout.connect(self.update_feedback)
         self.searches_done = 0
 
         self.photo = PhotoView(self.posing)
@@ -434,9 +445,16 @@ class MainWindow(QMainWindow):
         self.actions["redo"].setEnabled(self.posing.can_redo())
 
     def _posing_changed(self, kind: str) -> None:
+        if self._feedback_timer.isActive() and self.posing.dragging is None:
+            self._feedback_timer.stop()  # the drag ended: the numbers of its final pose now
+            self.update_feedback()
         if kind == "constraints":
             self._refresh_table()
+        elif kind == "pose" and self.posing.dragging is not None:
+            if not self._feedback_timer.isActive():
+                self._feedback_timer.start()
         elif kind in ("pose", "hypotheses", "camera"):
+            self._feedback_timer.stop()
             self.update_feedback()
         if kind in ("constraints", "pose") and self.posing.dragging is None:
             self._store_timer.start()

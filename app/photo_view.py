@@ -42,6 +42,10 @@ def _words(name: str) -> str:
     return name.replace("_", " ")
 
 
+SELECTED = QColor(245, 184, 0)  # the selected joint's ring (as in the 3D view)
+SELECTED_RING_PX = 11.0
+
+
 def side_colour(name: str) -> QColor:
     """Left red, right blue, centre grey (also for CMU joint names)."""
     if name.startswith("left") or (name.startswith("l") and not name.startswith("lower")):
@@ -355,8 +359,23 @@ class PhotoView(QGraphicsView):
             painter.setPen(QPen(TARGET, 2 * s, Qt.DashLine))
             painter.setBrush(Qt.NoBrush)
             painter.drawEllipse(QPointF(*px[self._first]), 9 * s, 9 * s)
+        ring = self.selection_ring()
+        if ring is not None:  # the selected joint (the arrow keys turn it)
+            painter.setBrush(Qt.NoBrush)
+            painter.setPen(QPen(SELECTED, 2.5 * s))
+            painter.drawEllipse(QPointF(*ring), SELECTED_RING_PX * s, SELECTED_RING_PX * s)
         if hover is not None and hover in px:
             self._label(painter, px[hover], _words(hover), s)
+
+    def selection_ring(self) -> np.ndarray | None:
+        """Where the ring around the selected joint is drawn (photo pixels), or None.
+        Part of the overlay, not an item of its own: an item moving at every drag step
+        repainted the photo a second time per mouse move."""
+        p = self.posing
+        if p.selected is None:
+            return None
+        j = p.character.joint_index(p.selected)
+        return p.camera.project(p.joint_positions()[j])
 
     def _label(self, painter: QPainter, uv, text: str, s: float) -> None:
         """A point's name beside it, white on a dark rounded box (readable anywhere)."""

@@ -21,9 +21,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QEvent, QObject, QPointF, Qt, QTimer
-from PySide6.QtGui import QAction, QColor, QKeySequence, QPen
-from PySide6.QtWidgets import QGraphicsEllipseItem, QGraphicsItem, QSplitter, QVBoxLayout, QWidget
+from PySide6.QtCore import QEvent, QObject, Qt, QTimer
+from PySide6.QtGui import QAction, QKeySequence
+from PySide6.QtWidgets import QSplitter, QVBoxLayout, QWidget
 
 from app.alternatives import AlternativesStrip
 from app.camera_view import CameraView
@@ -92,7 +92,6 @@ class PosingTools(QObject):
         if isinstance(split, QSplitter):
             self._equal = _EqualSplit(split)
         self.camera_view = CameraView(window.photo, window.posing)
-        self.marker = _SelectionMarker(window.photo)
         self._search = QTimer(self)
         self._search.setSingleShot(True)
         self._search.setInterval(SEARCH_DELAY_MS)
@@ -212,7 +211,6 @@ class PosingTools(QObject):
     def _switched(self, posing) -> None:
         self.camera_view.set_posing(posing)
         self.strip.set_posing(posing)
-        self.marker.set_posing(posing)
 
     # ------------------------------------------------------------------ actions
     def _status(self, text: str, ms: int = 8000) -> None:
@@ -340,42 +338,6 @@ class PosingTools(QObject):
         elif ctrl:
             self.window.posing.select_joint(None)
         return ctrl  # Ctrl+click: selecting only, no drag
-
-
-class _SelectionMarker:
-    """A ring on the photo around the selected joint (constant size on screen)."""
-
-    RADIUS = 11.0
-
-    def __init__(self, photo) -> None:
-        r = self.RADIUS
-        self.item = QGraphicsEllipseItem(-r, -r, 2 * r, 2 * r)
-        self.item.setFlag(QGraphicsItem.ItemIgnoresTransformations)
-        self.item.setPen(QPen(QColor(245, 184, 0), 2.5))
-        self.item.setZValue(3.0)
-        self.item.setAcceptedMouseButtons(Qt.NoButton)
-        self.item.setVisible(False)
-        photo.scene().addItem(self.item)
-        self.posing = None
-
-    def set_posing(self, posing) -> None:
-        if self.posing is not None:
-            self.posing.changed.disconnect(self._changed)
-        self.posing = posing
-        posing.changed.connect(self._changed)
-        self._changed("selection")
-
-    def _changed(self, kind: str) -> None:
-        if kind not in ("selection", "pose", "camera"):
-            return
-        p = self.posing
-        if p.selected is None:
-            self.item.setVisible(False)
-            return
-        j = p.character.joint_index(p.selected)
-        uv = p.camera.project(K.joint_positions(p.character, p.x)[j])
-        self.item.setPos(QPointF(*uv))
-        self.item.setVisible(True)
 
 
 def install(window: Any) -> PosingTools:

@@ -21,6 +21,7 @@ never current on two threads at once.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -107,6 +108,9 @@ class RenderService(QObject):
                 self._queue = [(k, j) for k, j in self._queue if k != key]
             self._queue.append((key, job))
             if self._thread is None or not self._thread.is_alive():
+                # the GUI thread gets the GIL back within 1 ms, not Python's default 5,
+                # when the render thread runs Python between its OpenGL calls
+                sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
                 self._running_key = _NONE
                 self._thread = threading.Thread(target=self._run, name="render", daemon=True)
                 self._thread.start()

@@ -409,11 +409,9 @@ def test_ctrl_click_on_the_photo_selects_without_a_click(qtbot, window):
     pos = win.photo.mapFromScene(QPointF(*p.landmark_pixels()["right_knee"]))
     QTest.mouseClick(win.photo.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)
     assert p.selected == "rtibia" and len(p.cset) == 0
-    marker = win.posing_tools.marker.item
-    assert marker.isVisible()
-    assert np.allclose(
-        [marker.pos().x(), marker.pos().y()], p.landmark_pixels()["right_knee"], atol=0.5
-    )
+    ring = win.photo.selection_ring()
+    assert ring is not None
+    assert np.allclose(ring, p.landmark_pixels()["right_knee"], atol=0.5)
     # a plain press drags the point as before, and selects it
     pos = win.photo.mapFromScene(QPointF(*p.landmark_pixels()["left_elbow"]))
     QTest.mousePress(win.photo.viewport(), Qt.LeftButton, Qt.NoModifier, pos)

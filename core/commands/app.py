@@ -4,6 +4,7 @@ empty) and ``posetrace bench drag`` (what one mouse move costs while dragging)."
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 
@@ -81,16 +82,12 @@ def bench_drag(moves: int = 60) -> dict:
         for n in names:
             if n != "left_wrist":
                 posing.set_point2d(n, px[n])
+        posing.solve()  # as in the window, where each click was solved before the drag
+        x_clicked = posing.x.copy()
         start = posing.landmark_pixels()["left_wrist"]
         path = start + np.outer(np.linspace(0, 1, moves), [-120.0, -200.0])
-        warm, cold, its, lag = [], [], [], []
-        posing.begin_drag("left_wrist")
-        for p in path:
-            t = time.perf_counter()
-            its.append(posing.drag_to(p).iterations)
-            warm.append(1e3 * (time.perf_counter() - t))
-            lag.append(float(np.linalg.norm(posing.landmark_pixels()["left_wrist"] - p)))
-        posing.end_drag()
+        warm, its, lag = _drag_along(posing, path)
+        cold = []
         for p in path[:: max(1, moves // 20)]:  # the baseline: a cold solve per move
             posing.cset.update(posing.constraint_on("left_wrist"), target=tuple(p))
             t = time.perf_counter()
@@ -106,11 +103,18 @@ def bench_drag(moves: int = 60) -> dict:
             "warm_ms_per_iteration": round(float(np.sum(warm) / max(np.sum(its), 1)), 3),
             # how near the mouse the dragged point is after each move (px): what the
             # iteration cap per move (core.posing.DRAG_ITERATIONS) must not lose
-            "tracking_px": {
-                "median": round(float(np.median(lag)), 2),
-                "p95": round(float(np.percentile(lag, 95)), 2),
-            },
+            "tracking_px": _tracking(lag),
         }
+        if case == "14":  # the same drag without the cap per move, as the baseline
+            posing.x = x_clicked.copy()
+            posing.cset.update(posing.constraint_on("left_wrist"), target=tuple(start))
+            with _drag_iterations(posing.solver.options.max_iterations):
+                w20, its20, lag20 = _drag_along(posing, path)
+            out[case]["uncapped_baseline"] = {
+                "warm_solve": _stats(w20),
+                "iterations_per_move_mean": round(float(np.mean(its20)), 2),
+                "tracking_px": _tracking(lag20),
+            }
     out["figure"] = _bench_figure(ch, prior, moves)
     std14 = out["14"]
     out["figure"]["warm_over_standard_14_median"] = round(
@@ -121,6 +125,43 @@ def bench_drag(moves: int = 60) -> dict:
     )
     out["render"] = _bench_render(ch, probe.x, moves)
     return out
+
+
+def _drag_along(posing, path) -> tuple[list[float], list[int], list[float]]:
+    """Drag the left wrist along ``path``: ms and iterations per move, and how far
+    the wrist is from the mouse after each (px)."""
+    import numpy as np
+
+    warm, its, lag = [], [], []
+    posing.begin_drag("left_wrist")
+    for p in path:
+        t = time.perf_counter()
+        its.append(posing.drag_to(p).iterations)
+        warm.append(1e3 * (time.perf_counter() - t))
+        lag.append(float(np.linalg.norm(posing.landmark_pixels()["left_wrist"] - p)))
+    posing.end_drag()
+    return warm, its, lag
+
+
+def _tracking(lag: list[float]) -> dict:
+    import numpy as np
+
+    return {
+        "median": round(float(np.median(lag)), 2),
+        "p95": round(float(np.percentile(lag, 95)), 2),
+    }
+
+
+@contextlib.contextmanager
+def _drag_iterations(n: int):
+    """The drag's iteration cap per move set to ``n`` for a baseline."""
+    import core.posing as P
+
+    old, P.DRAG_ITERATIONS = P.DRAG_ITERATIONS, n
+    try:
+        yield
+    finally:
+        P.DRAG_ITERATIONS = old
 
 
 def _bench_figure(ch, prior, moves: int) -> dict:
@@ -146,6 +187,7 @@ def _bench_figure(ch, prior, moves: int) -> dict:
     for n, t in zip(PHOTO_JOINTS, y, strict=True):
         if n != "left_wrist":
             posing.set_point2d(n, t)
+    posing.solve()  # the clicks solved (and the figure fitted) before the drag, as in the window
     fitted = posing.proportions.key()
     start = posing.landmark_pixels()["left_wrist"]
     path = start + np.outer(np.linspace(0, 1, moves), [-120.0, -200.0])
