@@ -21,7 +21,7 @@ import time
 import numpy as np
 from PySide6.QtCore import QObject, Qt, QTimer
 from PySide6.QtGui import QImage, QPixmap, QTransform
-from PySide6.QtWidgets import QGraphicsPixmapItem
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPixmapItem
 
 from app.render_service import render_service
 from core.events import switch_model
@@ -52,6 +52,8 @@ class CameraView(QObject):
         self.item.setZValue(1.0)  # over the photo; the overlay is painted over both
         self.item.setOpacity(OPACITY)
         self.item.setTransformationMode(Qt.SmoothTransformation)
+        # scaled to the screen once per frame, not at every repaint of the photo
+        self.item.setCacheMode(QGraphicsItem.DeviceCoordinateCache)
         self.item.setVisible(False)
         self.item.setAcceptedMouseButtons(Qt.NoButton)
         photo_view.scene().addItem(self.item)
