@@ -113,6 +113,7 @@ class MainWindow(QMainWindow):
         self._feedback_timer.setSingleShot(True)
         self._feedback_timer.setInterval(FEEDBACK_MS)
         self._feedback_timer.timeout.connect(self.update_feedback)
+        self._solved = None  # the last solve's result, its warnings said after a drag
         self.searches_done = 0
 
         self.photo = PhotoView(self.posing)
@@ -458,10 +459,24 @@ class MainWindow(QMainWindow):
             self.update_feedback()
         if kind in ("constraints", "pose") and self.posing.dragging is None:
             self._store_timer.start()
+        if kind == "pose":  # a drag's last solve is said when the drag has ended
+            self._solved = self.posing.result
+        if self.posing.dragging is None and self._solved is not None:
+            res, self._solved = self._solved, None
+            self._say_warnings(res, "the solver")
         if kind != "drag":  # while dragging only the residuals move (update_feedback)
             self._refresh_status()
             self.actions["undo"].setEnabled(self.posing.can_undo())
             self.actions["redo"].setEnabled(self.posing.can_redo())
+
+    def _say_warnings(self, res: Any, what: str) -> None:
+        """What the solver had to work around (a numerical failure turned into the best
+        finite pose, a camera guessed), in the status bar: the pose is shown, but the
+        user should know it is a fallback."""
+        warnings = list(getattr(res, "warnings", None) or [])
+        if warnings:
+            more = f" (and {len(warnings) - 2} more)" if len(warnings) > 2 else ""
+            self.say(f"Note from {what}: " + "; ".join(warnings[:2]) + more, 20_000)
 
     def update_feedback(self) -> None:
         """The residual column and the solver panel for the pose on screen: every
@@ -848,6 +863,7 @@ class MainWindow(QMainWindow):
         if self.posing.offer(request, out):
             self._refresh_status()
             self._store_current()
+            self._say_warnings(out, "the background search")
             return
         # a photo the user left while its search ran: the result is still theirs
         for k, p in self._posings.items():

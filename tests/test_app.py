@@ -512,3 +512,22 @@ def test_closing_the_window_frees_gl_and_stops_reader_threads(qtbot, win, ch, pr
     assert win.posing_tools.camera_view._renderer is None
     assert not any(t.is_alive() for t in readers)
     assert not [t for t in threading.enumerate() if t in readers]
+
+
+def test_the_solvers_warnings_reach_the_status_bar(qtbot, win, monkeypatch):
+    """A solve that had to fall back (SolveResult.warnings: a numerical failure turned
+    into the best finite pose) says so in the status bar after the user's drag."""
+    from core.solver import Solver
+
+    original = Solver.solve
+
+    def warned(self, *a, **k):
+        res = original(self, *a, **k)
+        res.warnings = ["camera 'photo': PnP could not place the body (test)"]
+        return res
+
+    monkeypatch.setattr(Solver, "solve", warned)
+    a = _screen(win, win.posing.landmark_pixels()["left_wrist"])
+    _drag(win, a, a + QPoint(30, -20))
+    msg = win.statusBar().currentMessage()
+    assert "Note from the solver" in msg and "PnP could not place the body" in msg
