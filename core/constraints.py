@@ -28,7 +28,7 @@ import json
 import math
 import os
 import uuid
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -70,6 +70,11 @@ def _new_id(kind: str) -> str:
 
 
 # --- body points in JSON --------------------------------------------------------------
+
+
+def _point_key(p: str | Mapping | tuple) -> str:
+    """A body point as one comparable string (a name, or its joint and offset)."""
+    return json.dumps(point_to_json(p), sort_keys=True)
 
 
 def point_to_json(p: str | Mapping | tuple) -> str | dict:
@@ -585,6 +590,40 @@ class ConstraintSet:
         for c in gone:
             self.remove(c.id)
         return gone
+
+    def replace_source(
+        self,
+        sources: Sequence[str],
+        constraints: Sequence[Constraint],
+        stands_for: Callable[[Constraint], str | None] | None = None,
+    ) -> list[Constraint]:
+        """Replace every constraint of ``sources`` (a detector's, imported keypoints)
+        with ``constraints``; returns those added.  The user's clicks always win: a new
+        2D point on a body point the user clicked is not added (two clicks on one point
+        would pull it two ways), nor one whose ``stands_for`` names a point the user
+        clicked (a detector's nose for the head).  Ids taken by the user's constraints
+        get a ``'``."""
+        for source in sources:
+            self.remove_source(source)
+        user = [c for c in self._items.values() if c.source is None and c.kind == "point2d"]
+        clicked = {_point_key(c.point) for c in user}
+        names = {c.point for c in user if isinstance(c.point, str)}
+        kept = [
+            c
+            for c in constraints
+            if c.kind != "point2d"
+            or not (
+                _point_key(c.point) in clicked
+                or (stands_for is not None and stands_for(c) in names)
+            )
+        ]
+        taken = set(self._items)
+        for c in kept:
+            while c.id in taken:
+                c.id += "'"
+            taken.add(c.id)
+        self.extend(kept)
+        return kept
 
     def update(self, cid: str, **fields: Any) -> Constraint:
         """Change fields of one constraint (e.g. its target while dragging, its sigma).

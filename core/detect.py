@@ -628,34 +628,14 @@ def depth_constraints(person: DetectedPerson, camera: str = "photo", min_confide
 
 def apply_to_set(cset, constraints: list) -> int:
     """Replace the set's earlier detector constraints with ``constraints``; a body point
-    the user clicked keeps the user's click (the user's clicks always win). Returns the
-    number of constraints added."""
-    import json
-
-    def key(p) -> str:
-        from core.constraints import point_to_json
-
-        return json.dumps(point_to_json(p), sort_keys=True)
-
-    cset.remove_source(SOURCE)
-    cset.remove_source(DEPTH_SOURCE)
-    user = [c for c in cset if c.source is None and c.kind == "point2d"]
-    clicked = {key(c.point) for c in user}
-    # a user click on the landmark a detector point stands for also wins
-    clicked_names = {c.point for c in user if isinstance(c.point, str)}
-    kept = []
-    for c in constraints:
-        if c.kind == "point2d":
-            name = c.id.removeprefix("det-")
-            if key(c.point) in clicked or _landmark_of(name) in clicked_names:
-                continue
-        kept.append(c)
-    taken = {c.id for c in cset}
-    for c in kept:
-        while c.id in taken:
-            c.id += "'"
-    cset.extend(kept)
-    return len(kept)
+    the user clicked keeps the user's click (the user's clicks always win, also over a
+    detector point that stands for it). Returns the number of constraints added."""
+    added = cset.replace_source(
+        (SOURCE, DEPTH_SOURCE),
+        constraints,
+        stands_for=lambda c: _landmark_of(c.id.removeprefix("det-")),
+    )
+    return len(added)
 
 
 def _landmark_of(name: str) -> str | None:

@@ -54,7 +54,6 @@ naming the file and the field.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -396,18 +395,7 @@ def apply_to_set(cset, constraints: list) -> None:
     """Replace the set's earlier keypoint constraints with ``constraints``.  A body
     point the user clicked keeps the user's click: the detector's is not added (two
     clicks on one point would pull it two ways)."""
-    cset.remove_source(SOURCE)
-    clicked = {
-        json.dumps(c.point, sort_keys=True)
-        for c in cset
-        if c.kind == "point2d" and c.source is None
-    }
-    constraints = [c for c in constraints if json.dumps(c.point, sort_keys=True) not in clicked]
-    taken = {c.id for c in cset}
-    for c in constraints:  # a user constraint may already use the id
-        while c.id in taken:
-            c.id += "'"
-    cset.extend(constraints)
+    cset.replace_source((SOURCE,), constraints)
 
 
 # --- into a session ---------------------------------------------------------------------

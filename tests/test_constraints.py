@@ -271,3 +271,26 @@ def test_sigma_is_stored_as_a_float_and_targets_are_copies():
     json.dumps(cs.to_dict())  # saveable
     with pytest.raises(ConstraintError, match="field 'sigma'"):
         cs.update(cid, sigma="abc")
+
+
+def test_replace_source_keeps_the_users_clicks_and_unique_ids(ch, cam):
+    """A detector's or an import's constraints replace the earlier ones of their sources;
+    a body point the user clicked keeps the user's click, also against a point that
+    stands for it; ids the user's constraints (or each other) use get a ``'``."""
+    cs = ConstraintSet(ch, cameras={"photo": cam})
+    cs.add(Point2D(id="k1", point="left_wrist", target=(10.0, 10.0), camera="photo"))  # the user's
+    cs.add(Point2D(id="old", point="left_knee", target=(5.0, 5.0), source="det", camera="photo"))
+    new = [
+        Point2D(id="k1", point="right_wrist", target=(20.0, 20.0), source="det", camera="photo"),
+        Point2D(id="k2", point="left_wrist", target=(11.0, 11.0), source="det", camera="photo"),
+        Point2D(id="nose", point="right_ankle", target=(30.0, 30.0), source="det", camera="photo"),
+        Point2D(id="k3", point="left_ankle", target=(40.0, 40.0), source="det", camera="photo"),
+        Point2D(id="k3", point="right_knee", target=(41.0, 41.0), source="det", camera="photo"),
+    ]
+    stands = {"nose": "left_wrist"}  # as a detector's nose stands for the head
+    added = cs.replace_source(("det",), new, stands_for=lambda c: stands.get(c.id))
+    assert "old" not in cs  # the earlier detector constraint is gone
+    assert [c.point for c in added] == ["right_wrist", "left_ankle", "right_knee"]
+    assert [c.id for c in added] == ["k1'", "k3", "k3'"]
+    assert cs["k1"].point == "left_wrist" and cs["k1"].source is None  # the user's stays
+    assert len({c.id for c in cs}) == len(cs)
