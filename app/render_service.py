@@ -29,6 +29,8 @@ from typing import Any
 
 from PySide6.QtCore import QCoreApplication, QObject, Signal
 
+_NONE = object()  # no job running (a key may be None: the synchronous calls)
+
 
 class _Job:
     __slots__ = ("fn", "done", "result", "error", "finished", "ms")
@@ -52,6 +54,8 @@ class RenderService(QObject):
         self._queue: list[tuple[Any, _Job]] = []  # (key or None, job), oldest first
         self._thread: threading.Thread | None = None
         self._stopping = False
+        self._running_key: Any = _NONE  # the key of the job running (None: a call)
+        self._undelivered = 0  # submitted jobs run but not yet delivered
         self._finished.connect(self._deliver)
 
     # ------------------------------------------------------------------ public
@@ -70,11 +74,6 @@ class RenderService(QObject):
         """Queue ``fn`` under ``key``, replacing a queued (not started) job of that key;
         ``done(result_or_exception, ms)`` is called on the GUI thread when it ran."""
         self._put(key, _Job(fn, done))
-
-    def busy(self, key: Any) -> bool:
-        """A job of ``key`` is queued or running."""
-        with self._cond:
-            return any(k == key for k, _ in self._queue) or self._running_key == key
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
         """Wait until every queued job ran and was delivered (tests, benches)."""
@@ -99,9 +98,6 @@ class RenderService(QObject):
             self._thread, self._stopping = None, False
 
     # ------------------------------------------------------------------ the thread
-    _running_key: Any = None
-    _undelivered = 0
-
     def _put(self, key: Any, job: _Job) -> None:
         with self._cond:
             if key is not None:
@@ -111,7 +107,6 @@ class RenderService(QObject):
                 # the GUI thread gets the GIL back within 1 ms, not Python's default 5,
                 # when the render thread runs Python between its OpenGL calls
                 sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
-                self._running_key = _NONE
                 self._thread = threading.Thread(target=self._run, name="render", daemon=True)
                 self._thread.start()
             self._cond.notify_all()
@@ -148,9 +143,6 @@ class RenderService(QObject):
             self._undelivered -= 1
         job.done(job.error if job.error is not None else job.result, job.ms)
 
-
-_NONE = object()  # no job running (a key may be None: the synchronous calls)
-RenderService._running_key = _NONE
 
 _service: RenderService | None = None
 
