@@ -556,7 +556,25 @@ class SolveOptions:
     robust_from_l2: bool = True
     #: depth-flip search: LM iterations of the pull towards a flipped limb (only there to
     #: reach the other basin; the release refine that follows has max_iterations)
-    flip_pull_iterations: int = 100
+    flip_pull_iterations: int = 10
+    #: cold search, successive halving: every start gets this many LM iterations, then
+    #: only the ``probe_keep`` lowest go on to ``max_iterations`` (0: refine every start)
+    probe_iterations: int = 0
+    probe_keep: int = 3
+    #: depth flips: LM iterations of the release before the flips are pruned (0: refine
+    #: every flip fully); then only flips within ``flip_margin`` of the best energy, at
+    #: most ``flip_keep`` of them, go on
+    flip_probe_iterations: int = 0
+    flip_keep: int = 12
+    flip_margin: float = math.inf
+    #: Fit proportions, cold: search again on the fitted figure (its starts align better)
+    refit_search: bool = True
+    #: with ``refit_search``: the first search (on the preset's figure) also tries the
+    #: depth flips (False: its starts only; the flips are searched on the fitted figure)
+    first_pass_flips: bool = False
+    #: the multi-start and depth-flip search's convergence test (relative energy
+    #: decrease); the poses it keeps are then refined to ``tol_energy``
+    search_tol_energy: float = 1e-4
 
 
 @dataclass
@@ -796,6 +814,42 @@ class Solver:
         limited = res.time_limited or any(r.reason == "time limit" for r in out)
         return replace(out[0], hypotheses=out if res.hypotheses else [], time_limited=limited)
 
+    def _with(self, **changes) -> Solver:
+        """This solver with some options changed (the same running solve)."""
+        other = copy.copy(self)
+        other.options = replace(self.options, **changes)
+        return other
+
+    def _capped(self, iterations: int) -> Solver:
+        """This solver with its own LM iteration cap (and the search's tolerance)."""
+        return self._searcher()._with(max_iterations=min(iterations, self.options.max_iterations))
+
+    def _searcher(self) -> Solver:
+        """This solver with the search's looser convergence test (``search_tol_energy``):
+        the refines that only compare starts and flips; the poses kept are polished."""
+        tol = max(self.options.tol_energy, self.options.search_tol_energy)
+        return self if tol == self.options.tol_energy else self._with(tol_energy=tol)
+
+    def _polish(self, pb: Problem, cset: ConstraintSet, res: SolveResult) -> SolveResult:
+        """The search's pose(s) refined to ``tol_energy`` (fixed proportions), unless the
+        running solve is past its deadline."""
+        if self.options.search_tol_energy <= self.options.tol_energy:
+            return res
+        start = time.perf_counter()
+        if self._deadline is not None and start > self._deadline:
+            return res
+        param = _Param(self.ch, getattr(self.prior, "subspace_", None) if self.prior else None)
+        hyps = res.hypotheses or [res]
+        out = sorted(
+            (self._refine(pb, cset, param, h.x, h.start) for h in hyps), key=lambda r: r.energy
+        )
+        return replace(
+            out[0],
+            hypotheses=out if res.hypotheses else [],
+            time_limited=res.time_limited or any(r.reason == "time limit" for r in out),
+            seconds=res.seconds + time.perf_counter() - start,
+        )
+
     # -- the time cap and numerical warnings --------------------------------------------
     def _late(self, t0: float) -> bool:
         """Past the running solve's deadline (else: ``t0 + max_seconds``)."""
@@ -857,12 +911,16 @@ class Solver:
         return res
 
     def _solve_fit(self, cset, x0, hypotheses, starts) -> SolveResult:
-        res = self._solve(cset, x0, hypotheses, starts)
         fit = self._fit_block(cset)
+        twice = fit is not None and x0 is None and self.options.refit_search
+        first = 1 if twice and not self.options.first_pass_flips else hypotheses
+        res = self._solve(cset, x0, first, starts)
+        if fit is None and (x0 is None or hypotheses > 1):  # (a fit refines them anyway)
+            res = self._polish(self.problem(cset), cset, res)
         if fit is not None:
             t0 = time.perf_counter() - res.seconds
             res = self._fitted(self.problem(cset), cset, res, fit)
-            if x0 is None and not self._late(t0):
+            if x0 is None and self.options.refit_search and not self._late(t0):
                 # cold: the starts were aligned on the preset's figure; search again on
                 # the fitted one (its starts align better), refit, keep the lower energy
                 sub = self._solver_for(res.proportions)
@@ -875,7 +933,10 @@ class Solver:
                         sub._deadline = None
                 if again.energy < res.energy:
                     res = replace(again, time_limited=again.time_limited or res.time_limited)
-            elif x0 is None:
+                elif first < hypotheses:  # the first pass' pose, the second's alternatives
+                    hyps = self._distinct([res] + (again.hypotheses or [again]), hypotheses)
+                    res = replace(res, hypotheses=hyps, time_limited=again.time_limited)
+            elif x0 is None and self.options.refit_search:
                 res.time_limited = True
             res.seconds = time.perf_counter() - t0
         return res
@@ -919,13 +980,32 @@ class Solver:
         planned = cands[:n_refine]
         l2 = pb.without_robust() if self.options.robust_from_l2 else None
         tried = 0
-        for name, x in planned:
-            if tried and self._late(t0):
-                break
-            tried += 1
-            if l2 is not None:  # graduated: the least-squares basin first, then robust
-                x = self._refine(l2, cset, param, x, name).x
-            results.append(self._refine(pb, cset, param, x, name))
+        srch = self._searcher()  # looser convergence; _solve_fit polishes what is kept
+        probe = self.options.probe_iterations
+        if probe > 0 and len(planned) > self.options.probe_keep:
+            # successive halving: a few iterations for every start, the lowest go on
+            prober = self._capped(probe)
+            probed = []
+            for name, x in planned:
+                if tried and self._late(t0):
+                    break
+                tried += 1
+                probed.append(prober._refine(l2 if l2 is not None else pb, cset, param, x, name))
+            probed.sort(key=lambda r: _score(r.energy))
+            planned = planned[:tried]
+            for r in self._distinct(probed, self.options.probe_keep):
+                x = r.x
+                if l2 is not None:
+                    x = srch._refine(l2, cset, param, x, r.start).x
+                results.append(srch._refine(pb, cset, param, x, r.start))
+        else:
+            for name, x in planned:
+                if tried and self._late(t0):
+                    break
+                tried += 1
+                if l2 is not None:  # graduated: the least-squares basin first, then robust
+                    x = srch._refine(l2, cset, param, x, name).x
+                results.append(srch._refine(pb, cset, param, x, name))
         limited = tried < len(planned) or any(r.reason == "time limit" for r in results)
         finite = [r for r in results if math.isfinite(r.energy)]
         if not finite:
@@ -1281,11 +1361,11 @@ class Solver:
         pool = list(results)
         cut = False
         best = min(pool, key=lambda r: r.energy)
-        puller = copy.copy(self)  # the same solver, the pull's own iteration cap
-        puller.options = replace(
-            self.options,
-            max_iterations=min(self.options.flip_pull_iterations, self.options.max_iterations),
-        )
+        puller = self._capped(self.options.flip_pull_iterations)
+        fp = self.options.flip_probe_iterations
+        searcher = self._searcher()
+        releaser = self._capped(fp) if fp > 0 else searcher
+        flips: list[SolveResult] = []
         for name, targets in depth_flip_targets(self.ch, cset, best.x):
             if self._late(t0):
                 cut = True
@@ -1293,17 +1373,32 @@ class Solver:
             # pull the limb to its mirrored place (user constraints + guides), let go
             guide = ConstraintSet(self.ch, cameras=cset.cameras, prior_weight=cset.prior_weight)
             guide.extend(copy.copy(c) for c in cset.enabled())
-            for joint, p in targets.items():
-                guide.add(Point3D(point=joint, target=p, sigma=0.01, id=f"guide-{joint}"))
+            try:
+                for joint, p in targets.items():
+                    guide.add(Point3D(point=joint, target=p, sigma=0.01, id=f"guide-{joint}"))
+            except ConstraintError:  # a limb out of any valid range (a far 3D target)
+                continue
             cons = guide.enabled()
             extra = scene_terms(self.options, guide.cameras, cons)
             gpb = Problem.compile(self.ch, cons, guide.cameras, extra)
             pulled = puller._refine(gpb, guide, param, best.x, name)
-            pool.append(self._refine(pb, cset, param, pulled.x, name))
+            flips.append(releaser._refine(pb, cset, param, pulled.x, name))
+        if fp > 0:  # prune the flips far above the best, refine the rest
+            flips = sorted(
+                (r for r in flips if r.energy <= best.energy + self.options.flip_margin),
+                key=lambda r: r.energy,
+            )[: self.options.flip_keep]
+            flips = [searcher._refine(pb, cset, param, r.x, r.start) for r in flips]
+        pool += flips
         pool = sorted((r for r in pool if math.isfinite(r.energy)), key=lambda r: r.energy)
+        return self._distinct(pool, n), cut
+
+    def _distinct(self, results: list[SolveResult], n: int) -> list[SolveResult]:
+        """The first ``n`` of ``results`` (in their order) that are distinct poses: each
+        more than ``distinct_mpjpe`` from every one chosen before it."""
         chosen: list[SolveResult] = []
         Ps = []
-        for r in pool:
+        for r in results:
             P = K.joint_positions(self.ch, r.x)
             if all(
                 np.mean(np.linalg.norm(P - Q, axis=1)) > self.options.distinct_mpjpe for Q in Ps
@@ -1312,7 +1407,7 @@ class Solver:
                 Ps.append(P)
             if len(chosen) == n:
                 break
-        return chosen, cut
+        return chosen
 
 
 def _score(energy: float) -> float:
