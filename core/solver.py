@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from scipy.linalg import cho_factor, cho_solve
 
 from core import kinematics as K
 from core.constraints import (
@@ -557,10 +558,11 @@ class SolveOptions:
     #: depth-flip search: LM iterations of the pull towards a flipped limb (only there to
     #: reach the other basin; the release refine that follows has max_iterations)
     flip_pull_iterations: int = 10
-    #: cold search, successive halving: every start gets this many LM iterations, then
-    #: only the ``probe_keep`` lowest go on to ``max_iterations`` (0: refine every start)
-    probe_iterations: int = 0
-    probe_keep: int = 3
+    #: Fit proportions, cold: the first pass (on the preset's figure, only there to find
+    #: the figure) gives every start this many LM iterations, then only the
+    #: ``probe_keep`` lowest distinct ones go on (0: refine every start)
+    probe_iterations: int = 5
+    probe_keep: int = 1
     #: depth flips: LM iterations of the release before the flips are pruned (0: refine
     #: every flip fully); then only flips within ``flip_margin`` of the best energy, at
     #: most ``flip_keep`` of them, go on
@@ -914,7 +916,8 @@ class Solver:
         fit = self._fit_block(cset)
         twice = fit is not None and x0 is None and self.options.refit_search
         first = 1 if twice and not self.options.first_pass_flips else hypotheses
-        res = self._solve(cset, x0, first, starts)
+        probe = (self.options.probe_iterations, self.options.probe_keep)
+        res = self._solve(cset, x0, first, starts, probe if first < hypotheses else None)
         if fit is None and (x0 is None or hypotheses > 1):  # (a fit refines them anyway)
             res = self._polish(self.problem(cset), cset, res)
         if fit is not None:
@@ -941,7 +944,8 @@ class Solver:
             res.seconds = time.perf_counter() - t0
         return res
 
-    def _solve(self, cset, x0, hypotheses, starts) -> SolveResult:
+    def _solve(self, cset, x0, hypotheses, starts, probe=None) -> SolveResult:
+        """``probe``: (iterations, keep) for successive halving of the cold starts."""
         t0 = time.perf_counter()
         if len(cset.enabled()) == 0:
             raise ConstraintError("the constraint set is empty: add at least one constraint")
@@ -981,10 +985,9 @@ class Solver:
         l2 = pb.without_robust() if self.options.robust_from_l2 else None
         tried = 0
         srch = self._searcher()  # looser convergence; _solve_fit polishes what is kept
-        probe = self.options.probe_iterations
-        if probe > 0 and len(planned) > self.options.probe_keep:
+        if probe is not None and probe[0] > 0 and len(planned) > probe[1]:
             # successive halving: a few iterations for every start, the lowest go on
-            prober = self._capped(probe)
+            prober = self._capped(probe[0])
             probed = []
             for name, x in planned:
                 if tried and self._late(t0):
@@ -993,7 +996,7 @@ class Solver:
                 probed.append(prober._refine(l2 if l2 is not None else pb, cset, param, x, name))
             probed.sort(key=lambda r: _score(r.energy))
             planned = planned[:tried]
-            for r in self._distinct(probed, self.options.probe_keep):
+            for r in self._distinct(probed, probe[1]):
                 x = r.x
                 if l2 is not None:
                     x = srch._refine(l2, cset, param, x, r.start).x
@@ -1279,8 +1282,7 @@ class Solver:
             while True:
                 A = Hf + lam * np.diag(diag)
                 try:
-                    L = np.linalg.cholesky(A)
-                    df = -np.linalg.solve(L.T, np.linalg.solve(L, gf))
+                    df = -cho_solve(cho_factor(A, check_finite=False), gf, check_finite=False)
                     singular = False
                 except NUMERICAL_ERRORS:
                     singular = True
