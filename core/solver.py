@@ -32,7 +32,9 @@ from typing import Any
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
+from core import _solver_kernels as _SK
 from core import kinematics as K
+from core.camera import MIN_DEPTH, PinholeCamera
 from core.constraints import (
     Constraint,
     ConstraintSet,
@@ -119,6 +121,7 @@ def robust_kernel(s: np.ndarray, code: np.ndarray, c: np.ndarray):
 
 
 _LOSS_CODE = {"l2": 0, "cauchy": 1, "geman-mcclure": 2}
+_NO_ROWS = np.empty((0, 0))  # the kernel's Jacobian argument when none is wanted
 
 
 class _Points2D(_Term):
@@ -131,8 +134,20 @@ class _Points2D(_Term):
         self.code = np.array([_LOSS_CODE[v] for v in loss]) if loss else np.zeros(len(ids), int)
         self.scale = np.array(scale, dtype=float) if scale else np.ones(len(ids))
         self.robust = bool(np.any(self.code))
+        self.idx = self.idx.astype(np.int64)
+        self.targets = np.ascontiguousarray(self.targets, dtype=float)
+        self.w = np.ascontiguousarray(self.w, dtype=float)
 
     def evaluate(self, P, J, jac):
+        if not self.robust and type(self.cam) is PinholeCamera:  # the compiled kernel
+            cam = self.cam
+            r = np.empty(self.rows)
+            Jr = np.empty((self.rows, J.shape[2])) if jac else _NO_ROWS
+            _SK.points2d(
+                P, J, self.idx, cam.R, cam.t, cam._f, cam._c, self.targets, self.w,
+                MIN_DEPTH, jac, r, Jr,
+            )  # fmt: skip
+            return r, (Jr if jac else None)
         pix, dpix, _ = self.cam.project_with_jacobian(P[self.idx])
         e = (pix - self.targets) * self.w[:, None]
         if not self.robust:
@@ -1431,6 +1446,7 @@ def _compile_kernels(ch: Character) -> None:
     x = ch.neutral_pose()
     K.joint_positions(ch, x)
     K.point_jacobian(ch, x, K.compile_points(ch, [ch.names[0]]))
+    _SK.warm_up()
     _COMPILED = True
 
 

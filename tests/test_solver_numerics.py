@@ -202,3 +202,22 @@ def test_bench_solve_cap_runs(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["n"] == 2 and d["other_exceptions"] == {} and d["nonfinite_energies"] == 0
     assert {"share_past_cap", "worst_ratio", "median_ratio"} <= set(d)
+
+
+def test_compiled_2d_points_match_the_numpy_path(monkeypatch):
+    # core._solver_kernels.points2d against PinholeCamera.project_with_jacobian and the
+    # chain rule in numpy, with a point behind the camera (clamped depth)
+    cam = camera()
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(6, 3)) * 0.5
+    P[5] = [0.0, 0.9, 4.5]  # behind the camera (its centre is at z = 3.75, looking at -z)
+    J = rng.normal(size=(6, 3, 50))
+    term = solver_module._Points2D(
+        list("abcd"), cam, [0, 2, 3, 5], rng.normal(size=(4, 2)) * 100 + 600, [0.5, 1, 2, 0.25]
+    )
+    r, Jr = term.evaluate(P, J, True)
+    r0, _ = term.evaluate(P, J, False)
+    monkeypatch.setattr(solver_module, "PinholeCamera", type("Other", (), {}))
+    r_np, J_np = term.evaluate(P, J, True)
+    assert np.allclose(r, r_np, rtol=1e-12, atol=1e-9) and np.allclose(r0, r_np, atol=1e-9)
+    assert np.allclose(Jr, J_np, rtol=1e-12, atol=1e-6)
