@@ -30,7 +30,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotrs as _potrs
 
 from core import _solver_kernels as _SK
 from core import kinematics as K
@@ -48,6 +49,7 @@ from core.constraints import (
     resolve_point,
 )
 from core.errors import ConstraintError
+from core.limits import MAX_COORDINATE
 from core.prior_features import features_and_jacobian, layout_for
 from core.proportions import (
     Proportions,
@@ -479,6 +481,25 @@ class Problem:
             return np.zeros(0), (np.zeros((0, self.ch.n_pose)) if jac else None)
         r = np.concatenate(rs)
         return r, (np.concatenate(Js) if jac else None)
+
+    def with_guides(self, targets: dict[str, np.ndarray], sigma: float) -> Problem:
+        """This problem plus 3D point terms pulling joints (by name) to world targets,
+        sigma ``sigma`` (the depth-flip search's guides; nothing recompiled)."""
+        g = K.compile_points(self.ch, list(targets))
+        m = len(self.points)
+        ps = K.PointSet(
+            np.concatenate([self.points.joints, g.joints]),
+            np.concatenate([self.points.offsets, g.offsets]),
+            np.concatenate([self.points.mask, g.mask]),
+        )
+        term = _Points3D(
+            "point3d",
+            [f"guide-{j}" for j in targets],
+            list(range(m, m + len(targets))),
+            [np.asarray(p, dtype=float) for p in targets.values()],
+            [1.0 / sigma] * len(targets),
+        )
+        return replace(self, points=ps, terms=[*self.terms, term], n_rows=self.n_rows + term.rows)
 
     def scale_map(self, fit: ScaleFit):
         """:func:`core.kinematics.scale_map` of this problem's points (cached)."""
@@ -1297,7 +1318,13 @@ class Solver:
             while True:
                 A = Hf + lam * np.diag(diag)
                 try:
-                    df = -cho_solve(cho_factor(A, check_finite=False), gf, check_finite=False)
+                    C, info = _potrf(A, lower=False, clean=False)
+                    if info != 0:
+                        raise np.linalg.LinAlgError(
+                            "the damped normal matrix is not positive definite"
+                        )
+                    df, _ = _potrs(C, gf, lower=False)
+                    df = -df
                     singular = False
                 except NUMERICAL_ERRORS:
                     singular = True
@@ -1388,17 +1415,10 @@ class Solver:
                 cut = True
                 break
             # pull the limb to its mirrored place (user constraints + guides), let go
-            guide = ConstraintSet(self.ch, cameras=cset.cameras, prior_weight=cset.prior_weight)
-            guide.extend(copy.copy(c) for c in cset.enabled())
-            try:
-                for joint, p in targets.items():
-                    guide.add(Point3D(point=joint, target=p, sigma=0.01, id=f"guide-{joint}"))
-            except ConstraintError:  # a limb out of any valid range (a far 3D target)
-                continue
-            cons = guide.enabled()
-            extra = scene_terms(self.options, guide.cameras, cons)
-            gpb = Problem.compile(self.ch, cons, guide.cameras, extra)
-            pulled = puller._refine(gpb, guide, param, best.x, name)
+            if not all(np.all(np.abs(p) <= MAX_COORDINATE) for p in targets.values()):
+                continue  # a limb out of any valid range (a far 3D target)
+            gpb = pb.with_guides(targets, 0.01)
+            pulled = puller._refine(gpb, cset, param, best.x, name)
             flips.append(releaser._refine(pb, cset, param, pulled.x, name))
         if fp > 0:  # prune the flips far above the best, refine the rest
             flips = sorted(
