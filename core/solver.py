@@ -602,8 +602,8 @@ class SolveOptions:
     #: depth flips: LM iterations of the release before the flips are pruned (0: refine
     #: every flip fully); then only flips within ``flip_margin`` of the best energy, at
     #: most ``flip_keep`` of them, go on
-    flip_probe_iterations: int = 0
-    flip_keep: int = 12
+    flip_probe_iterations: int = 3
+    flip_keep: int = 5
     flip_margin: float = math.inf
     #: Fit proportions, cold: search again on the fitted figure (its starts align better)
     refit_search: bool = True
@@ -1310,13 +1310,15 @@ class Solver:
             if np.max(np.abs(gf), initial=0.0) < 1e-10:
                 reason, converged = "gradient", True
                 break
-            Hf = H[np.ix_(free, free)]
+            all_free = bool(free.all())
+            Hf = H if all_free else H[np.ix_(free, free)]
             timed_out = False
             diag = np.diag(Hf).copy()
             diag = np.maximum(diag, 1e-9 * max(1.0, float(diag.max(initial=1.0))))
             accepted = singular = False
             while True:
-                A = Hf + lam * np.diag(diag)
+                A = Hf.copy()
+                A.flat[:: len(diag) + 1] += lam * diag
                 try:
                     C, info = _potrf(A, lower=False, clean=False)
                     if info != 0:
@@ -1332,8 +1334,11 @@ class Solver:
                     if lam > 1e12:
                         break
                     continue
-                step = np.zeros(n)
-                step[free] = df
+                if all_free:
+                    step = df
+                else:
+                    step = np.zeros(n)
+                    step[free] = df
                 y_new = y + step
                 if bounded:
                     y_new = np.clip(y_new, lo, hi)
@@ -1511,7 +1516,7 @@ class _RootAligner:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         import cv2
 
-        from core.rotations import matrix_to_rotvec, rotvec_to_matrix
+        from core.rotations import matrix_to_rotvec
 
         x = x.copy()
         x[:6] = 0.0
@@ -1546,7 +1551,7 @@ class _RootAligner:
                 )
                 ok = False
             if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
-                Rc = rotvec_to_matrix(rvec.reshape(3))  # body -> camera
+                Rc = cv2.Rodrigues(rvec.reshape(3, 1))[0]  # body -> camera
                 tc = tvec.reshape(3)
                 if (Rc @ A.T + tc[:, None])[2].min() > 0:
                     # world = cam.R^T (camera - cam.t)
