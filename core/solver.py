@@ -594,11 +594,15 @@ class SolveOptions:
     #: depth-flip search: LM iterations of the pull towards a flipped limb (only there to
     #: reach the other basin; the release refine that follows has max_iterations)
     flip_pull_iterations: int = 10
-    #: Fit proportions, cold: the first pass (on the preset's figure, only there to find
-    #: the figure) gives every start this many LM iterations, then only the
-    #: ``probe_keep`` lowest distinct ones go on (0: refine every start)
+    #: successive halving of the cold starts: each gets this many LM iterations, then
+    #: only the lowest distinct ones go on (0: refine every start). ``probe_keep`` of
+    #: them in the first pass of Fit proportions (on the preset's figure, only there to
+    #: find the figure), ``probe_keep_hypotheses`` in a search for several hypotheses
+    #: (the alternatives need more minima than the best); a search for one pose refines
+    #: all of its ``candidates``
     probe_iterations: int = 5
     probe_keep: int = 1
+    probe_keep_hypotheses: int = 6
     #: depth flips: LM iterations of the release before the flips are pruned (0: refine
     #: every flip fully); then only flips within ``flip_margin`` of the best energy, at
     #: most ``flip_keep`` of them, go on
@@ -953,7 +957,9 @@ class Solver:
         twice = fit is not None and x0 is None and self.options.refit_search
         first = 1 if twice and not self.options.first_pass_flips else hypotheses
         probe = (self.options.probe_iterations, self.options.probe_keep)
-        res = self._solve(cset, x0, first, starts, probe if first < hypotheses else None)
+        res = self._solve(
+            cset, x0, first, starts, probe if first < hypotheses else self._probe(hypotheses)
+        )
         if fit is None and (x0 is None or hypotheses > 1):  # (a fit refines them anyway)
             res = self._polish(self.problem(cset), cset, res)
         if fit is not None:
@@ -965,7 +971,7 @@ class Solver:
                 sub = self._solver_for(res.proportions)
                 self._share_run(sub)
                 try:
-                    again = sub._solve(cset, None, hypotheses, starts)
+                    again = sub._solve(cset, None, hypotheses, starts, sub._probe(hypotheses))
                     again = sub._fitted(sub.problem(cset), cset, again, sub._fit_block(cset))
                 finally:
                     if sub is not self:
@@ -979,6 +985,12 @@ class Solver:
                 res.time_limited = True
             res.seconds = time.perf_counter() - t0
         return res
+
+    def _probe(self, hypotheses: int) -> tuple[int, int] | None:
+        """Successive halving of a search for ``hypotheses`` > 1 poses (None: for one)."""
+        if hypotheses < 2:
+            return None
+        return self.options.probe_iterations, self.options.probe_keep_hypotheses
 
     def _solve(self, cset, x0, hypotheses, starts, probe=None) -> SolveResult:
         """``probe``: (iterations, keep) for successive halving of the cold starts."""
