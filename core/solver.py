@@ -846,12 +846,21 @@ class Solver:
             return p
         return Proportions(p.preset, mine.scales, p.fit, p.tie_sides)
 
-    def _fitted(self, pb: Problem, cset: ConstraintSet, res: SolveResult, fit: ScaleFit):
-        """Refine the pose(s) found with fixed proportions together with the scales."""
+    def _fitted(
+        self, pb: Problem, cset: ConstraintSet, res: SolveResult, fit: ScaleFit, loose=False
+    ):
+        """Refine the pose(s) found with fixed proportions together with the scales: the
+        first to ``tol_energy``, the alternatives (and all with ``loose``) to the search's
+        ``search_tol_energy``."""
         param = _Param(self.ch, None, fit)
         hyps = res.hypotheses or [res]
+        srch = self._searcher()
         out = sorted(
-            (self._refine(pb, cset, param, h.x, h.start) for h in hyps), key=lambda r: r.energy
+            (
+                (srch if loose or i else self)._refine(pb, cset, param, h.x, h.start)
+                for i, h in enumerate(hyps)
+            ),
+            key=lambda r: r.energy,
         )
         limited = res.time_limited or any(r.reason == "time limit" for r in out)
         return replace(out[0], hypotheses=out if res.hypotheses else [], time_limited=limited)
@@ -964,7 +973,8 @@ class Solver:
             res = self._polish(self.problem(cset), cset, res)
         if fit is not None:
             t0 = time.perf_counter() - res.seconds
-            res = self._fitted(self.problem(cset), cset, res, fit)
+            fixed = res  # the first pass' pose on the preset's figure
+            res = self._fitted(self.problem(cset), cset, res, fit, loose=first < hypotheses)
             if x0 is None and self.options.refit_search and not self._late(t0):
                 # cold: the starts were aligned on the preset's figure; search again on
                 # the fitted one (its starts align better), refit, keep the lower energy
@@ -979,6 +989,8 @@ class Solver:
                 if again.energy < res.energy:
                     res = replace(again, time_limited=again.time_limited or res.time_limited)
                 elif first < hypotheses:  # the first pass' pose, the second's alternatives
+                    if not self._late(t0):  # its fit to tol_energy (it was only a guide)
+                        res = self._fitted(self.problem(cset), cset, fixed, fit)
                     hyps = self._distinct([res] + (again.hypotheses or [again]), hypotheses)
                     res = replace(res, hypotheses=hyps, time_limited=again.time_limited)
             elif x0 is None and self.options.refit_search:
