@@ -1301,6 +1301,20 @@ class Solver:
             except NUMERICAL_ERRORS:
                 return math.nan
 
+        def trial(y):
+            """E at a trial point and, when all finite, its derivatives too (most trial
+            steps are accepted, and the next iteration needs them there); where they
+            fail, the energy alone decides (and second_order notes the failure)."""
+            try:
+                with np.errstate(all="ignore"):
+                    out = evaluate(y, 2)
+            except NUMERICAL_ERRORS:
+                return energy_at(y), None
+            E, g, H = out
+            if math.isfinite(E) and np.all(np.isfinite(g)) and np.all(np.isfinite(H)):
+                return E, out
+            return energy_at(y), None
+
         limit = t0 + opt.max_seconds  # this refine's cap, within the whole solve's
         if self._deadline is not None:
             limit = min(limit, self._deadline)
@@ -1368,7 +1382,7 @@ class Solver:
                     y_new = np.clip(y_new, lo, hi)
                     step = y_new - y
                 pred = -(g @ step) - 0.5 * step @ (H @ step)
-                E_new = energy_at(y_new)
+                E_new, derivs = trial(y_new)
                 if math.isfinite(E_new) and E_new < E:
                     rho = (E - E_new) / pred if pred > 0 else 0.0
                     lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
@@ -1398,7 +1412,7 @@ class Solver:
             small_step = np.linalg.norm(step) < opt.tol_step * (1.0 + np.linalg.norm(y))
             y = y_new
             E_old = E
-            nxt = second_order(y)
+            nxt = derivs if derivs is not None else second_order(y)
             if nxt is None:  # y has the finite energy E_new: the best pose so far
                 reason = "numerical failure"
                 break
