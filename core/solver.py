@@ -13,10 +13,22 @@ a bound whose gradient points outwards are held (active set), steps are projecte
 
 Starts. Cold: every component mean of the prior (the paper's initialisation),
 each with its root aligned to the constraints (PnP for 2D points, Kabsch for 3D,
-then a few root-only Gauss-Newton steps); the best by energy is refined. Warm: the
-previous pose (dragging). ``hypotheses=n`` also refines other starts, including
-depth-flipped limbs (a limb pointing towards instead of away from the camera gives
-the same 2D clicks), and returns the n best distinct local minima by energy.
+then a few root-only Gauss-Newton steps); the best ``candidates`` by energy are
+refined. Warm: the previous pose (dragging). ``hypotheses=n`` also refines other
+starts, including depth-flipped limbs (a limb pointing towards instead of away from
+the camera gives the same 2D clicks), and returns the n best distinct local minima by
+energy.
+
+The search (cold starts, depth flips) is cheap where it only compares: its refines
+stop at a looser relative energy decrease (``search_tol_energy``) and the poses it
+keeps are refined to ``tol_energy``; a search for several hypotheses gives every start
+``probe_iterations`` LM iterations and refines only the lowest distinct
+``probe_keep_hypotheses`` (successive halving); each flip is a short pull of the limb
+to its mirrored place (``flip_pull_iterations``), a short release, and only the
+``flip_keep`` lowest flips go on. With Fit proportions a cold solve runs twice: first
+on the preset's figure to find the figure (probed starts, the lowest one refined and
+its proportions fitted), then the whole search on the fitted figure, whose
+hypotheses are refined with their scales; the lower energy wins.
 """
 
 from __future__ import annotations
@@ -592,7 +604,7 @@ class SolveOptions:
     #: worse minima from far starts)
     robust_from_l2: bool = True
     #: depth-flip search: LM iterations of the pull towards a flipped limb (only there to
-    #: reach the other basin; the release refine that follows has max_iterations)
+    #: reach the other basin; 100 before measured the same, docs/evaluation.md)
     flip_pull_iterations: int = 10
     #: successive halving of the cold starts: each gets this many LM iterations, then
     #: only the lowest distinct ones go on (0: refine every start). ``probe_keep`` of
@@ -604,11 +616,9 @@ class SolveOptions:
     probe_keep: int = 1
     probe_keep_hypotheses: int = 6
     #: depth flips: LM iterations of the release before the flips are pruned (0: refine
-    #: every flip fully); then only flips within ``flip_margin`` of the best energy, at
-    #: most ``flip_keep`` of them, go on
+    #: every flip fully); then only the ``flip_keep`` lowest go on
     flip_probe_iterations: int = 3
     flip_keep: int = 5
-    flip_margin: float = math.inf
     #: Fit proportions, cold: search again on the fitted figure (its starts align better)
     refit_search: bool = True
     #: with ``refit_search``: the first search (on the preset's figure) also tries the
@@ -879,12 +889,14 @@ class Solver:
         """This solver with the search's looser convergence test (``search_tol_energy``):
         the refines that only compare starts and flips; the poses kept are polished."""
         tol = max(self.options.tol_energy, self.options.search_tol_energy)
-        return self if tol == self.options.tol_energy else self._with(tol_energy=tol)
+        if tol == self.options.tol_energy or not self.has_density:
+            return self  # (without a prior the minima are flat valleys: a loose stop moves them)
+        return self._with(tol_energy=tol)
 
     def _polish(self, pb: Problem, cset: ConstraintSet, res: SolveResult) -> SolveResult:
         """The search's pose(s) refined to ``tol_energy`` (fixed proportions), unless the
         running solve is past its deadline."""
-        if self.options.search_tol_energy <= self.options.tol_energy:
+        if self.options.search_tol_energy <= self.options.tol_energy or not self.has_density:
             return res
         start = time.perf_counter()
         if self._deadline is not None and start > self._deadline:
@@ -1464,10 +1476,7 @@ class Solver:
             pulled = puller._refine(gpb, cset, param, best.x, name)
             flips.append(releaser._refine(pb, cset, param, pulled.x, name))
         if fp > 0:  # prune the flips far above the best, refine the rest
-            flips = sorted(
-                (r for r in flips if r.energy <= best.energy + self.options.flip_margin),
-                key=lambda r: r.energy,
-            )[: self.options.flip_keep]
+            flips = sorted(flips, key=lambda r: _score(r.energy))[: self.options.flip_keep]
             flips = [searcher._refine(pb, cset, param, r.x, r.start) for r in flips]
         pool += flips
         pool = sorted((r for r in pool if math.isfinite(r.energy)), key=lambda r: r.energy)
