@@ -1,8 +1,11 @@
-"""The search process (``python -m app._search_child``; started by
-:class:`app.search_worker.SearchWorker`, no Qt here).
+"""The solver process (``python -m app._search_child``; started by
+:class:`app.search_worker.SearchWorker`, no Qt here): the window runs one for the
+thorough searches and one for the solves of a drag.
 
-Reads, on stdin, the character and the prior once, then search requests; writes one
-reply per request on stdout: ``("ok", SolveResult)`` or ``("error", message)``.
+Reads, on stdin, the character and the prior once, then says ``("ready", None)``
+once its solver is compiled; then reads requests (:class:`core.posing.SearchRequest`:
+a search; :class:`core.posing.DragRequest`: one mouse move's warm solve) and writes
+one reply per request on stdout: ``("ok", SolveResult)`` or ``("error", message)``.
 Messages are pickles between two posetrace processes of the same install (never
 files), each preceded by its length (8 bytes, little endian).
 """
@@ -33,16 +36,22 @@ def write_message(f: BinaryIO, obj: Any) -> None:
 
 
 def main() -> int:
-    from core.posing import search
+    from core.posing import DragRequest, drag_solve, search
+    from core.solver import Solver
 
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing else may write into the reply channel
     try:
         ch, prior = read_message(inp)
+        Solver(ch, prior)  # compiles (or loads) the kernels before saying ready
+        write_message(out, ("ready", None))
         while True:
             request = read_message(inp)
             try:
-                reply = ("ok", search(ch, prior, request))
+                if isinstance(request, DragRequest):
+                    reply = ("ok", drag_solve(ch, prior, request))
+                else:
+                    reply = ("ok", search(ch, prior, request))
             except Exception as exc:  # reported to the window, the process goes on
                 reply = ("error", f"{type(exc).__name__}: {exc}")
             write_message(out, reply)

@@ -55,8 +55,7 @@ def run(args: argparse.Namespace | None = None) -> int:
     # threads (closeEvent did both; again in case the loop ended another way), then the
     # widgets, so nothing is left to finalizers at interpreter exit
     win.release_renderers()
-    win.detect.close()
-    win.worker.shutdown()
+    win.stop_processes()
     from app.render_service import render_service
 
     render_service().shutdown()

@@ -44,12 +44,13 @@ from PySide6.QtWidgets import (
 
 from app import dialogs
 from app.constraints_panel import ConstraintsPanel
+from app.drag_solver import DragSolver
 from app.photo_view import TOOL_HINTS, PhotoView
 from app.posing_tools import install as install_posing_tools
 from app.search_worker import SearchWorker
 from app.solver_panel import TERM_WORDS, SolverPanel
 from app.view3d import View3D
-from core.errors import PosetraceError
+from core.errors import ConstraintError, PosetraceError
 from core.feedback import Feedback
 from core.images import MAX_DECODED_MIB, image_problem
 from core.posing import Posing, SearchRequest, determined
@@ -118,6 +119,11 @@ class MainWindow(QMainWindow):
 
         self.photo = PhotoView(self.posing)
         self.photo.on_edit_finished = self.start_search
+        # a drag's moves solved in a second process (app/drag_solver.py), started on
+        # the first drag
+        self.drag_solver = DragSolver(ch, prior, self)
+        self.drag_solver.failed.connect(lambda m: self.show_error(ConstraintError(m)))
+        self.photo.drag_move = self.drag_solver.move
         self.photo.on_landmark_menu = lambda *a: self._run(self.landmark_menu, *a)
         self.view3d = View3D(self.posing)
         split = QSplitter(Qt.Horizontal)
@@ -1521,9 +1527,15 @@ class MainWindow(QMainWindow):
             return
         self.autosave_timer.stop()
         self.release_renderers()
-        self.detect.close()
-        self.worker.shutdown()  # no waiting: finished results are already stored
+        self.stop_processes()
         super().closeEvent(event)
+
+    def stop_processes(self) -> None:
+        """End the detection, search and drag processes and their reader threads (no
+        waiting: finished results are already stored)."""
+        self.detect.close()
+        self.worker.shutdown()
+        self.drag_solver.shutdown()
 
 
 def _is_file(p: Path) -> bool:

@@ -34,6 +34,8 @@ class SearchWorker(QObject):
     the GUI thread, in submission order."""
 
     done = Signal(object, object, object)
+    #: the process has loaded the character and the prior and compiled its solver
+    ready = Signal()
     _reply = Signal(object)  # from the reader thread
 
     def __init__(self, ch: Any, prior: Any, parent: QObject | None = None) -> None:
@@ -44,7 +46,14 @@ class SearchWorker(QObject):
         self._busy: tuple[Any, SearchRequest] | None = None
         self._retried: SearchRequest | None = None  # resubmitted once after a crash
         self._readers: list[threading.Thread] = []
+        self._ready: subprocess.Popen | None = None  # the process that said ready
         self._reply.connect(self._on_reply)
+
+    @property
+    def is_ready(self) -> bool:
+        """Whether the running process has said it is ready (a first request sent
+        before then waits for its start, about 1 s)."""
+        return self._proc is not None and self._ready is self._proc and self._proc.poll() is None
 
     # ------------------------------------------------------------------ process
     def start(self) -> None:
@@ -67,6 +76,8 @@ class SearchWorker(QObject):
                 msg = read_message(proc.stdout)
             except Exception:  # EOF: the process ended (closed, or it died)
                 msg = ("ended", proc)
+            if msg[0] == "ready":
+                msg = ("ready", proc)
             try:
                 self._reply.emit(msg)
             except RuntimeError:  # the window (and this worker) are gone
@@ -133,6 +144,11 @@ class SearchWorker(QObject):
 
     def _on_reply(self, msg: Any) -> None:
         kind, payload = msg
+        if kind == "ready":
+            if payload is self._proc:
+                self._ready = payload
+                self.ready.emit()
+            return
         if kind == "ended":
             if payload is self._proc:
                 self._proc = None

@@ -122,6 +122,20 @@ class SearchRequest:
     adopt: bool = True
 
 
+@dataclass
+class DragRequest:
+    """A snapshot for one mouse move's warm solve (:func:`drag_solve`): the window
+    solves a drag in a separate process, so the GUI thread only draws."""
+
+    constraints: dict
+    #: the pose on screen when asked: the warm start, and the check that nothing else
+    #: moved the pose before the answer came (:meth:`Posing.offer_drag`)
+    x: np.ndarray
+    options: SolveOptions
+    owner: int
+    drag: int  # which drag of that photo (an answer never lands on a later drag)
+
+
 class Posing:
     """The editing model of one photo (see the module docstring)."""
 
@@ -153,6 +167,7 @@ class Posing:
         self._undo: list[_State] = []
         self._redo: list[_State] = []
         self._drag: tuple[str, str] | None = None  # (landmark, constraint id)
+        self._drags = 0  # drags begun (DragRequest.drag)
         self._drag_state: _State | None = None
         self._token = next(_TOKENS)
         #: the joint the user turns (a CMU joint name), see :meth:`select_joint`
@@ -393,6 +408,7 @@ class Posing:
             self._touched()
             self.changed.emit("constraints")
         self._drag = (name, cid)
+        self._drags += 1
 
     def pick_click(self, pixel: Sequence[float], radius: float) -> str | None:
         """The id of the click on a non-landmark point (a detector's neck or nose) whose
@@ -407,25 +423,60 @@ class Posing:
                 best, dist = c.id, d
         return best
 
-    def drag_to(self, pixel: Sequence[float]) -> SolveResult | None:
-        """Move the dragged point's target and warm-solve: the pose follows the mouse."""
+    def drag_to(self, pixel: Sequence[float], solve: bool = True) -> SolveResult | None:
+        """Move the dragged point's target and warm-solve: the pose follows the mouse.
+        ``solve=False`` only moves the target (the window solves the move in its drag
+        process: :meth:`drag_request`, :meth:`offer_drag`)."""
         if self._drag is None:
             raise ConstraintError("no drag in progress (call begin_drag first)")
         self.cset.update(self._drag[1], target=tuple(pixel))
         self._touched()
         self.changed.emit("drag")
-        # a bounded step per mouse move: the next move continues from this pose, and a
-        # target dragged out of reach would otherwise cost the full iteration cap each
-        # time (``posetrace bench drag``); release finishes the solve
+        return self.solve_move() if solve else None
+
+    def solve_move(self) -> SolveResult | None:
+        """Warm-solve the drag as it is, with :meth:`drag_options` (one mouse move)."""
+        if self._drag is None:
+            raise ConstraintError("no drag in progress (call begin_drag first)")
         full = self.solver.options
-        # the proportions stay as they are while dragging (refitted on release)
-        self.solver.options = replace(
-            full, max_iterations=min(DRAG_ITERATIONS, full.max_iterations), fit_proportions=False
-        )
+        self.solver.options = self.drag_options()
         try:
             return self.solve()
         finally:
             self.solver.options = full
+
+    def drag_options(self) -> SolveOptions:
+        """The solver's options for one mouse move: a bounded step (the next move
+        continues from this pose, and a target dragged out of reach would otherwise
+        cost the full iteration cap each time: ``posetrace bench drag``), the
+        proportions as they are (refitted on release, which also solves in full)."""
+        full = self.solver.options
+        return replace(
+            full, max_iterations=min(DRAG_ITERATIONS, full.max_iterations), fit_proportions=False
+        )
+
+    def drag_request(self) -> DragRequest | None:
+        """A snapshot of the drag as it is now for :func:`drag_solve` (None: no drag, or
+        nothing to solve)."""
+        if self._drag is None or not self.cset.enabled():
+            return None
+        return DragRequest(
+            self.cset.to_dict(), self.x.copy(), self.drag_options(), self._token, self._drags
+        )
+
+    def offer_drag(self, request: DragRequest, result: SolveResult) -> bool:
+        """Take a drag solve computed for ``request`` if it is still this drag and the
+        pose on screen is still the one it started from (an undo, a Tab or a later
+        answer moved it otherwise); returns whether it was taken."""
+        if (
+            self._drag is None
+            or request.owner != self._token
+            or request.drag != self._drags
+            or not np.array_equal(request.x, self.x)
+        ):
+            return False
+        self._adopt(result)
+        return True
 
     def end_drag(self) -> None:
         if self._drag is None:
@@ -1169,6 +1220,30 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
         raise ConstraintError(
             f"the search failed on these constraints ({type(exc).__name__}); a sigma or "
             "focal length far out of range?"
+        ) from exc
+
+
+_DRAG_SOLVER: list[Solver] = []  # the drag process's solver, kept between moves
+
+
+def drag_solve(ch: Character, prior: Any, request: DragRequest) -> SolveResult:
+    """One mouse move's warm solve for a snapshot (in the window's drag process): the
+    same solve :meth:`Posing.drag_to` makes, on a solver kept between calls (its
+    figures' solvers and compiled kernels stay warm)."""
+    if not _DRAG_SOLVER or _DRAG_SOLVER[0].ch is not ch or _DRAG_SOLVER[0].prior is not prior:
+        _DRAG_SOLVER[:] = [Solver(ch, prior, request.options)]
+    solver = _DRAG_SOLVER[0]
+    solver.options = request.options
+    cset = ConstraintSet.from_dict(request.constraints, ch, "drag")
+    sk.rederive_sketches(cset)
+    try:
+        return solver.solve(cset, x0=request.x)
+    except ConstraintError:
+        raise
+    except Exception as exc:  # as Posing.solve says it
+        raise ConstraintError(
+            f"the solver failed on these constraints ({type(exc).__name__}: {exc}); "
+            "a sigma or focal length far out of range?"
         ) from exc
 
 

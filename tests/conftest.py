@@ -1,4 +1,5 @@
-"""Shared test fixtures: headless Qt/EGL, and the raw-data skip.
+"""Shared test fixtures: headless Qt/EGL, the raw-data skip, the default character
+(``ch``) and the shipped prior (``prior``), each loaded once per run.
 
 Tests that need the raw CMU data use the ``cmu_data`` fixture (or the
 ``needs_data`` marker); they skip with a clear reason when the data is absent,
@@ -22,6 +23,21 @@ needs_data = pytest.mark.skipif(
     not DATA_DIR.is_dir(),
     reason=f"raw CMU motion-capture data not found at {DATA_DIR} (set POSETRACE_DATA)",
 )
+
+
+@pytest.fixture(scope="session")
+def ch():
+    from core.skeleton import default_character
+
+    return default_character()
+
+
+@pytest.fixture(scope="session")
+def prior():
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+
+    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture(scope="session")

@@ -18,21 +18,9 @@ from PySide6.QtTest import QTest  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
 from core.constraints import DEFAULT_SIGMA  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
 from core.sample import sample_poses  # noqa: E402
 from core.session import Session  # noqa: E402
-from core.skeleton import PHOTO_JOINTS, default_character  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import PHOTO_JOINTS  # noqa: E402
 
 
 @pytest.fixture
@@ -231,7 +219,7 @@ def test_export_and_session_round_trip(tmp_path, qtbot, win, ch, prior, photo, d
     w2.actions["open_session"].trigger()
     assert len(w2.posing.cset) == 1
     assert np.allclose(w2.posing.x, win.posing.x)
-    w2.worker.shutdown()
+    w2.stop_processes()
 
 
 def test_bad_files_are_refused_with_the_reason(tmp_path, win, dialogs):
@@ -489,7 +477,7 @@ def test_a_new_session_takes_no_results_from_the_old_ones_solve_all(
 
 def test_closing_the_window_frees_gl_and_stops_reader_threads(qtbot, win, ch, prior, dialogs):
     """Quit frees every GL context (3D view, thumbnails, camera view) and joins the
-    threads that read the search and detection processes: a thread left emitting into
+    threads that read the search, drag and detection processes: a thread left emitting into
     the window while Qt deletes it, or a context freed by a finalizer at interpreter
     exit, ended ``posetrace`` with a segfault (exit -11) after Quit, once in CI."""
     import threading
@@ -503,8 +491,10 @@ def test_closing_the_window_frees_gl_and_stops_reader_threads(qtbot, win, ch, pr
     qtbot.waitUntil(lambda: win.posing_tools.strip._renderer is not None, timeout=20_000)
     qtbot.waitUntil(lambda: win.posing_tools.camera_view._renderer is not None, timeout=20_000)
     assert win.view3d._renderer is not None
-    readers = list(win.worker._readers)
-    assert readers and all(t.is_alive() for t in readers)
+    win.drag_solver.start()
+    qtbot.waitUntil(lambda: win.drag_solver.ready, timeout=60_000)
+    readers = list(win.worker._readers) + list(win.drag_solver.process._readers)
+    assert len(readers) >= 2 and all(t.is_alive() for t in readers)
     dialogs.answer("question", "discard")
     assert win.close()
     assert win.view3d._renderer is None

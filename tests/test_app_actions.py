@@ -36,25 +36,14 @@ from PySide6.QtWidgets import QApplication, QDockWidget, QToolBar, QWidgetAction
 from app.main_window import MainWindow, menu_actions  # noqa: E402
 from core import kinematics as K  # noqa: E402
 from core.camera import PinholeCamera  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
+from core.resources import resource_path  # noqa: E402
 from core.session import Session  # noqa: E402
-from core.skeleton import PHOTO_JOINTS, default_character  # noqa: E402
+from core.skeleton import PHOTO_JOINTS  # noqa: E402
 
 SAMPLE = resource_path("photos/mannequin_kick.jpg")
 
 #: Qt messages of the offscreen platform that say nothing about posetrace
 BENIGN_QT = ("propagateSizeHints", "QFont::", "Cannot create window: no screens")
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 def truth_clicks(ch) -> dict[str, np.ndarray]:
@@ -398,7 +387,7 @@ def test_every_action_does_something_observable(qtbot, ch, prior, tmp_path, dial
         if win is not None and win.isVisible():
             win.session.path = None
             win.session._saved_revision = win.session._revision  # closing asks nothing
-            win.worker.shutdown()
+            win.stop_processes()
     print(f"\n{state}: {len(done)} actions did something\n" + "\n".join(done))
     assert not raised, "actions that raised or made Qt warn:\n" + "\n".join(raised)
     assert not silent, "actions that did nothing a person can see:\n" + "\n".join(silent)
@@ -444,5 +433,5 @@ def test_every_shortcut_reaches_its_action(qtbot, ch, prior, tmp_path, dialogs):
             missed.append(f"{key} ({text}): triggered {hits or 'nothing'}")
     if win.isVisible():
         win.session._saved_revision = win.session._revision  # closing asks nothing
-        win.worker.shutdown()
+        win.stop_processes()
     assert not missed, "keys that did not reach their action:\n" + "\n".join(missed)

@@ -20,22 +20,10 @@ from PySide6.QtCore import Qt  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
 from core.errors import SessionError  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
+from core.resources import resource_path  # noqa: E402
 from core.session import Session  # noqa: E402
-from core.skeleton import default_character  # noqa: E402
 
 SAMPLE = resource_path("photos/mannequin_kick.jpg")
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture
@@ -45,7 +33,7 @@ def win(qtbot, ch, prior):
     w.show()
     qtbot.waitExposed(w)
     yield w
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 def _photos(tmp_path, n=2):
@@ -152,7 +140,7 @@ def test_a_moved_photo_is_drawn_missing_and_located_again(tmp_path, qtbot, ch, p
     w.actions["quit"].trigger()
     assert not w.isVisible()
     assert Session.load(path, ch).resolve_image(0) == moved  # saved on the way out
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs on this system")
@@ -169,4 +157,4 @@ def test_a_session_photo_that_is_a_fifo_does_not_hang_the_window(tmp_path, qtbot
     qtbot.addWidget(w)
     assert w.index == 0 and "unreadable" in w.statusBar().currentMessage()
     assert w.photos.item(0).data(Qt.UserRole) == "missing"
-    w.worker.shutdown()
+    w.stop_processes()

@@ -18,21 +18,9 @@ from PySide6.QtTest import QTest  # noqa: E402
 from app.constraints_panel import LEVEL_COLOURS, RESIDUAL  # noqa: E402
 from app.main_window import MainWindow  # noqa: E402
 from app.solver_panel import RATIO_CAP  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
-from core.skeleton import default_character  # noqa: E402
+from core.resources import resource_path  # noqa: E402
 
 SAMPLE = resource_path("photos/mannequin_kick.jpg")
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture
@@ -44,7 +32,7 @@ def win(qtbot, ch, prior, dialogs):
     qtbot.waitExposed(w)
     w.actions["sample"].trigger()
     yield w
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 def _screen(win, name):

@@ -18,21 +18,8 @@ from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QWidgetAction  # noqa: E402
 
 from app.main_window import MainWindow, menu_actions  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
-from core.skeleton import default_character  # noqa: E402
 
 TOP = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture
@@ -42,7 +29,7 @@ def win(qtbot, ch, prior):
     w.show()
     qtbot.waitExposed(w)
     yield w
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 def _keys(a) -> list[str]:

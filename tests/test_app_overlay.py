@@ -21,19 +21,7 @@ from PySide6.QtTest import QTest  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
 from app.photo_view import LEFT, RIGHT, side_colour  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
-from core.skeleton import LANDMARKS, default_character  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import LANDMARKS  # noqa: E402
 
 
 def _window(qtbot, ch, prior, dialogs, tmp_path, bgr=(128, 128, 128)):
@@ -90,7 +78,7 @@ def test_every_grabbable_point_is_drawn_in_its_colour(qtbot, ch, prior, dialogs,
         assert p.pick(px[name], 2.0 * r) == name
     gone = set(LANDMARKS) - set(win.photo.handles())
     assert not gone
-    win.worker.shutdown()
+    win.stop_processes()
 
 
 def test_a_clicked_point_keeps_its_colour_with_a_ring(qtbot, ch, prior, dialogs, tmp_path):
@@ -112,7 +100,7 @@ def test_a_clicked_point_keeps_its_colour_with_a_ring(qtbot, ch, prior, dialogs,
     ]
     hits = sum(np.abs(np.asarray(c, int) - _rgb(RIGHT)).sum() < 90 for c in around)
     assert hits >= 12, "a ring in the point's colour marks it clicked"
-    win.worker.shutdown()
+    win.stop_processes()
 
 
 def test_handles_scale_with_the_screen(qtbot, ch, prior, dialogs, tmp_path):
@@ -123,7 +111,7 @@ def test_handles_scale_with_the_screen(qtbot, ch, prior, dialogs, tmp_path):
     assert view.handle_radius("left_knee") == pytest.approx(2 * r1)
     assert view._scene_radius() == pytest.approx(2 * pick1)
     assert view.handle_radius("left_toe") < view.handle_radius("left_knee")
-    win.worker.shutdown()
+    win.stop_processes()
 
 
 def test_hovering_a_point_names_it(qtbot, ch, prior, dialogs, tmp_path):
@@ -146,7 +134,7 @@ def test_hovering_a_point_names_it(qtbot, ch, prior, dialogs, tmp_path):
     after = _grab(win)
     label = np.abs(after.astype(int) - before.astype(int)).sum(2)[y - 40 : y, x + 8 : x + 120]
     assert (label > 60).sum() > 100  # the name's box is drawn beside the point
-    win.worker.shutdown()
+    win.stop_processes()
 
 
 def test_lines_show_on_a_photo_of_their_own_colour(qtbot, ch, prior, dialogs, tmp_path):
@@ -162,7 +150,7 @@ def test_lines_show_on_a_photo_of_their_own_colour(qtbot, ch, prior, dialogs, tm
         row = img[int(y), int(x) - 8 : int(x) + 9]
         dark += int((row.sum(1) < 200).any())
     assert dark >= 8
-    win.worker.shutdown()
+    win.stop_processes()
 
 
 def test_save_picture_writes_the_photo_with_the_overlay_and_the_3d_view(
@@ -180,7 +168,7 @@ def test_save_picture_writes_the_photo_with_the_overlay_and_the_3d_view(
     right = img[:, 960:]
     assert right.std() > 5  # the 3D view, not blank
     assert "shot.png" in win.statusBar().currentMessage()
-    win.worker.shutdown()
+    win.stop_processes()
 
 
 DPR_PROBE = r"""

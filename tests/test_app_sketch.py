@@ -17,9 +17,6 @@ import pytest  # noqa: E402
 
 from core.errors import SketchError  # noqa: E402
 from core.posing import Posing  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
-from core.skeleton import default_character  # noqa: E402
 
 PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
 LIMB_JOINTS = {
@@ -28,16 +25,6 @@ LIMB_JOINTS = {
     "left_arm": ("left_shoulder", "left_elbow", "left_wrist"),
     "right_arm": ("right_shoulder", "right_elbow", "right_wrist"),
 }
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 def polyline(points, n=20) -> list[tuple[float, float]]:
@@ -126,7 +113,7 @@ def win(qtbot, ch, prior, tmp_path, dialogs):
     w.activateWindow()
     w.photo.setFocus()
     yield w
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 def _draw(win, stroke):

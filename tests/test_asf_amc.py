@@ -20,12 +20,7 @@ from core.mocap import amc as amc_mod
 from core.mocap.amc import bind_amc, parse_amc
 from core.mocap.asf import parse_asf
 from core.mocap.retarget import amc_to_poses
-from core.skeleton import build_character, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
+from core.skeleton import build_character
 
 
 @pytest.fixture(scope="module")

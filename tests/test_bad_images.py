@@ -198,4 +198,4 @@ def test_the_window_refuses_a_huge_photo_without_decoding_it(tmp_path, qtbot):
     assert w.index == 0 and "unreadable (JPEG of 32000x32000 pixels" in msg, msg
     assert time.perf_counter() - t0 < 30.0
     assert MAX_DECODED_MIB * 2**20 >= limits.MAX_IMAGE_PIXELS * 4  # Qt may read what we allow
-    w.worker.shutdown()
+    w.stop_processes()

@@ -15,12 +15,6 @@ import synth
 import core.fileio as fileio
 from core.cli import main
 from core.dataset import PoseDatabase
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 @pytest.fixture

@@ -18,12 +18,6 @@ from core.kinematics import forward_batch
 from core.mocap.bvh import read_bvh
 from core.mocap.figures import figure_bvh
 from core.mocap.retarget import bvh_to_poses
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def run(capsys, *args) -> tuple[int, str, str]:

@@ -15,12 +15,7 @@ from core.posing import default_camera
 from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import LANDMARKS, PHOTO_JOINTS, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
+from core.skeleton import LANDMARKS, PHOTO_JOINTS
 
 
 @pytest.fixture(scope="module")

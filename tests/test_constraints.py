@@ -24,11 +24,6 @@ from core.skeleton import default_character
 from core.solver import Problem
 
 
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
 @pytest.fixture()
 def cam():
     return PinholeCamera.for_image(1280, 960, target=(0.0, 0.9, 0.0))

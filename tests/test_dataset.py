@@ -31,12 +31,6 @@ from core.errors import DatasetError
 from core.export import write_character_bvh
 from core.skeleton import Character, default_character
 
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
 # --------------------------------------------------------------------------- the folder
 
 GOOD = {"77/77_01.amc", "77/77_02.amc", "78/78_01.bvh", "salsa/salsa_03.bvh"}

@@ -30,11 +30,6 @@ needs_photos = pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
 def sample_people():
     if not D.available():
         pytest.skip(D.install_hint())

@@ -19,22 +19,9 @@ from PySide6.QtTest import QTest  # noqa: E402
 from app.main_window import MainWindow  # noqa: E402
 from core import detect as D  # noqa: E402
 from core.constraints import Point2D  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
-from core.skeleton import default_character  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "resources" / "photos" / "mannequin_kick.jpg"
 needs_detector = pytest.mark.skipif(not D.available(), reason=D.install_hint())
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture(autouse=True)

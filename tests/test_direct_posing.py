@@ -12,20 +12,8 @@ from core import mirror
 from core.constraints import Orientation3D, Point2D
 from core.errors import ConstraintError
 from core.posing import Posing
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import PHOTO_JOINTS
 
 
 def angle_deg(A, B) -> float:

@@ -15,15 +15,10 @@ from core import eval_photo as EP
 from core import kinematics as K
 from core.errors import MocapFormatError
 from core.mocap.asf import parse_asf
-from core.skeleton import LABELLED_JOINTS, LANDMARKS, MOCAP_PHOTO_POINTS, default_character
+from core.skeleton import LABELLED_JOINTS, LANDMARKS, MOCAP_PHOTO_POINTS
 from core.subjects import load_subject_characters, subject_character
 
 PHOTOS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "photos"
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def scaled(ch, legs: float = 0.9, arms: float = 1.1):

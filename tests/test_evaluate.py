@@ -13,12 +13,6 @@ from core.dataset import PoseDatabase
 from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def test_pa_mpjpe_ignores_a_similarity_transform(ch):

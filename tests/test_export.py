@@ -16,12 +16,6 @@ from core.fileio import atomic_open, atomic_write_bytes, atomic_write_text
 from core.kinematics import forward_batch
 from core.mocap.bvh import read_bvh
 from core.mocap.retarget import bvh_to_poses
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 @pytest.fixture(scope="module")

@@ -22,12 +22,7 @@ from core.kinematics import forward, forward_batch, local_rotations_batch
 from core.mocap.bvh import bvh_local_transforms, bvh_world_transforms, read_bvh
 from core.mocap.retarget import bvh_to_poses, standard_tpose, zero_pose_geometry
 from core.mocap.schemes import map_skeleton
-from core.skeleton import Character, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
+from core.skeleton import Character
 
 
 @pytest.fixture(scope="module")

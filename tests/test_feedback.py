@@ -10,19 +10,6 @@ from core import feedback as F
 from core.constraints import Distance3D, Orientation2D, Point2D
 from core.errors import ConstraintError
 from core.posing import NEXT_LANDMARK, Posing
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture

@@ -25,12 +25,6 @@ from core.mocap.bvh import parse_bvh
 from core.mocap.figures import FIGURES, figure_bvh, humanoid
 from core.mocap.retarget import _slerp_world, bvh_to_poses, project_joint, standard_tpose
 from core.mocap.schemes import load_joint_map, match_skeleton
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def upright_poses(ch, rng, n: int, spread: float = 0.5) -> np.ndarray:

@@ -24,7 +24,6 @@ from core.mocap.bvh import parse_bvh
 from core.mocap.figures import FIGURES, figure_bvh
 from core.mocap.retarget import bvh_to_poses
 from core.mocap.schemes import load_joint_map
-from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
 from core.skeleton import default_character
 from core.solver import SolveOptions, Solver
@@ -129,11 +128,6 @@ def test_fuzz_model_sidecar(tmp_path_factory, text):
     cfg = TrainConfig(n_components=int(info["n_components"]), n_factors=int(info["n_factors"]))
     recon = next(iter(info.get("recon", {}).values()), None)
     assert "|" in grid_markdown([GridRow(cfg, info, recon)])
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @fuzz_settings(6)

@@ -17,11 +17,6 @@ from core.session import Session
 from core.skeleton import default_character
 
 
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
 def _image(path, w=640, h=480):
     assert cv2.imwrite(str(path), np.full((h, w, 3), 90, np.uint8))
     return path
@@ -205,7 +200,6 @@ def test_the_users_clicks_win_over_imported_keypoints():
     from core.camera import PinholeCamera
     from core.constraints import ConstraintSet, Point2D
     from core.keypoints import apply_to_set
-    from core.skeleton import default_character
 
     ch = default_character()
     cset = ConstraintSet(ch, {"photo": PinholeCamera.for_image(640, 480)})

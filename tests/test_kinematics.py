@@ -6,12 +6,7 @@ import numpy as np
 import pytest
 
 from core import kinematics as K
-from core.skeleton import LANDMARKS, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
+from core.skeleton import LANDMARKS
 
 
 def random_pose(ch, rng, wide: bool = False) -> np.ndarray:

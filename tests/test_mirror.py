@@ -12,22 +12,10 @@ import pytest
 from core import kinematics as K
 from core import mirror
 from core.joint_fit import fit_coordinates, local_rotation
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS, Character, default_character
+from core.skeleton import PHOTO_JOINTS, Character
 
 DATABASE = Path(__file__).resolve().parents[2] / "poses.npz"  # posetrace data build ... -o
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture(scope="module")

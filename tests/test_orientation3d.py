@@ -12,16 +12,10 @@ from core import kinematics as K
 from core.constraints import ConstraintSet, Orientation3D, Point3D, constraint_from_dict
 from core.errors import ConstraintError
 from core.rotations import rotvec_to_matrix
-from core.skeleton import default_character
 from core.solver import Problem, Solver
 
 #: a ball joint, a hinge, a saddle, the root, the spine, the head, and a landmark
 JOINTS = ("lhumerus", "rtibia", "lfoot", "root", "thorax", "head", "left_elbow")
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def random_pose(ch, rng):

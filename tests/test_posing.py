@@ -10,20 +10,8 @@ import pytest
 from core.constraints import DEFAULT_SIGMA
 from core.errors import ConstraintError
 from core.posing import ADOPT_RELATIVE_GAIN, PHOTO, Posing, default_camera, search
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import PHOTO_JOINTS
 
 
 @pytest.fixture

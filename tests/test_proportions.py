@@ -16,7 +16,6 @@ from core.cli import main
 from core.constraints import ConstraintSet, Point2D
 from core.errors import ConstraintError
 from core.evaluate import pa_mpjpe
-from core.prior import load_prior
 from core.proportions import (
     HEIGHT,
     KEYS,
@@ -38,7 +37,7 @@ from core.proportions import (
     standard_of,
     standing_height,
 )
-from core.resources import DEFAULT_PRIOR, resource_path
+from core.resources import resource_path
 from core.skeleton import LANDMARKS, PHOTO_JOINTS, default_character
 from core.solver import SolveOptions, Solver
 
@@ -50,11 +49,6 @@ SEEN = ("torso", "pelvis", "shoulders", "upper_arm", "forearm", "thigh", "shin")
 @pytest.fixture(scope="module")
 def std():
     return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 def _pose(ch, seed):

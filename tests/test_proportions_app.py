@@ -18,21 +18,9 @@ from PySide6.QtTest import QTest  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
 from core import kinematics as K  # noqa: E402
-from core.prior import load_prior  # noqa: E402
 from core.proportions import Proportions, sample_proportions, scaled_character  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
 from core.sample import sample_poses  # noqa: E402
-from core.skeleton import PHOTO_JOINTS, default_character  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import PHOTO_JOINTS  # noqa: E402
 
 
 def _photo(tmp_path, name="toy.png"):

@@ -18,16 +18,10 @@ import pytest  # noqa: E402
 from app.render3d import BACKGROUND, COLOURS, SkeletonRenderer  # noqa: E402
 from core import kinematics as K  # noqa: E402
 from core.camera import OrbitCamera  # noqa: E402
-from core.skeleton import default_character  # noqa: E402
 
 W, H = 480, 360
 FRONT = OrbitCamera(azimuth=0.0, elevation=0.0, distance=3.5, target=(0.0, 0.9, 0.0))
 BG = np.array(BACKGROUND) * 255.0
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 @pytest.fixture(scope="module")

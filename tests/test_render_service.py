@@ -101,4 +101,4 @@ def test_while_dragging_no_frame_is_rendered_on_the_gui_thread(qtbot, monkeypatc
     qtbot.waitUntil(lambda: not win.view3d._small and not overlay._small, timeout=10_000)
     win.wait_for_search(60_000)
     win.session.path = None
-    win.worker.shutdown()
+    win.stop_processes()

@@ -41,12 +41,6 @@ from core.mocap.retarget import (
     tpose,
 )
 from core.mocap.sources import iter_source_files
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def max_joint_error(ch, X, Y) -> float:

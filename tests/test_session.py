@@ -19,12 +19,6 @@ from core.constraints import Point2D
 from core.errors import SessionError
 from core.mocap.bvh import read_bvh
 from core.session import Session
-from core.skeleton import default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def _image(path, w=640, h=480):

@@ -16,8 +16,6 @@ from core import kinematics as K
 from core.constraints import ConstraintSet, Orientation2D, Point2D
 from core.errors import SketchError
 from core.evaluate import random_camera
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
 from core.skeleton import LIMBS, default_character
 from core.sketch import (
     LIMB_ALGORITHM,
@@ -33,16 +31,6 @@ from core.sketch import (
 )
 from core.sketch_eval import StrokeNoise, hint_pose, synth_limb_stroke, synth_spine_stroke
 from core.solver import Solver
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 def _pose(ch, prior, seed: int) -> np.ndarray:

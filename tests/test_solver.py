@@ -13,20 +13,8 @@ from core.cli import main
 from core.constraints import ConstraintSet, Point2D, Point3D
 from core.errors import ConstraintError
 from core.evaluate import TABLE1_POINTS, mpjpe
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
-from core.skeleton import PHOTO_JOINTS, default_character
+from core.skeleton import PHOTO_JOINTS
 from core.solver import SolveOptions, Solver
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture(scope="module")

@@ -17,22 +17,9 @@ from core.camera import PinholeCamera
 from core.cli import main
 from core.constraints import ConstraintSet, Point2D, Point3D
 from core.errors import ConstraintError
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
-from core.skeleton import default_character
 from core.solver import SolveOptions, Solver
 
 FIVE = ("head", "neck", "pelvis", "left_wrist", "right_wrist")
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 def camera(fx: float = 1600.0) -> PinholeCamera:

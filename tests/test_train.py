@@ -23,16 +23,10 @@ from core.prior.mfa import MFA
 from core.prior_features import layout_for, pose_features
 from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import FOOT_POINTS, sample_poses, upright_rotation
-from core.skeleton import default_character
 from core.train import portable_path, sidecar_path
 
 #: (subject, poses) of each synthetic clip; 02 is a test subject (core.dataset).
 CLIPS = (("01", 150), ("03", 150), ("02", 100))
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
 
 
 def make_db(ch, rng, clips=CLIPS) -> PoseDatabase:

@@ -19,11 +19,6 @@ from core.fileio import atomic_write_text
 from core.skeleton import PHOTO_JOINTS, default_character
 
 
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
 def _photo_set(ch) -> dict:
     """14 clicks of the neutral pose standing in front of the default photo camera."""
     cam = PinholeCamera.for_image(1280, 960, target=(0.0, 0.9, 0.0))

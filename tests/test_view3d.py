@@ -19,20 +19,9 @@ from app.render3d import BACKGROUND  # noqa: E402
 from core import kinematics as K  # noqa: E402
 from core.camera import OrbitCamera  # noqa: E402
 from core.errors import CameraError  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
+from core.resources import resource_path  # noqa: E402
 from core.sample import sample_poses  # noqa: E402
-from core.skeleton import Character, default_character  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import Character  # noqa: E402
 
 
 def scaled_character(ch: Character, limbs: float, head: float, name: str = "") -> Character:
@@ -112,7 +101,7 @@ def window(qtbot, ch, prior):
     qtbot.waitExposed(w)
     yield w
     w.session.path = None
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 def test_photo_and_3d_view_share_the_window_equally(qtbot, window):

@@ -68,5 +68,5 @@ def bench_panel(moves: int = 100) -> dict:
     }
     win.session.path = None
     win.session._saved_revision = win.session._revision  # nothing to ask at exit
-    win.worker.shutdown()
+    win.stop_processes()
     return out
