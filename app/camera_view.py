@@ -151,7 +151,7 @@ class CameraView(QObject):
                 ("camera_view", id(self)), job, lambda res, ms: self._ready(res, ms, cam, True)
             )
             return
-        warm = self._renderer is not None and self._renderer._renderer is not None
+        warm = self._renderer is not None and self._renderer.has_context
         try:
             rgba = render_service().call(job)
         except (RuntimeError, ValueError) as exc:

@@ -167,6 +167,12 @@ class SkeletonRenderer:
             self._renderer.viewport_height = self.height
 
     @property
+    def has_context(self) -> bool:
+        """Whether its OpenGL context exists (the first frame creates it, which costs a
+        few frames' time)."""
+        return self._renderer is not None
+
+    @property
     def antialias(self) -> bool:
         """4x multisampling. On software Mesa it costs about 2.5x the frame time, so the
         view may switch it off while the user drags and back on when they let go."""

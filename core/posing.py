@@ -168,6 +168,8 @@ class Posing:
         self._redo: list[_State] = []
         self._drag: tuple[str, str] | None = None  # (landmark, constraint id)
         self._drags = 0  # drags begun (DragRequest.drag)
+        #: LM iterations per mouse move (``posetrace bench drag`` lifts it for a baseline)
+        self.drag_iterations = DRAG_ITERATIONS
         self._drag_state: _State | None = None
         self._token = next(_TOKENS)
         #: the joint the user turns (a CMU joint name), see :meth:`select_joint`
@@ -452,7 +454,9 @@ class Posing:
         proportions as they are (refitted on release, which also solves in full)."""
         full = self.solver.options
         return replace(
-            full, max_iterations=min(DRAG_ITERATIONS, full.max_iterations), fit_proportions=False
+            full,
+            max_iterations=min(self.drag_iterations, full.max_iterations),
+            fit_proportions=False,
         )
 
     def drag_request(self) -> DragRequest | None:

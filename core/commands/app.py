@@ -108,7 +108,7 @@ def bench_drag(moves: int = 60) -> dict:
         if case == "14":  # the same drag without the cap per move, as the baseline
             posing.x = x_clicked.copy()
             posing.cset.update(posing.constraint_on("left_wrist"), target=tuple(start))
-            with _drag_iterations(posing.solver.options.max_iterations):
+            with _drag_iterations(posing, posing.solver.options.max_iterations):
                 w20, its20, lag20 = _drag_along(posing, path)
             out[case]["uncapped_baseline"] = {
                 "warm_solve": _stats(w20),
@@ -153,15 +153,13 @@ def _tracking(lag: list[float]) -> dict:
 
 
 @contextlib.contextmanager
-def _drag_iterations(n: int):
+def _drag_iterations(posing, n: int):
     """The drag's iteration cap per move set to ``n`` for a baseline."""
-    import core.posing as P
-
-    old, P.DRAG_ITERATIONS = P.DRAG_ITERATIONS, n
+    old, posing.drag_iterations = posing.drag_iterations, n
     try:
         yield
     finally:
-        P.DRAG_ITERATIONS = old
+        posing.drag_iterations = old
 
 
 def _bench_figure(ch, prior, moves: int) -> dict:
