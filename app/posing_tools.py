@@ -262,16 +262,17 @@ class PosingTools(QObject):
     def mirror_pose(self) -> None:
         p = self.window.posing
         try:
-            off = p.mirror_pose()
+            n = p.mirror_pose()
         except PosetraceError as exc:
             self.window.show_error(exc)
             return
         self._status(
             "mirrored"
             + (
-                f"; the photo's {off} click(s) and lines are switched off (the mirrored figure "
-                "no longer matches the photo): tick them to fit it again, or Undo"
-                if off
+                f"; its {n} constraint(s) moved with the figure: the clicks now mark the "
+                "mirrored figure, not the person in the photo (Undo takes it back; Edit > "
+                "Swap left/right clicks fixes an annotator's side swap instead)"
+                if n
                 else ""
             ),
             12000,

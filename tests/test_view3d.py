@@ -416,7 +416,12 @@ def test_mirror_actions_from_the_edit_menu(qtbot, sample):
     p, acts = win.posing, win.posing_tools.actions
     x = p.x.copy()
     acts["mirror_pose"].trigger()
-    assert "mirrored" in win.statusBar().currentMessage()
+    msg = win.statusBar().currentMessage()
+    assert "mirrored" in msg
+    # the constraints move with the figure and stay on (the message said "switched off")
+    n = len(p.cset)
+    assert (f"its {n} constraint(s) moved with the figure" in msg) == (n > 0), msg
+    assert all(c.enabled for c in p.cset)
     P, Pm = (
         K.joint_positions(p.character, mirror.mirror_pose(p.character, x)),
         K.joint_positions(p.character, p.x),
