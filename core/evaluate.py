@@ -97,6 +97,9 @@ class EvalConfig:
     #: the honest case's thorough search (posetrace solve's): cold starts refined
     thorough_starts: int = 10
     validation: bool = False  # evaluate on VALIDATION_SUBJECTS (see the module doc)
+    #: fit the MFA on the training poses and their left/right mirror images (a
+    #: measured variant, docs/evaluation.md; the shipped prior is used unless it is refitted)
+    mirror_training: bool = False
     #: "subjects": held-out subjects (the real test); "frames": 5% random frames of all
     #: subjects held out, neighbours of every test frame in training (a diagnostic of
     #: how much the subject split costs; the paper's cross-validation did not say)
@@ -225,6 +228,7 @@ def fit_priors(
             and shipped_mfa is not None
             and cfg.split == "subjects"
             and not cfg.validation
+            and not cfg.mirror_training
         ):
             out["MFA"] = shipped_mfa
         else:
@@ -234,11 +238,21 @@ def fit_priors(
             k = getattr(shipped_mfa, "n_components", cfg.mfa_components)
             d = getattr(shipped_mfa, "n_factors", cfg.mfa_factors)
             shared = getattr(shipped_mfa, "shared_psi", True)
-            F = pose_features(db.pose_vectors[idx], layout)
+
+            def features() -> np.ndarray:
+                X = db.pose_vectors[idx]
+                if cfg.mirror_training:
+                    from core.mirror import mirror_poses
+
+                    X = np.concatenate([X, mirror_poses(ch, X)])
+                return pose_features(X, layout)
+
             out["MFA"] = cached(
                 "mfa",
-                f"k{k}d{d}{layout}{'s' if shared else 'c'}",
-                lambda: MFA(n_components=k, n_factors=d, shared_psi=shared, random_state=0).fit(F),
+                f"k{k}d{d}{layout}{'s' if shared else 'c'}{'m' if cfg.mirror_training else ''}",
+                lambda: MFA(n_components=k, n_factors=d, shared_psi=shared, random_state=0).fit(
+                    features()
+                ),
             )
     if "LPCA" in m:
         out["LPCA"] = LPCA(n_neighbors=cfg.lpca_neighbors).fit(db.pose_vectors[idx], ch)

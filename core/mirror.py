@@ -177,3 +177,11 @@ def _mirror_joints(
         q0 = out[6:][s]
         out[6 + s.start : 6 + s.stop] = fit_coordinates(ch, m, S0 @ A[j] @ S0, q0, limits=limits)
     return out
+
+
+def mirror_poses(ch: Character, X: np.ndarray) -> np.ndarray:
+    """Each pose of ``X`` (one per row) mirrored (:func:`mirror_pose`): left/right
+    augmented training data for a prior (``posetrace eval --mirror-training``). About
+    3 ms a pose."""
+    X = np.asarray(X, dtype=float)
+    return np.array([mirror_pose(ch, x) for x in X]).reshape(X.shape)

@@ -199,3 +199,13 @@ def test_names_mirror_both_ways(ch):
     assert mirror.limb_of(ch, "ltibia") == "left_leg" and mirror.limb_of(ch, "thorax") is None
     with pytest.raises(KeyError, match="unknown limb"):
         mirror.limb_joints(ch, "tail")
+
+
+def test_mirror_poses_mirrors_each_row(ch, poses):
+    X = poses[:20]
+    M = mirror.mirror_poses(ch, X)
+    assert M.shape == X.shape
+    for x, m in zip(X, M, strict=True):
+        assert np.array_equal(m, mirror.mirror_pose(ch, x))
+    assert not np.allclose(M, X)
+    assert mirror.mirror_poses(ch, X[:0]).shape == (0, X.shape[1])

@@ -168,6 +168,11 @@ def register(commands, bench) -> None:
     g.add_argument("--upright", action="store_true", help="the upright prior on the root")
     g.add_argument("--ground", action="store_true", help="the both-feet-on-the-floor prior")
     g.add_argument(
+        "--mirror-training",
+        action="store_true",
+        help="refit the MFA on the training poses plus their left/right mirror images",
+    )
+    g.add_argument(
         "--solver-camera",
         choices=["default", "focal", "true"],
         default="default",
@@ -615,6 +620,7 @@ def _honest_variant(cfg, args: argparse.Namespace):
         photo_hypotheses=getattr(args, "photo_hypotheses", 3),
         upright=UprightPrior() if getattr(args, "upright", False) else None,
         ground=GroundPrior() if getattr(args, "ground", False) else None,
+        mirror_training=bool(getattr(args, "mirror_training", False)),
     )
 
 
