@@ -1163,6 +1163,20 @@ def joint_label(ch: Character, name: str) -> str:
     for lm, (joint, where) in LANDMARKS.items():
         if joint == name and where in ("joint", "mid"):
             return lm.replace("_", " ")
+    side = {"l": "left ", "r": "right "}.get(name[:1], "")
+    rest = (
+        {
+            "hipjoint": "pelvis side",  # the bone from the pelvis's centre to the hip
+            "toes": "toes",
+            "clavicle": "collarbone",
+            "wrist": "forearm twist",  # CMU's wrist bone turns the forearm about its axis
+            "thumb": "thumb",
+        }.get(name[1:])
+        if side
+        else None
+    )
+    if rest is not None:
+        return side + rest
     return {"lowerback": "lower back", "upperback": "upper back"}.get(name, name)
 
 

@@ -273,3 +273,13 @@ def test_choose_hypothesis(ch, prior):
     assert np.allclose(p.x, p.hypotheses[i].x)
     with pytest.raises(ConstraintError, match="no alternative"):
         p.choose_hypothesis(len(p.hypotheses))
+
+
+def test_every_joint_is_named_in_words(ch):
+    """The 3D view says which joint is selected: a word, never CMU's ``lhipjoint``."""
+    from core.posing import joint_label
+
+    labels = {j.name: joint_label(ch, j.name) for j in ch.joints}
+    assert all(lab == "head" or lab != name for name, lab in labels.items()), labels
+    assert labels["lhipjoint"] == "left pelvis side" and labels["rclavicle"] == "right collarbone"
+    assert len(set(labels.values())) == len(labels)  # no two joints read the same
