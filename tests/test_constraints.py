@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from numeric import central_difference, random_pose
 
 from core import kinematics as K
 from core.camera import PinholeCamera
@@ -27,14 +28,6 @@ from core.solver import Problem
 @pytest.fixture()
 def cam():
     return PinholeCamera.for_image(1280, 960, target=(0.0, 0.9, 0.0))
-
-
-def random_pose(ch, rng):
-    x = ch.neutral_pose()
-    x[:3] += rng.normal(0, 0.2, 3)
-    x[3:6] = rng.normal(0, 0.3, 3)
-    x[6:] = rng.uniform(ch.lower, ch.upper) * 0.6
-    return x
 
 
 def every_type(cam_name="photo"):
@@ -62,14 +55,7 @@ def test_every_type_jacobian_matches_finite_differences(ch, cam):
     for _ in range(15):
         x = random_pose(ch, rng)
         r, J = pb.residuals(x)
-        Jn = np.zeros_like(J)
-        h = 1e-6
-        for i in range(ch.n_pose):
-            e = np.zeros(ch.n_pose)
-            e[i] = h
-            Jn[:, i] = (pb.residuals(x + e, jac=False)[0] - pb.residuals(x - e, jac=False)[0]) / (
-                2 * h
-            )
+        Jn = central_difference(lambda y: pb.residuals(y, jac=False)[0], x)
         assert np.abs(J - Jn).max() <= 1e-5 * max(1.0, np.abs(Jn).max())
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numeric import central_difference
 
 from core import kinematics as K
 from core.skeleton import LANDMARKS
@@ -21,14 +22,7 @@ def random_pose(ch, rng, wide: bool = False) -> np.ndarray:
 
 
 def numeric_jacobian(ch, x, pts, h=1e-6):
-    J = np.zeros((len(pts), 3, ch.n_pose))
-    for i in range(ch.n_pose):
-        e = np.zeros(ch.n_pose)
-        e[i] = h
-        J[:, :, i] = (K.point_positions(ch, x + e, pts) - K.point_positions(ch, x - e, pts)) / (
-            2 * h
-        )
-    return J
+    return central_difference(lambda y: K.point_positions(ch, y, pts), x, h)
 
 
 def all_points(ch):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numeric
 import numpy as np
 import pytest
 
@@ -19,11 +20,7 @@ JOINTS = ("lhumerus", "rtibia", "lfoot", "root", "thorax", "head", "left_elbow")
 
 
 def random_pose(ch, rng):
-    x = ch.neutral_pose()
-    x[:3] += rng.normal(0, 0.2, 3)
-    x[3:6] = rng.normal(0, 0.5, 3)
-    x[6:] = rng.uniform(ch.lower, ch.upper)
-    return x
+    return numeric.random_pose(ch, rng, lean=0.5, spread=1.0)
 
 
 def random_rotation(rng):
@@ -39,14 +36,7 @@ def test_jacobian_matches_finite_differences(ch):
     for _ in range(10):
         x = random_pose(ch, rng)
         r, J = pb.residuals(x)
-        Jn = np.zeros_like(J)
-        h = 1e-6
-        for i in range(ch.n_pose):
-            e = np.zeros(ch.n_pose)
-            e[i] = h
-            Jn[:, i] = (pb.residuals(x + e, jac=False)[0] - pb.residuals(x - e, jac=False)[0]) / (
-                2 * h
-            )
+        Jn = numeric.central_difference(lambda y: pb.residuals(y, jac=False)[0], x)
         assert np.abs(J - Jn).max() <= 1e-5 * max(1.0, np.abs(Jn).max())
         # a coordinate of a joint that does not move the frame has a zero column
         assert np.all(J[:9, 6:][:, ch.coords_of("rtibia")] == 0.0)
@@ -156,11 +146,7 @@ def test_fit_proportions_leave_an_orientation_unchanged(ch):
     assert J.shape == (9 * len(JOINTS), ch.n_pose + fit.n)
     assert np.abs(r - pb.residuals(x, jac=False)[0]).max() < 1e-12  # scales change nothing
     assert np.abs(J[:, ch.n_pose :]).max() < 1e-9
-    h = 1e-6
-    for i in range(0, ch.n_pose, 5):
-        e = np.zeros(ch.n_pose)
-        e[i] = h
-        fd = (pb.residuals(x + e, False, fit, z)[0] - pb.residuals(x - e, False, fit, z)[0]) / (
-            2 * h
-        )
-        assert np.abs(J[:, i] - fd).max() <= 1e-5 * max(1.0, np.abs(fd).max())
+    cols = range(0, ch.n_pose, 5)
+    fd = numeric.central_difference(lambda y: pb.residuals(y, False, fit, z)[0], x, columns=cols)
+    for k, i in enumerate(cols):
+        assert np.abs(J[:, i] - fd[:, k]).max() <= 1e-5 * max(1.0, np.abs(fd[:, k]).max())
