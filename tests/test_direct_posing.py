@@ -12,20 +12,8 @@ from core import mirror
 from core.constraints import Orientation3D, Point2D
 from core.errors import ConstraintError
 from core.posing import Posing
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS, default_character
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import PHOTO_JOINTS
 
 
 def angle_deg(A, B) -> float:
@@ -285,3 +273,13 @@ def test_choose_hypothesis(ch, prior):
     assert np.allclose(p.x, p.hypotheses[i].x)
     with pytest.raises(ConstraintError, match="no alternative"):
         p.choose_hypothesis(len(p.hypotheses))
+
+
+def test_every_joint_is_named_in_words(ch):
+    """The 3D view says which joint is selected: a word, never CMU's ``lhipjoint``."""
+    from core.posing import joint_label
+
+    labels = {j.name: joint_label(ch, j.name) for j in ch.joints}
+    assert all(lab == "head" or lab != name for name, lab in labels.items()), labels
+    assert labels["lhipjoint"] == "left pelvis side" and labels["rclavicle"] == "right collarbone"
+    assert len(set(labels.values())) == len(labels)  # no two joints read the same

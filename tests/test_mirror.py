@@ -12,22 +12,10 @@ import pytest
 from core import kinematics as K
 from core import mirror
 from core.joint_fit import fit_coordinates, local_rotation
-from core.prior import load_prior
-from core.resources import DEFAULT_PRIOR, resource_path
 from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS, Character, default_character
+from core.skeleton import PHOTO_JOINTS, Character
 
 DATABASE = Path(__file__).resolve().parents[2] / "poses.npz"  # posetrace data build ... -o
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
 
 
 @pytest.fixture(scope="module")
@@ -211,3 +199,13 @@ def test_names_mirror_both_ways(ch):
     assert mirror.limb_of(ch, "ltibia") == "left_leg" and mirror.limb_of(ch, "thorax") is None
     with pytest.raises(KeyError, match="unknown limb"):
         mirror.limb_joints(ch, "tail")
+
+
+def test_mirror_poses_mirrors_each_row(ch, poses):
+    X = poses[:20]
+    M = mirror.mirror_poses(ch, X)
+    assert M.shape == X.shape
+    for x, m in zip(X, M, strict=True):
+        assert np.array_equal(m, mirror.mirror_pose(ch, x))
+    assert not np.allclose(M, X)
+    assert mirror.mirror_poses(ch, X[:0]).shape == (0, X.shape[1])

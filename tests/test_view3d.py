@@ -19,20 +19,9 @@ from app.render3d import BACKGROUND  # noqa: E402
 from core import kinematics as K  # noqa: E402
 from core.camera import OrbitCamera  # noqa: E402
 from core.errors import CameraError  # noqa: E402
-from core.prior import load_prior  # noqa: E402
-from core.resources import DEFAULT_PRIOR, resource_path  # noqa: E402
+from core.resources import resource_path  # noqa: E402
 from core.sample import sample_poses  # noqa: E402
-from core.skeleton import Character, default_character  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def ch():
-    return default_character()
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_prior(resource_path(DEFAULT_PRIOR))
+from core.skeleton import Character  # noqa: E402
 
 
 def scaled_character(ch: Character, limbs: float, head: float, name: str = "") -> Character:
@@ -112,7 +101,7 @@ def window(qtbot, ch, prior):
     qtbot.waitExposed(w)
     yield w
     w.session.path = None
-    w.worker.shutdown()
+    w.stop_processes()
 
 
 def test_photo_and_3d_view_share_the_window_equally(qtbot, window):
@@ -427,7 +416,12 @@ def test_mirror_actions_from_the_edit_menu(qtbot, sample):
     p, acts = win.posing, win.posing_tools.actions
     x = p.x.copy()
     acts["mirror_pose"].trigger()
-    assert "mirrored" in win.statusBar().currentMessage()
+    msg = win.statusBar().currentMessage()
+    assert "mirrored" in msg
+    # the constraints move with the figure and stay on (the message said "switched off")
+    n = len(p.cset)
+    assert (f"its {n} constraint(s) moved with the figure" in msg) == (n > 0), msg
+    assert all(c.enabled for c in p.cset)
     P, Pm = (
         K.joint_positions(p.character, mirror.mirror_pose(p.character, x)),
         K.joint_positions(p.character, p.x),
