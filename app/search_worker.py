@@ -76,10 +76,8 @@ class SearchWorker(QObject):
                 msg = read_message(proc.stdout)
             except Exception:  # EOF: the process ended (closed, or it died)
                 msg = ("ended", proc)
-            if msg[0] == "ready":
-                msg = ("ready", proc)
-            try:
-                self._reply.emit(msg)
+            try:  # with the process it came from: a late reply of an old one is dropped
+                self._reply.emit((msg[0], msg[1], proc))
             except RuntimeError:  # the window (and this worker) are gone
                 return
             if msg[0] == "ended":
@@ -143,14 +141,14 @@ class SearchWorker(QObject):
                 self._finish(SearchError(f"the search process ended ({exc})"))
 
     def _on_reply(self, msg: Any) -> None:
-        kind, payload = msg
+        kind, payload, proc = msg
         if kind == "ready":
-            if payload is self._proc:
-                self._ready = payload
+            if proc is self._proc:
+                self._ready = proc
                 self.ready.emit()
             return
         if kind == "ended":
-            if payload is self._proc:
+            if proc is self._proc:
                 self._proc = None
                 if self._busy is not None:
                     tag, request = self._busy
@@ -163,6 +161,8 @@ class SearchWorker(QObject):
                         self._busy = (tag, request)
                         self._finish(SearchError("the search process ended twice on this request"))
             return
+        if proc is not self._proc or self._busy is None:
+            return  # the answer of a process shut down (or replaced) since it was asked
         self._finish(payload if kind == "ok" else SearchError(payload))
 
     def _finish(self, out: Any) -> None:

@@ -176,3 +176,23 @@ def test_until_the_drag_process_is_ready_or_if_it_dies_moves_are_solved_here(
     assert "error" not in win.statusBar().currentMessage().lower()
     win.session.path = None
     win.stop_processes()
+
+
+def test_an_answer_that_arrives_after_shutdown_is_dropped(qtbot, ch, prior, clicked):
+    """The reader thread may have queued a reply just before the window shut the process
+    down (Quit, a test's teardown): it is dropped, not finished against nothing (it
+    raised in the event loop once, in test_detect_app's teardown)."""
+    from app.search_worker import SearchWorker
+
+    w = SearchWorker(ch, prior)
+    done = []
+    w.done.connect(lambda *a: done.append(a))
+    w.start()
+    qtbot.waitUntil(lambda: w.is_ready, timeout=60_000)
+    clicked.begin_drag("left_wrist")
+    w.submit("drag", clicked.drag_request())
+    proc = w._proc
+    w.shutdown()
+    w._reply.emit(("ok", None, proc))  # what the reader thread had queued
+    qtbot.wait(50)
+    assert done == [] and w.pending() == 0
