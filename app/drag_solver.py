@@ -10,7 +10,7 @@ answer put on screen (:meth:`core.posing.Posing.drag_request` and
 :meth:`~core.posing.Posing.offer_drag`).  The pose then follows the mouse one solve
 behind, and the window draws at its own rate whatever the solver costs.
 
-The process starts on the first drag; until it has said it is ready (about 1 s), and
+The process starts on the first drag; until it has said it is ready (1-3 s), and
 if it fails, the moves are solved on the GUI thread as before.  The release solves in
 full on the GUI thread (:meth:`~core.posing.Posing.end_drag`): what the user lets go
 of is the solver's final answer, not the last move's.
@@ -67,7 +67,7 @@ class DragSolver(QObject):
             return
         if not self.process.pending():  # a no-op once it runs; one that dies while
             self.process.start()  # busy is restarted by the worker, its move retried
-        if not self.process.is_ready:  # starting (about 1 s): this move solved here
+        if not self.process.is_ready:  # starting (1-3 s): this move solved here
             posing.drag_to(pixel)
             return
         posing.drag_to(pixel, solve=False)

@@ -92,9 +92,9 @@ class PhotoView(QGraphicsView):
         self._hover: str | None = None
         self._ui_scale: float | None = None  # None: from the screen (tests set it)
         self._panning: QPointF | None = None
-        #: (posing, pixel) for each mouse move of a drag: the window's DragSolver solves
-        #: it in its process; None: solved here (Posing.drag_to)
-        self.drag_move: Callable[[Posing, tuple[float, float]], None] | None = None
+        #: (posing, pixel) for each mouse move of a drag: solved here (Posing.drag_to),
+        #: or the window's DragSolver.move, which solves it in its process
+        self.drag_move: Callable[[Posing, tuple[float, float]], object] = Posing.drag_to
         self.set_posing(posing)
 
     # ------------------------------------------------------------------ model
@@ -221,10 +221,7 @@ class PhotoView(QGraphicsView):
             self.verticalScrollBar().setValue(self.verticalScrollBar().value() - int(d.y()))
             return
         if self.posing.dragging:
-            if self.drag_move is not None:
-                self._guard(lambda: self.drag_move(self.posing, (pos.x(), pos.y())))
-            else:
-                self._guard(lambda: self.posing.drag_to((pos.x(), pos.y())))
+            self._guard(lambda: self.drag_move(self.posing, (pos.x(), pos.y())))
         elif self._stroke:
             self._stroke.append((pos.x(), pos.y()))
         elif event.buttons() == Qt.NoButton:  # hovering (a press that did nothing: no)

@@ -5,7 +5,7 @@ The solver is Python and numba code that holds the GIL: a search on a worker *th
 median (review measurement, 14 clicks held).  A separate process runs on the other
 core instead.  It is a plain ``python -m app._search_child`` (not multiprocessing,
 whose spawn re-runs the caller's main script), started once with the character and
-the prior (about 1 s with numba's cached kernels) and then fed one
+the prior (1.3-2.9 s to ready with numba's cached kernels, measured on a busy machine) and then fed one
 :class:`core.posing.SearchRequest` at a time.  The queue stays here, so queued
 requests can be dropped (a newer edit supersedes them) before they cost anything.
 """
@@ -52,7 +52,7 @@ class SearchWorker(QObject):
     @property
     def is_ready(self) -> bool:
         """Whether the running process has said it is ready (a first request sent
-        before then waits for its start, about 1 s)."""
+        before then waits for its start, 1-3 s)."""
         return self._proc is not None and self._ready is self._proc and self._proc.poll() is None
 
     # ------------------------------------------------------------------ process

@@ -648,15 +648,7 @@ class Posing:
         if not self.cset.enabled():
             self.result = None
             return None
-        try:
-            res = self.solver.solve(self.cset, x0=None if cold else self.x)
-        except ConstraintError:
-            raise
-        except Exception as exc:  # e.g. a sigma of 1e-9 makes the normal equations singular
-            raise ConstraintError(
-                f"the solver failed on these constraints ({type(exc).__name__}: {exc}); "
-                "a sigma or focal length far out of range?"
-            ) from exc
+        res = solve_or_say(self.solver, self.cset, None if cold else self.x)
         self._adopt(res)
         return res
 
@@ -1254,11 +1246,18 @@ def drag_solve(ch: Character, prior: Any, request: DragRequest) -> SolveResult:
     solver.options = request.options
     cset = ConstraintSet.from_dict(request.constraints, ch, "drag")
     sk.rederive_sketches(cset)
+    return solve_or_say(solver, cset, request.x)
+
+
+def solve_or_say(solver: Solver, cset: ConstraintSet, x0: np.ndarray | None) -> SolveResult:
+    """``solver.solve(cset, x0=x0)``, a numerical failure said in words as a
+    ConstraintError (e.g. a sigma of 1e-9 makes the normal equations singular): the
+    window's solves and the drag process's say it alike."""
     try:
-        return solver.solve(cset, x0=request.x)
+        return solver.solve(cset, x0=x0)
     except ConstraintError:
         raise
-    except Exception as exc:  # as Posing.solve says it
+    except Exception as exc:
         raise ConstraintError(
             f"the solver failed on these constraints ({type(exc).__name__}: {exc}); "
             "a sigma or focal length far out of range?"
