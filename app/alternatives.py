@@ -106,6 +106,10 @@ class AlternativesStrip(QWidget):
         for b in self.buttons:  # gone now, not at the next turn of the event loop
             self._group.removeButton(b)
             self._row.removeWidget(b)
+            # hidden first: a visible widget taken out of its parent becomes a window
+            # of its own for a moment, which took the main window's activation and
+            # with it every keyboard shortcut (after Ctrl+M, until the user clicked)
+            b.hide()
             b.setParent(None)
             b.deleteLater()
         self.buttons = []
