@@ -627,6 +627,13 @@ class SolveOptions:
     #: the multi-start and depth-flip search's convergence test (relative energy
     #: decrease); the poses it keeps are then refined to ``tol_energy``
     search_tol_energy: float = 1e-4
+    #: a cold search for several hypotheses looks for its minima with the 2D points'
+    #: sigmas raised to at least this many pixels, then refines each minimum at the
+    #: points' own sigmas (None: search at the own sigmas). Tight clicks (the window's 2
+    #: px) make the search bend the body to meet each click's few pixels of error and
+    #: rank the minima by that; at 4 px it ranks them by the pose. Chosen on the
+    #: validation subjects' honest photo case, docs/evaluation.md
+    search_sigma_px: float | None = 4.0
 
 
 @dataclass
@@ -676,6 +683,30 @@ class SolveResult:
         if self.hypotheses:
             d["hypotheses"] = [h.to_dict(ch) for h in self.hypotheses]
         return d
+
+
+def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | None:
+    """A copy of ``cset`` whose enabled 2D points have sigma >= ``sigma_px``; None when
+    no point is tighter (or no floor is set)."""
+    if not sigma_px:
+        return None
+    tight = [c.id for c in cset.enabled() if c.kind == "point2d" and c.sigma < sigma_px]
+    if not tight:
+        return None
+    loose = _copy_set(cset)
+    for cid in tight:
+        loose.update(cid, sigma=float(sigma_px))
+    return loose
+
+
+def _copy_set(cset: ConstraintSet) -> ConstraintSet:
+    return ConstraintSet.from_dict(cset.to_dict(), cset.character, "search")
+
+
+def _with_proportions(cset: ConstraintSet, p: Proportions) -> ConstraintSet:
+    out = _copy_set(cset)
+    out.set_proportions(p)
+    return out
 
 
 class _Param:
@@ -950,28 +981,72 @@ class Solver:
     ) -> SolveResult:
         """Best pose for the constraint set. ``x0``: warm start (dragging); ``starts``:
         explicit cold-start poses (default: the prior's component means)."""
+        return self._run(cset, x0, hypotheses, starts)
+
+    def _run(self, cset, x0, hypotheses, starts) -> SolveResult:
         sub = self._solver_for(cset.proportions)
         if sub is not self:  # the figure's own proportions
             if self._deadline is None:
-                return sub.solve(cset, x0=x0, hypotheses=hypotheses, starts=starts)
+                return sub._run(cset, x0, hypotheses, starts)
             self._share_run(sub)  # inside a running solve: its deadline and warnings
             try:
-                return sub.solve(cset, x0=x0, hypotheses=hypotheses, starts=starts)
+                return sub._run(cset, x0, hypotheses, starts)
             finally:
                 sub._deadline = None
         outer = self._deadline is None
+        loose = None
+        if outer and x0 is None and hypotheses > 1:
+            loose = _loosened(cset, self.options.search_sigma_px)
         if outer:  # not called from inside another solve: this one's cap starts now
             # (less the last 2%: what follows the search, the result's energies and
             # the choice of distinct hypotheses, takes at most that)
             self._deadline = time.perf_counter() + 0.98 * self.options.max_seconds
             self._notes = []
         try:
-            res = self._solve_fit(cset, x0, hypotheses, starts)
+            if loose is not None:
+                res = self._search_loose(cset, loose, hypotheses, starts)
+            else:
+                res = self._solve_fit(cset, x0, hypotheses, starts)
         finally:
             if outer:
                 self._deadline = None
         res.warnings = list(self._notes)
         return res
+
+    def _search_loose(self, cset, loose, hypotheses, starts) -> SolveResult:
+        """The search on ``loose`` (the 2D points' sigmas raised), each of its minima then
+        refined on ``cset`` itself (a warm solve; with Fit proportions from the minimum's
+        own figure), ranked by ``cset``'s energy. Within the running solve's time cap:
+        past it, a minimum is kept as found, with ``cset``'s energy."""
+        t0 = time.perf_counter()
+        end = self._deadline
+        if end is not None:  # the search's share of the cap; the rest refines its minima
+            self._deadline = t0 + 0.9 * (end - t0)
+        try:
+            # (two more minima than asked: refined on cset, some become the same)
+            res = self._run(loose, None, hypotheses + 2, starts)
+        finally:
+            self._deadline = end
+        out, limited = [], res.time_limited
+        for h in res.hypotheses or [res]:
+            if self._late(t0):
+                energy, terms = self.energy(cset, h.x, h.proportions)
+                out.append(replace(h, energy=energy, energies=terms, hypotheses=[]))
+                limited = True
+                continue
+            cs = cset
+            if h.proportions is not None and cset.proportions is not None:
+                cs = _with_proportions(cset, h.proportions.with_fit(cset.proportions.fit))
+            r = self._run(cs, h.x, 1, None)
+            out.append(replace(r, start=h.start))
+            limited = limited or r.reason == "time limit"
+        out = self._distinct(sorted(out, key=lambda r: r.energy), hypotheses)
+        return replace(
+            out[0],
+            hypotheses=out if res.hypotheses else [],
+            time_limited=limited,
+            seconds=time.perf_counter() - t0,
+        )
 
     def _solve_fit(self, cset, x0, hypotheses, starts) -> SolveResult:
         fit = self._fit_block(cset)
@@ -1055,7 +1130,7 @@ class Solver:
         results = []
         planned = cands[:n_refine]
         l2 = pb.without_robust() if self.options.robust_from_l2 else None
-        tried = 0
+        tried, cut_short = 0, False
         srch = self._searcher()  # looser convergence; _solve_fit polishes what is kept
         if probe is not None and probe[0] > 0 and len(planned) > probe[1]:
             # successive halving: a few iterations for every start, the lowest go on
@@ -1069,6 +1144,9 @@ class Solver:
             probed.sort(key=lambda r: _score(r.energy))
             planned = planned[:tried]
             for r in self._distinct(probed, probe[1]):
+                if results and self._late(t0):  # (each refine would stop at once)
+                    cut_short = True
+                    break
                 x = r.x
                 if l2 is not None:
                     x = srch._refine(l2, cset, param, x, r.start).x
@@ -1081,7 +1159,9 @@ class Solver:
                 if l2 is not None:  # graduated: the least-squares basin first, then robust
                     x = srch._refine(l2, cset, param, x, name).x
                 results.append(srch._refine(pb, cset, param, x, name))
-        limited = tried < len(planned) or any(r.reason == "time limit" for r in results)
+        limited = (
+            cut_short or tried < len(planned) or any(r.reason == "time limit" for r in results)
+        )
         finite = [r for r in results if math.isfinite(r.energy)]
         if not finite:
             raise self._nonfinite(pb, cset, results[0].x)

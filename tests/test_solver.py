@@ -290,3 +290,40 @@ def test_cli_searches_depth_flips_unless_told_not_to(ch, tmp_path, capsys, poses
     assert flips["energy"] <= plain["energy"] + 1e-9
     assert main(["solve", str(f), "--hypotheses", "0"]) == 2
     assert "--hypotheses must be >= 1" in capsys.readouterr().err
+
+
+def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior, poses):
+    # 2 px clicks: the thorough search finds its minima with the clicks at 4 px
+    # (SolveOptions.search_sigma_px), then each is refined on the user's own set
+    from core.proportions import Proportions
+    from core.solver import _loosened
+
+    cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
+    before = cs.to_dict()
+    loose = _loosened(cs, 4.0)
+    assert [c.sigma for c in loose] == [4.0] * len(cs)
+    assert _loosened(cs, 2.0) is None and _loosened(cs, None) is None
+    for fit in (False, True):
+        if fit:
+            cs.set_proportions(Proportions.from_preset("adult", fit=True))
+        solver = Solver(ch, prior, SolveOptions(candidates=10))
+        r = solver.solve(cs, hypotheses=3)
+        assert cs.to_dict() == {
+            **before,
+            **({"proportions": cs.proportions.to_dict()} if fit else {}),
+        }
+        hyps = r.hypotheses or [r]
+        energies = [h.energy for h in hyps]
+        assert energies == sorted(energies) and r.energy == energies[0]
+        for h in hyps:  # the energies are the user's set's (2 px), not the search's
+            e, _ = solver.energy(cs, h.x, h.proportions)
+            assert e == pytest.approx(h.energy, rel=1e-6, abs=1e-6)
+        # and each is a minimum of the user's set: a warm solve from it gains nothing
+        again = solver.solve(cs if not fit else _refit(cs, r.proportions), x0=r.x)
+        assert again.energy >= r.energy - 1e-3 * abs(r.energy) - 1e-3
+
+
+def _refit(cs, p):
+    from core.solver import _with_proportions
+
+    return _with_proportions(cs, p.with_fit(True))
