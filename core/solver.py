@@ -627,12 +627,12 @@ class SolveOptions:
     #: the multi-start and depth-flip search's convergence test (relative energy
     #: decrease); the poses it keeps are then refined to ``tol_energy``
     search_tol_energy: float = 1e-4
-    #: a cold search for several hypotheses looks for its minima with the 2D points'
-    #: sigmas raised to at least this many pixels, then refines each minimum at the
-    #: points' own sigmas (None: search at the own sigmas). Tight clicks (the window's 2
-    #: px) make the search bend the body to meet each click's few pixels of error and
-    #: rank the minima by that; at 4 px it ranks them by the pose. Chosen on the
-    #: validation subjects' honest photo case, docs/evaluation.md
+    #: a cold solve looks for its minima with the 2D points' sigmas raised to at least
+    #: this many pixels, then refines each minimum at the points' own sigmas (None:
+    #: search at the own sigmas). Tight clicks (the window's 2 px) make the search bend
+    #: the body to meet each click's few pixels of error and rank the minima by that; at
+    #: 4 px it ranks them by the pose. Chosen on the validation subjects' honest photo
+    #: case, docs/evaluation.md
     search_sigma_px: float | None = 4.0
 
 
@@ -995,7 +995,7 @@ class Solver:
                 sub._deadline = None
         outer = self._deadline is None
         loose = None
-        if outer and x0 is None and hypotheses > 1:
+        if outer and x0 is None:  # a cold solve
             loose = _loosened(cset, self.options.search_sigma_px)
         if outer:  # not called from inside another solve: this one's cap starts now
             # (less the last 2%: what follows the search, the result's energies and
@@ -1023,8 +1023,9 @@ class Solver:
         if end is not None:  # the search's share of the cap; the rest refines its minima
             self._deadline = t0 + 0.9 * (end - t0)
         try:
-            # (two more minima than asked: refined on cset, some become the same)
-            res = self._run(loose, None, hypotheses + 2, starts)
+            # (for several, two more minima than asked: refined on cset, some of them
+            # become the same)
+            res = self._run(loose, None, hypotheses + 2 if hypotheses > 1 else 1, starts)
         finally:
             self._deadline = end
         out, limited = [], res.time_limited
