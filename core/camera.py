@@ -176,8 +176,11 @@ class PinholeCamera:
         s(self, "_RT", np.ascontiguousarray(R.T))
         s(self, "_R01", R[:2].copy())
         s(self, "_R2", R[2].copy())
-        s(self, "_f", np.array([self.fx, self.fy]))
-        s(self, "_c", np.array([self.cx, self.cy]))
+        f, c = np.array([self.fx, self.fy]), np.array([self.cx, self.cy])
+        f.flags.writeable = False
+        c.flags.writeable = False
+        s(self, "_f", f)
+        s(self, "_c", c)
         s(self, "znear", _positive("znear", self.znear))
         s(self, "zfar", _positive("zfar", self.zfar))
         if self.zfar <= self.znear:
@@ -248,6 +251,16 @@ class PinholeCamera:
     def focal(self) -> float:
         """Focal length in pixels (``fx``; equal to ``fy`` for square pixels)."""
         return self.fx
+
+    @property
+    def focal_xy(self) -> np.ndarray:
+        """(fx, fy), read-only (the compiled projection kernels take it as it is)."""
+        return self._f
+
+    @property
+    def principal_point(self) -> np.ndarray:
+        """(cx, cy), read-only."""
+        return self._c
 
     @property
     def K(self) -> np.ndarray:

@@ -158,7 +158,7 @@ class _Points2D(_Term):
             r = np.empty(self.rows)
             Jr = np.empty((self.rows, J.shape[2])) if jac else _NO_ROWS
             _SK.points2d(
-                P, J, self.idx, cam.R, cam.t, cam._f, cam._c, self.targets, self.w,
+                P, J, self.idx, cam.R, cam.t, cam.focal_xy, cam.principal_point, self.targets, self.w,
                 MIN_DEPTH, jac, r, Jr,
             )  # fmt: skip
             return r, (Jr if jac else None)
