@@ -685,12 +685,23 @@ class SolveResult:
         return d
 
 
+#: the ``source`` of a detector's points (core.detect.SOURCE; not imported: MediaPipe)
+DETECT_SOURCE = "detect"
+
+
 def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | None:
     """A copy of ``cset`` whose enabled 2D points have sigma >= ``sigma_px``; None when
-    no point is tighter (or no floor is set)."""
+    no point is tighter (or no floor is set). A detector's points keep theirs: their
+    sigmas already come from its confidence, and raising them moved the solved pose
+    2 px further from the labels on the shared photos (14.2 -> 16.2 px,
+    ``posetrace eval --detect``)."""
     if not sigma_px:
         return None
-    tight = [c.id for c in cset.enabled() if c.kind == "point2d" and c.sigma < sigma_px]
+    tight = [
+        c.id
+        for c in cset.enabled()
+        if c.kind == "point2d" and c.sigma < sigma_px and c.source != DETECT_SOURCE
+    ]
     if not tight:
         return None
     loose = _copy_set(cset)

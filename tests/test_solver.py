@@ -327,3 +327,18 @@ def _refit(cs, p):
     from core.solver import _with_proportions
 
     return _with_proportions(cs, p.with_fit(True))
+
+
+def test_a_detectors_points_keep_their_own_sigma_in_the_search(ch, poses):
+    from core.detect import SOURCE
+    from core.solver import DETECT_SOURCE, _loosened
+
+    assert DETECT_SOURCE == SOURCE
+    cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
+    for c in list(cs)[:5]:
+        cs.update(c.id, source=DETECT_SOURCE)
+    loose = _loosened(cs, 4.0)
+    assert [c.sigma for c in loose] == [2.0] * 5 + [4.0] * (len(cs) - 5)
+    for c in list(cs)[5:]:
+        cs.update(c.id, source=DETECT_SOURCE)
+    assert _loosened(cs, 4.0) is None
