@@ -26,7 +26,7 @@ from PySide6.QtGui import QAction, QColor, QKeySequence, QPen
 from PySide6.QtWidgets import QGraphicsItem
 
 from core import detect as D
-from core.constraints import ConstraintSet, Point2D
+from core.constraints import Point2D
 from core.errors import PosetraceError
 
 DETECTED = QColor(0, 190, 220)
@@ -334,7 +334,7 @@ class DetectController(QObject):
         p = D.choose(people, self.person.get(path, "largest"))
         cons = D.to_constraints(w.character, p, "photo", self.min_confidence, self.depth)
         if i == w.index:
-            cset = ConstraintSet.from_dict(w.posing.cset.to_dict(), w.character)
+            cset = w.posing.cset.copy()
             D.apply_to_set(cset, cons)
             w.posing.replace_constraints(cset, "detect keypoints")
             w.start_search()

@@ -509,6 +509,11 @@ def constraint_from_dict(d: Mapping, where: str = "constraint") -> Constraint:
 # --- the set ------------------------------------------------------------------------
 
 
+#: the ``source`` of a detector's points (:mod:`core.detect`): the solver's search
+#: leaves their sigmas, which come from the detector's confidence, as they are
+DETECT_SOURCE = "detect"
+
+
 @dataclass
 class ConstraintSet:
     """Constraints plus the cameras they refer to and the prior weight.
@@ -662,6 +667,20 @@ class ConstraintSet:
         from core.proportions import scaled_character
 
         return scaled_character(self.character, self.proportions)
+
+    def copy(self) -> ConstraintSet:
+        """An independent copy (its own constraints, cameras and sketches, no listeners):
+        for a solve on a variant of the set (held joints, other sigmas or proportions)
+        without re-validating what was validated when it was added."""
+        out = ConstraintSet(
+            self.character,
+            dict(self.cameras),
+            self.prior_weight,
+            copy.deepcopy(self.sketches),
+            proportions=self.proportions,
+        )
+        out._items = {k: copy.deepcopy(c) for k, c in self._items.items()}
+        return out
 
     def set_proportions(self, p: Proportions | None) -> None:
         """The figure's proportions (preset, scales, Fit proportions), or None."""

@@ -859,7 +859,7 @@ class Posing:
             return self.solve()
         ch = self.character
         # a copy of the user's set (cameras, proportions, sketches), plus the holds
-        held = ConstraintSet.from_dict(self.cset.to_dict(), self._standard, "held")
+        held = self.cset.copy()
         for c in list(held):
             if not c.enabled:
                 held.remove(c.id)
@@ -1222,15 +1222,7 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
     cset = ConstraintSet.from_dict(copy.deepcopy(request.constraints), ch, "search")
     sk.rederive_sketches(cset)  # hand-written or older sketches get their constraints
     opts = SolveOptions(max_seconds=request.max_seconds, candidates=request.starts)
-    try:
-        return Solver(ch, prior, opts).solve(cset, hypotheses=max(request.hypotheses, 1))
-    except ConstraintError:
-        raise
-    except Exception as exc:  # numpy / OpenCV on out-of-range input: say it in words
-        raise ConstraintError(
-            f"the search failed on these constraints ({type(exc).__name__}); a sigma or "
-            "focal length far out of range?"
-        ) from exc
+    return solve_or_say(Solver(ch, prior, opts), cset, None, max(request.hypotheses, 1), "search")
 
 
 _DRAG_SOLVER: list[Solver] = []  # the drag process's solver, kept between moves
@@ -1249,17 +1241,24 @@ def drag_solve(ch: Character, prior: Any, request: DragRequest) -> SolveResult:
     return solve_or_say(solver, cset, request.x)
 
 
-def solve_or_say(solver: Solver, cset: ConstraintSet, x0: np.ndarray | None) -> SolveResult:
-    """``solver.solve(cset, x0=x0)``, a numerical failure said in words as a
-    ConstraintError (e.g. a sigma of 1e-9 makes the normal equations singular): the
-    window's solves and the drag process's say it alike."""
+def solve_or_say(
+    solver: Solver,
+    cset: ConstraintSet,
+    x0: np.ndarray | None,
+    hypotheses: int = 1,
+    what: str = "solver",
+) -> SolveResult:
+    """``solver.solve(cset, x0=x0, hypotheses=hypotheses)``, a numerical failure (numpy
+    or OpenCV on out-of-range input, e.g. a sigma of 1e-9 makes the normal equations
+    singular) said in words as a ConstraintError: the window's solves, its drag
+    process's and its search process's say it alike."""
     try:
-        return solver.solve(cset, x0=x0)
+        return solver.solve(cset, x0=x0, hypotheses=hypotheses)
     except ConstraintError:
         raise
     except Exception as exc:
         raise ConstraintError(
-            f"the solver failed on these constraints ({type(exc).__name__}: {exc}); "
+            f"the {what} failed on these constraints ({type(exc).__name__}: {exc}); "
             "a sigma or focal length far out of range?"
         ) from exc
 

@@ -49,6 +49,7 @@ from core import _solver_kernels as _SK
 from core import kinematics as K
 from core.camera import MIN_DEPTH, PinholeCamera
 from core.constraints import (
+    DETECT_SOURCE,
     Constraint,
     ConstraintSet,
     Direction3D,
@@ -685,10 +686,6 @@ class SolveResult:
         return d
 
 
-#: the ``source`` of a detector's points (core.detect.SOURCE; not imported: MediaPipe)
-DETECT_SOURCE = "detect"
-
-
 def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | None:
     """A copy of ``cset`` whose enabled 2D points have sigma >= ``sigma_px``; None when
     no point is tighter (or no floor is set). A detector's points keep theirs: their
@@ -704,18 +701,14 @@ def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | No
     ]
     if not tight:
         return None
-    loose = _copy_set(cset)
+    loose = cset.copy()
     for cid in tight:
         loose.update(cid, sigma=float(sigma_px))
     return loose
 
 
-def _copy_set(cset: ConstraintSet) -> ConstraintSet:
-    return ConstraintSet.from_dict(cset.to_dict(), cset.character, "search")
-
-
 def _with_proportions(cset: ConstraintSet, p: Proportions) -> ConstraintSet:
-    out = _copy_set(cset)
+    out = cset.copy()
     out.set_proportions(p)
     return out
 

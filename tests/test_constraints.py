@@ -275,3 +275,16 @@ def test_replace_source_keeps_the_users_clicks_and_unique_ids(ch, cam):
     assert [c.id for c in added] == ["k1'", "k3", "k3'"]
     assert cs["k1"].point == "left_wrist" and cs["k1"].source is None  # the user's stays
     assert len({c.id for c in cs}) == len(cs)
+
+
+def test_a_copy_is_independent_and_has_no_listeners(ch):
+    cs = ConstraintSet(ch, cameras={"photo": PinholeCamera.for_image(640, 480)})
+    cid = cs.add(Point2D(point="head", target=(320, 100), camera="photo", sigma=2.0))
+    heard = []
+    cs.changed.connect(lambda *a: heard.append(a))
+    other = cs.copy()
+    assert other.to_dict() == cs.to_dict()
+    other.update(cid, sigma=4.0, target=(1.0, 2.0))
+    other.set_camera("photo", PinholeCamera.for_image(800, 600))
+    assert cs[cid].sigma == 2.0 and tuple(cs[cid].target) == (320.0, 100.0)
+    assert cs.cameras["photo"].width == 640 and heard == []
