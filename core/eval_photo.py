@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core import kinematics as K
+from core.alignment import similarity_aligned
 from core.camera import PinholeCamera, look_at
 from core.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D, Point3D
 from core.skeleton import LABELLED_JOINTS, MOCAP_PHOTO_POINTS, Character
@@ -193,17 +194,6 @@ def score_cm(ch: Character, x: np.ndarray, case: PhotoCase) -> float:
     return 100.0 * pa_mpjpe(P, case.truth)
 
 
-def _similarity(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A mapped by the similarity that best maps it onto B (Umeyama)."""
-    ma, mb = A.mean(0), B.mean(0)
-    U, S, Vt = np.linalg.svd((A - ma).T @ (B - mb))
-    d = np.sign(np.linalg.det(U @ Vt))
-    D = np.diag([1.0, 1.0, d])
-    R = (U @ D @ Vt).T
-    s = (S * np.diag(D)).sum() / ((A - ma) ** 2).sum()
-    return s * (A - ma) @ R.T + mb
-
-
 def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False) -> float:
     """The model's floor on this case: ``ch`` fitted to the subject's 14 points in 3D
     (the truth, similarity-aligned to the model's points, as 3D targets; IK from the
@@ -213,7 +203,7 @@ def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False)
     x, body = case.x.copy(), ch
     for _ in range(rounds):
         pts = K.compile_points(body, list(MOCAP_PHOTO_POINTS))
-        targets = _similarity(case.truth, K.point_positions(body, x, pts))
+        targets = similarity_aligned(case.truth, K.point_positions(body, x, pts))
         cs = ConstraintSet(ch)
         if fit:
             from core.proportions import proportions_of
@@ -308,10 +298,11 @@ def run_hypotheses(
     prior_weight: float = 1.0,
 ) -> dict:
     """``solve(..., hypotheses=n)`` with the given options (``posetrace solve``'s thorough
-    search: 10 cold starts and the depth flips): the first (lowest energy) and the best
-    of the n hypotheses, and the search time."""
+    search: 10 cold starts and the depth flips): the first answer (the consensus of the
+    minima), the lowest-energy minimum, the best of the n hypotheses, and the search
+    time."""
     solver = Solver(ch, prior, options)
-    first, best, ms, found, first_best, limited = [], [], [], [], 0, 0
+    first, minimum, best, ms, found, first_best, limited = [], [], [], [], [], 0, 0
     for case in cases:
         cs = clicks(ch, case, cfg, prior_weight)
         t0 = time.perf_counter()
@@ -320,6 +311,8 @@ def run_hypotheses(
         hyps = r.hypotheses or [r]
         e = [score_cm(h.character(ch), h.x, case) for h in hyps]
         first.append(e[0])
+        low = hyps[0].minimum
+        minimum.append(e[0] if low is None else score_cm(low.character(ch), low.x, case))
         best.append(min(e))
         found.append(len(hyps))
         first_best += int(np.argmin(e) == 0)
@@ -327,6 +320,9 @@ def run_hypotheses(
     k = max(1, len(cases))
     return {
         "first_cm": round(float(np.mean(first)), 3),
+        # the lowest-energy minimum (the first answer before the consensus,
+        # SolveOptions.consensus_temperature)
+        "lowest_energy_cm": round(float(np.mean(minimum)), 3),
         f"best_of_{n}_cm": round(float(np.mean(best)), 3),
         "first_median_cm": round(float(np.median(first)), 3),
         f"best_of_{n}_median_cm": round(float(np.median(best)), 3),
@@ -336,6 +332,7 @@ def run_hypotheses(
         "p90_ms": round(float(np.percentile(ms, 90)), 1),
         "time_limited": round(limited / k, 4),
         "first_errors_cm": [round(float(v), 3) for v in first],
+        "lowest_energy_errors_cm": [round(float(v), 3) for v in minimum],
         "best_errors_cm": [round(float(v), 3) for v in best],
         "starts": options.candidates,
         "n": len(cases),
@@ -428,7 +425,7 @@ def case_image(
         scam = view_camera(P, w, h, az, 5.0)
         _ground(side, scam, float(P[:, 1].min()), P.mean(0))
         if sketch is not None:
-            T = _similarity(K.joint_positions(sketch, case.x), P)
+            T = similarity_aligned(K.joint_positions(sketch, case.x), P)
             uv = scam.project(T)
             for j, jt in enumerate(sketch.joints):
                 if jt.parent >= 0:

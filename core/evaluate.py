@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from core import kinematics as K
+from core.alignment import similarity_aligned
 from core.camera import PinholeCamera, look_at
 from core.constraints import ConstraintSet, Point2D, Point3D
 from core.dataset import TEST_SUBJECTS, PoseDatabase, cache_dir, train_test_split
@@ -142,14 +143,7 @@ def mpjpe(P: np.ndarray, Q: np.ndarray) -> float:
 def pa_mpjpe(P: np.ndarray, Q: np.ndarray) -> float:
     """MPJPE after the similarity transform (rotation, translation, scale) that best
     maps P onto Q (Umeyama)."""
-    mp, mq = P.mean(0), Q.mean(0)
-    A, B = P - mp, Q - mq
-    U, S, Vt = np.linalg.svd(A.T @ B)
-    d = np.sign(np.linalg.det(U @ Vt))
-    D = np.diag([1.0, 1.0, d])
-    R = (U @ D @ Vt).T
-    s = (S * np.diag(D)).sum() / (A * A).sum()
-    return mpjpe(s * A @ R.T + mq, Q)
+    return mpjpe(similarity_aligned(P, Q), Q)
 
 
 def violates_limits(ch: Character, x: np.ndarray, tol: float = 1e-6) -> bool:
@@ -374,10 +368,11 @@ def photo_hypotheses(
 ) -> dict:
     """The photo case with ``solve(..., hypotheses=n)``: how much closer the best of the
     n depth hypotheses is than the first (what a user cycling through them gains), and
-    how often the first is already the best."""
+    how often the first is already the best; the first is the consensus of the minima,
+    ``"lowest_energy_mean_cm"`` the lowest-energy minimum."""
     pts = K.compile_points(ch, list(MOCAP_PHOTO_POINTS))
     solver = Solver(ch, prior, _options(cfg))
-    first, best, got, first_best, times = [], [], [], 0, []
+    first, lowest, best, got, first_best, times = [], [], [], [], 0, []
     for x, cam in zip(X, _photo_cameras(cfg, ch, X), strict=True):
         cs = _photo_clicks(cfg, ch, x, cam, pts)
         t0 = time.perf_counter()
@@ -387,12 +382,15 @@ def photo_hypotheses(
         P = K.joint_positions(ch, x)
         e = [100 * pa_mpjpe(K.joint_positions(ch, h.x), P) for h in hyps]
         first.append(e[0])
+        low = hyps[0].minimum  # the lowest-energy minimum behind a consensus answer
+        lowest.append(e[0] if low is None else 100 * pa_mpjpe(K.joint_positions(ch, low.x), P))
         best.append(min(e))
         got.append(len(hyps))
         first_best += int(np.argmin(e) == 0)
     return {
         "n": n,
         "first_mean_cm": round(float(np.mean(first)), 3),
+        "lowest_energy_mean_cm": round(float(np.mean(lowest)), 3),
         "best_of_n_mean_cm": round(float(np.mean(best)), 3),
         "best_of_n_median_cm": round(float(np.median(best)), 3),
         "first_is_best": round(first_best / len(X), 4),
@@ -687,7 +685,8 @@ def markdown(res: dict) -> str:
             fit = ", proportions fitted" if hy.get("fit_proportions") else ""
             lines.append(
                 f"| MFA, thorough search ({hy['starts']} starts + flips{fit}) | first "
-                f"{hy['first_cm']} / best of {n} {best} | | {hy.get('floor_cm', floor)} | | | "
+                f"{hy['first_cm']} (lowest energy {hy.get('lowest_energy_cm', '')}) / best of "
+                f"{n} {best} | | {hy.get('floor_cm', floor)} | | | "
                 f"{hy['median_ms']} | |"
             )
     return "\n".join(lines)

@@ -740,7 +740,12 @@ class Posing:
         hyps = result.hypotheses or [result]
         here, terms = self.solver.energy(self.cset, self.x)
         best = hyps[0]
-        if request.adopt and best.energy < here - ADOPT_RELATIVE_GAIN * max(1.0, abs(here)):
+        gain = ADOPT_RELATIVE_GAIN * max(1.0, abs(here))
+        # a consensus first answer (SolveOptions.consensus_temperature) sits a little
+        # above the minimum it comes from and is closer to the truth than it: it replaces
+        # the pose on screen unless that one is clearly lower than its minimum
+        better = best.minimum_energy <= here + gain if best.minimum else best.energy < here - gain
+        if request.adopt and better:
             self._adopt(replace(best, hypotheses=[]))
             here, terms = best.energy, best.energies
         current = self.x
@@ -749,7 +754,9 @@ class Posing:
             on_screen = self.result
             if on_screen is None or not np.array_equal(on_screen.x, current):
                 on_screen = SolveResult(current.copy(), here, terms, 0, 0.0, True, "on screen")
-            hyps = sorted([on_screen, *hyps], key=lambda h: h.energy)
+            # the search's first answer stays first (by energy, the rest)
+            lead = [hyps[0]] if hyps[0].minimum is not None else []
+            hyps = lead + sorted([on_screen, *hyps[len(lead) :]], key=lambda h: h.energy)
         self.hypotheses = list(hyps)
         self.hypothesis_index = int(
             np.argmin([_mpjpe(self.character, h.x, current) for h in self.hypotheses])

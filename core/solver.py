@@ -47,6 +47,7 @@ from scipy.linalg.lapack import dpotrs as _potrs
 
 from core import _solver_kernels as _SK
 from core import kinematics as K
+from core.alignment import similarity_aligned
 from core.camera import MIN_DEPTH, PinholeCamera
 from core.constraints import (
     DETECT_SOURCE,
@@ -635,6 +636,15 @@ class SolveOptions:
     #: 4 px it ranks them by the pose. Chosen on the validation subjects' honest photo
     #: case, docs/evaluation.md
     search_sigma_px: float | None = 4.0
+    #: a search for several hypotheses answers first with their consensus: the
+    #: lowest-energy minimum pulled (3D points on every joint, ``consensus_sigma_m``)
+    #: towards the mean of the hypotheses' joints, each weighted by exp(-(E - E_min) /
+    #: T). The clicks stay met; the depths the clicks leave open go to what the minima
+    #: agree on, which is closer to the truth than the one minimum the prior prefers
+    #: (0.4 cm on the validation subjects' honest photos, docs/evaluation.md). None or 0:
+    #: the lowest-energy minimum first, as before
+    consensus_temperature: float | None = 10.0
+    consensus_sigma_m: float = 0.03
 
 
 @dataclass
@@ -656,6 +666,14 @@ class SolveResult:
     #: numerical failures met on the way (a PnP that could not run, singular normal
     #: equations): the pose is the best finite one found despite them
     warnings: list[str] = field(default_factory=list)
+    #: a consensus pose (:attr:`SolveOptions.consensus_temperature`): the lowest-energy
+    #: minimum it was pulled from
+    minimum: SolveResult | None = None
+
+    @property
+    def minimum_energy(self) -> float:
+        """The energy of the lowest minimum behind this pose (its own for a minimum)."""
+        return self.energy if self.minimum is None else self.minimum.energy
 
     def character(self, ch: Character) -> Character:
         """The character the pose is for (``ch`` scaled by :attr:`proportions`)."""
@@ -673,6 +691,8 @@ class SolveResult:
             "start": self.start,
             "time_limited": self.time_limited,
         }
+        if self.minimum is not None:
+            d["minimum_energy"] = self.minimum.energy
         if self.proportions is not None:
             d["proportions"] = self.proportions.to_dict()
         if self.warnings:
@@ -1011,6 +1031,8 @@ class Solver:
                 res = self._search_loose(cset, loose, hypotheses, starts)
             else:
                 res = self._solve_fit(cset, x0, hypotheses, starts)
+            if outer and x0 is None and hypotheses > 1:
+                res = self._consensus(cset, res)
         finally:
             if outer:
                 self._deadline = None
@@ -1051,6 +1073,47 @@ class Solver:
             hypotheses=out if res.hypotheses else [],
             time_limited=limited,
             seconds=time.perf_counter() - t0,
+        )
+
+    def _consensus(self, cset: ConstraintSet, res: SolveResult) -> SolveResult:
+        """``res`` with its first hypothesis replaced by the hypotheses' consensus
+        (:attr:`SolveOptions.consensus_temperature`): a warm solve from the lowest-energy
+        minimum with every joint pulled towards the weighted mean of the hypotheses'
+        joints (each similarity-aligned onto the first's: their figures may differ in
+        size), then scored on ``cset`` itself. ``res`` as it is with fewer than two
+        hypotheses, no temperature, or past the time cap."""
+        temperature, hyps = self.options.consensus_temperature, res.hypotheses
+        t0 = time.perf_counter()
+        if not temperature or len(hyps) < 2 or self._late(t0):
+            return res
+        first = hyps[0]
+        P = [K.joint_positions(h.character(self.ch), h.x) for h in hyps]
+        E = np.array([h.energy for h in hyps])
+        w = np.exp(-(E - E.min()) / temperature)
+        w /= w.sum()
+        aligned = [P[0]] + [similarity_aligned(p, P[0]) for p in P[1:]]
+        mean = sum(wi * p for wi, p in zip(w, aligned, strict=True))
+        pull = cset.copy()
+        if first.proportions is not None and cset.proportions is not None:
+            pull.set_proportions(first.proportions.with_fit(cset.proportions.fit))
+        for name, target in zip(self.ch.names, mean, strict=True):
+            pull.add(Point3D(point=name, target=target, sigma=self.options.consensus_sigma_m))
+        r = self._run(pull, first.x, 1, None)
+        energy, terms = self.energy(cset, r.x, r.proportions)
+        c = replace(
+            r,
+            energy=energy,
+            energies=terms,
+            start="consensus",
+            hypotheses=[],
+            minimum=replace(first, hypotheses=[]),
+            warnings=[],
+        )
+        return replace(
+            c,
+            hypotheses=[c, *hyps[1:]],
+            time_limited=res.time_limited or r.reason == "time limit",
+            seconds=res.seconds + time.perf_counter() - t0,
         )
 
     def _solve_fit(self, cset, x0, hypotheses, starts) -> SolveResult:

@@ -162,11 +162,16 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
     req = posing.search_request(hypotheses=3, starts=4)
     res = search(ch, prior, req)
     assert posing.offer(req, res)
-    best = res.hypotheses[0].energy
-    # on screen: the search's best, or a pose within the adoption margin of it
-    assert posing.hypotheses and posing.energy <= best + ADOPT_RELATIVE_GAIN * abs(best) + 1e-9
-    energies = [h.energy for h in posing.hypotheses]
-    assert energies == sorted(energies)
+    first = res.hypotheses[0]
+    # on screen: the search's first answer (the consensus of its minima), unless the
+    # pose there was clearly lower than the minimum that answer comes from
+    low = first.minimum_energy
+    assert posing.hypotheses and (
+        np.array_equal(posing.x, first.x) or posing.energy < low - ADOPT_RELATIVE_GAIN * abs(low)
+    )
+    assert posing.hypotheses[0] is first and first.start == "consensus"
+    energies = [h.energy for h in posing.hypotheses[1:]]
+    assert energies == sorted(energies)  # the other alternatives by energy
     if len(posing.hypotheses) > 1:
         i = posing.hypothesis_index
         j = posing.cycle_hypothesis()

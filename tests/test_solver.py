@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -306,7 +307,8 @@ def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior
     for fit in (False, True):
         if fit:
             cs.set_proportions(Proportions.from_preset("adult", fit=True))
-        solver = Solver(ch, prior, SolveOptions(candidates=10))
+        # (the minima themselves: the consensus first answer is tested below)
+        solver = Solver(ch, prior, SolveOptions(candidates=10, consensus_temperature=None))
         r = solver.solve(cs, hypotheses=3)
         assert cs.to_dict() == {
             **before,
@@ -321,6 +323,51 @@ def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior
         # and each is a minimum of the user's set: a warm solve from it gains nothing
         again = solver.solve(cs if not fit else _refit(cs, r.proportions), x0=r.x)
         assert again.energy >= r.energy - 1e-3 * abs(r.energy) - 1e-3
+
+
+def test_a_search_answers_first_with_the_consensus_of_its_minima(ch, prior, poses):
+    # SolveOptions.consensus_temperature: the lowest-energy minimum pulled towards the
+    # energy-weighted mean of the hypotheses' joints; the other hypotheses unchanged
+    from core.proportions import Proportions
+
+    for i, fit in ((3, False), (3, True), (11, False)):
+        cs, _ = points2d(ch, poses[i], cam(), sigma=2.0)
+        if fit:
+            cs.set_proportions(Proportions.from_preset("adult", fit=True))
+        before = cs.to_dict()
+        # (a generous time cap: both searches run to the end, so they find the same minima)
+        opts = SolveOptions(candidates=10, max_seconds=60.0)
+        plain = Solver(ch, prior, replace(opts, consensus_temperature=None))
+        solver = Solver(ch, prior, opts)
+        minima = plain.solve(cs, hypotheses=3)
+        r = solver.solve(cs, hypotheses=3)
+        assert cs.to_dict() == before  # the pull is on a copy
+        assert len(minima.hypotheses) >= 2, "the test needs a pose with several minima"
+        assert r.start == "consensus"
+        assert np.array_equal(r.x, r.hypotheses[0].x)
+        # the minimum it comes from is the plain search's first, and it is said
+        assert np.allclose(r.minimum.x, minima.x) and r.minimum_energy == minima.energy
+        assert r.to_dict()["minimum_energy"] == minima.energy
+        for a, b in zip(r.hypotheses[1:], minima.hypotheses[1:], strict=True):
+            assert np.allclose(a.x, b.x) and a.energy == b.energy and a.minimum is None
+        # its energy is the user's own set's, above the minimum's; the clicks stay met
+        e, _ = solver.energy(cs, r.x, r.proportions)
+        assert e == pytest.approx(r.energy, rel=1e-6, abs=1e-6)
+        assert r.energy >= minima.energy - 1e-6 * abs(minima.energy)
+        body = r.character(ch)
+        pts = [c for c in cs if c.kind == "point2d"]
+        at = K.point_positions(body, r.x, K.compile_points(body, [c.point for c in pts]))
+        got = cam().project(at)
+        assert np.max(np.linalg.norm(got - [c.target for c in pts], axis=1)) < 8.0
+        # a move of the pose, not a jump to another one: within the distinct-minimum
+        # distance of the minimum, and different from it
+        P = K.joint_positions(body, r.x)
+        Q = K.joint_positions(r.minimum.character(ch), r.minimum.x)
+        moved = np.linalg.norm(P - Q, axis=1).mean()
+        assert 1e-4 < moved < SolveOptions().distinct_mpjpe
+    # one pose asked: the lowest minimum, as before
+    one = solver.solve(cs, hypotheses=1)
+    assert one.minimum is None and one.start != "consensus"
 
 
 def _refit(cs, p):
