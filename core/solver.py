@@ -883,6 +883,8 @@ class Solver:
         if p is None or proportions_of(self.ch).key() == p.key():
             return self
         ch = scaled_character(self.ch, p)
+        if ch is self.ch:  # scales within rounding of 1: the standard figure, this one
+            return self
         subs = self.__dict__.setdefault("_scaled", {})
         sub = subs.get(p.key())
         if sub is None or sub.ch is not ch:

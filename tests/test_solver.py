@@ -389,3 +389,21 @@ def test_a_detectors_points_keep_their_own_sigma_in_the_search(ch, poses):
     for c in list(cs)[5:]:
         cs.update(c.id, source=DETECT_SOURCE)
     assert _loosened(cs, 4.0) is None
+
+
+def test_proportions_within_rounding_of_the_standard_solve_on_the_standard_figure(ch, prior, poses):
+    # a fit can end with every scale within 1e-12 of 1 but not exactly 1: that figure is
+    # the standard one (scaled_character gives it back), and the solver must not keep
+    # making a solver for it (RecursionError in Solver.energy before)
+    from core.proportions import Proportions
+
+    near = Proportions("adult", {**Proportions().scales, "height": 1.0 + 8e-13}, fit=True)
+    assert near.is_standard and near.key() != Proportions().key()
+    cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
+    cs.set_proportions(near)
+    for p in (prior, None):
+        solver = Solver(ch, p)
+        assert solver._solver_for(near) is solver
+        e, terms = solver.energy(cs, poses[3], near)
+        assert np.isfinite(e) and "point2d" in terms
+        assert np.isfinite(solver.solve(cs, x0=poses[3]).energy)
