@@ -228,11 +228,20 @@ class _Stats:
     time_limited: int = 0
     reproj: list[float] = field(default_factory=list)
     by_subject: dict[str, list[float]] = field(default_factory=dict)
+    #: with several hypotheses: the lowest-energy minimum's errors (beside the answer's)
+    lowest: list[float] = field(default_factory=list)
 
     def summary(self) -> dict:
         e = np.asarray(self.errors)
         n = max(1, len(e))
+        extra = {}
+        if self.lowest:
+            extra = {
+                "lowest_energy_cm": round(float(np.mean(self.lowest)), 3),
+                "lowest_energy_errors_cm": [round(float(v), 3) for v in self.lowest],
+            }
         return {
+            **extra,
             "mean_cm": round(float(e.mean()), 3),
             "median_cm": round(float(np.median(e)), 3),
             "median_ms": round(float(np.median(self.ms)), 2),
@@ -264,8 +273,11 @@ def run_methods(
     cfg: HonestConfig = DEFAULT,
     prior_weight: float = 1.0,
     log: Callable[[str], None] | None = None,
+    hypotheses: int = 1,
 ) -> dict:
-    """Every method on every case (same starts, same optimiser): summaries by method."""
+    """Every method on every case (same starts, same optimiser): summaries by method.
+    ``hypotheses`` > 1: the same starts with the depth flips, the first answer (the
+    consensus of the minima) scored, and beside it the lowest-energy minimum."""
     out = {}
     for name, prior in priors.items():
         st = _Stats()
@@ -273,9 +285,12 @@ def run_methods(
         for case in cases:
             cs = clicks(ch, case, cfg, prior_weight)
             t0 = time.perf_counter()
-            r = solver.solve(cs, starts=starts)
+            r = solver.solve(cs, starts=starts, hypotheses=hypotheses)
             st.ms.append((time.perf_counter() - t0) * 1e3)
             e = score_cm(r.character(ch), r.x, case)
+            if hypotheses > 1:
+                low = r.minimum or r
+                st.lowest.append(score_cm(low.character(ch), low.x, case))
             st.errors.append(e)
             st.by_subject.setdefault(case.subject, []).append(e)
             st.iterations.append(r.iterations)

@@ -512,6 +512,25 @@ def honest_photo(
         out["photo_hypotheses"]["fit_proportions"] = solve_cfg.fit_proportions
     if "MFA" in res and "IK" in res and res["IK"]["mean_cm"] > 0:
         out["photo_mfa_ik_ratio"] = round(res["MFA"]["mean_cm"] / res["IK"]["mean_cm"], 3)
+    if cfg.photo_hypotheses > 1:
+        # every method with the same starts and the depth flips: the answer is the
+        # consensus of its minima (as the window's background search gives it)
+        if cfg.log:
+            cfg.log("honest photo case, every method with the depth flips")
+        found = EP.run_methods(
+            ch, cases, priors, starts, _scene(cfg, _options(cfg)), cfg.honest,
+            cfg.prior_weight, cfg.log, hypotheses=cfg.photo_hypotheses,
+        )  # fmt: skip
+        out["photo_depth_search"] = {
+            m: {"first_cm": v["mean_cm"], "lowest_energy_cm": v["lowest_energy_cm"]}
+            for m, v in found.items()
+        }
+        out["photo_depth_search_details"] = found
+        if "MFA" in found and "IK" in found and found["IK"]["mean_cm"] > 0:
+            out["photo_depth_search_mfa_ik_ratio"] = {
+                k: round(found["MFA"][k] / found["IK"][k], 3)
+                for k in ("mean_cm", "lowest_energy_cm")
+            }
     out["photo_config"] = {
         "n_test": len(cases),
         "subjects": sorted(set(subj.tolist())),
@@ -587,6 +606,7 @@ def run(
             if skeletons:
                 hon = honest_photo(cfg, ch, db, test, skeletons, priors, starts, pool)
                 out["details"]["photo"] = hon.pop("photo_details", {})
+                out["details"]["photo_depth_search"] = hon.pop("photo_depth_search_details", {})
                 out.update(hon)
     nn = nearest_training_pose_cm(ch, db.poses[train], X[:, 6:])
     out["nearest_training_pose_cm"] = {
@@ -670,6 +690,11 @@ def markdown(res: dict) -> str:
                 f"| {m} | {h['mean_cm']} | {h['median_cm']} | {floor} | {h['converged']} | "
                 f"{h['iterations_median']} ({h['iterations_max']}) | {h['median_ms']} | "
                 f"{g(res.get('photo_ideal', {}), m)} |"
+            )
+        for m, v in res.get("photo_depth_search", {}).items():
+            lines.append(
+                f"| {m}, the same starts + depth flips | first {v['first_cm']} (lowest energy "
+                f"{v['lowest_energy_cm']}) | | {floor} | | | | |"
             )
         hy = res.get("photo_hypotheses")
         if hy:

@@ -90,6 +90,16 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
     ph = res["photo_hypotheses"]
     assert {"first_cm", "best_of_3_cm"} <= set(ph) and ph["starts"] == 10
     assert ph["best_of_3_cm"] <= ph["first_cm"] + 1e-9  # the best is never worse
+    # the first answer is the consensus of the minima; the lowest-energy one beside it
+    assert ph["lowest_energy_cm"] > 0 and len(ph["lowest_energy_errors_cm"]) == 3
+    # every method with the same starts and the depth flips, and its MFA / IK
+    ds = res["photo_depth_search"]
+    assert set(ds) == {"IK", "PPCA", "MFA"}
+    assert all(v["first_cm"] > 0 and v["lowest_energy_cm"] > 0 for v in ds.values())
+    assert res["photo_depth_search_mfa_ik_ratio"]["mean_cm"] == pytest.approx(
+        ds["MFA"]["first_cm"] / ds["IK"]["first_cm"], abs=1e-3
+    )
+    assert res["details"]["photo_depth_search"]["MFA"]["n"] == 3
     # posetrace solve's search fits the proportions: its floor (the shorter legs fitted)
     # is below the standard figure's
     assert ph["fit_proportions"] is True and 0 < ph["floor_cm"] < res["photo_floor_cm"]
@@ -106,7 +116,7 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
         res["table1"]["full"]["MFA"] / res["table1"]["full"]["IK"], abs=1e-3
     )
     md = E.markdown(res).splitlines()
-    assert md[0].startswith("| method |") and len(md) == 2 + 3 + 1 + 2 + 3 + 1
+    assert md[0].startswith("| method |") and len(md) == 2 + 3 + 1 + 2 + 3 + 3 + 1
     table1, honest = md[: 2 + 3], md[6:]
     assert all(row.count("|") == table1[0].count("|") for row in table1)
     assert all(row.count("|") == honest[0].count("|") for row in honest)
