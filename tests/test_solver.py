@@ -288,7 +288,14 @@ def test_cli_searches_depth_flips_unless_told_not_to(ch, tmp_path, capsys, poses
     assert main(["solve", str(f), "--json", "-", "--no-flips"]) == 0
     plain = json.loads(capsys.readouterr().out)
     assert "hypotheses" not in flips and "hypotheses" not in plain  # one pose asked, one given
-    assert flips["energy"] <= plain["energy"] + 1e-9
+    # the search's answer is the consensus of its minima; the lowest of them is at least
+    # as low as the plain solve's
+    assert flips["start"] == "consensus" and flips["energy"] >= flips["minimum_energy"]
+    assert flips["minimum_energy"] <= plain["energy"] + 1e-9
+    assert main(["solve", str(f), "--json", "-", "--lowest-energy"]) == 0
+    lowest = json.loads(capsys.readouterr().out)
+    assert lowest["start"] != "consensus" and "minimum_energy" not in lowest
+    assert lowest["energy"] == pytest.approx(flips["minimum_energy"], rel=1e-6)
     assert main(["solve", str(f), "--hypotheses", "0"]) == 2
     assert "--hypotheses must be >= 1" in capsys.readouterr().err
 

@@ -291,7 +291,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
             try:
                 cset = s.constraint_set(i)
                 rederive_sketches(cset)
-                # as `posetrace solve`: search 3 depth-flip hypotheses, keep the best
+                # as `posetrace solve`: search 3 depth-flip hypotheses, keep the first
+                # answer (their consensus)
                 res = solver.solve(cset, hypotheses=3)
                 # posed: solved with the figure pinned down (the window's rule too); the
                 # pose is stored with its figure's (fitted) proportions

@@ -31,6 +31,12 @@ def register(commands, bench) -> None:
         action="store_true",
         help="do not search depth-flipped limbs when asked for fewer than 3 poses (faster)",
     )
+    p.add_argument(
+        "--lowest-energy",
+        action="store_true",
+        help="answer with the lowest-energy minimum instead of the consensus of the "
+        "minima found (the default: closer to the truth on average, docs/evaluation.md)",
+    )
     p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
     p.add_argument(
         "--proportions",
@@ -271,11 +277,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise ConstraintError(f"--starts must be >= 1, got {args.starts}")
     opts = SolveOptions(max_seconds=args.max_seconds, candidates=args.starts)
+    if args.lowest_energy:
+        opts = replace(opts, consensus_temperature=None)
     if args.hypotheses < 1:
         raise ConstraintError(f"--hypotheses must be >= 1, got {args.hypotheses}")
     # search at least 3 hypotheses (depth flips of the limbs): the best of them has a
-    # lower energy than a plain solve more often than not (photo case: 3.58 against
-    # 4.37 cm PA-MPJPE, README); --no-flips for the plain solve
+    # lower energy than a plain solve more often than not, and the first answer is their
+    # consensus (SolveOptions.consensus_temperature; README); --no-flips for the plain
+    # solve
     search = args.hypotheses if args.no_flips else max(args.hypotheses, 3)
     res = Solver(ch, prior, opts).solve(cset, x0=x0, hypotheses=search)
     res = replace(res, hypotheses=res.hypotheses[: args.hypotheses] if args.hypotheses > 1 else [])
