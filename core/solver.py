@@ -645,6 +645,7 @@ class SolveOptions:
     #: the lowest-energy minimum first, as before
     consensus_temperature: float | None = 10.0
     consensus_sigma_m: float = 0.03
+    consensus_depth_only: bool = True
 
 
 @dataclass
@@ -725,6 +726,12 @@ def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | No
     for cid in tight:
         loose.update(cid, sigma=float(sigma_px))
     return loose
+
+
+def _the_photo_camera(cset: ConstraintSet) -> PinholeCamera | None:
+    """The one camera the set's enabled 2D constraints use (None: none, or several)."""
+    names = {c.camera for c in cset.enabled() if getattr(c, "camera", None) is not None}
+    return cset.cameras[names.pop()] if len(names) == 1 else None
 
 
 def _with_proportions(cset: ConstraintSet, p: Proportions) -> ConstraintSet:
@@ -1095,6 +1102,15 @@ class Solver:
         w /= w.sum()
         aligned = [P[0]] + [similarity_aligned(p, P[0]) for p in P[1:]]
         mean = sum(wi * p for wi, p in zip(w, aligned, strict=True))
+        cam = _the_photo_camera(cset)
+        if cam is not None and self.options.consensus_depth_only:
+            # along the photo's rays: each joint where the minimum sees it, at the
+            # average's depth (the clicks decide the pixels, the minima the depths)
+            c0 = P[0] @ cam.R.T + cam.t
+            cm = mean @ cam.R.T + cam.t
+            ok = (c0[:, 2] > MIN_DEPTH) & (cm[:, 2] > MIN_DEPTH)
+            c = np.where(ok[:, None], c0 * (cm[:, 2] / np.where(ok, c0[:, 2], 1.0))[:, None], cm)
+            mean = (c - cam.t) @ cam.R
         pull = cset.copy()
         if first.proportions is not None and cset.proportions is not None:
             pull.set_proportions(first.proportions.with_fit(cset.proportions.fit))
