@@ -641,10 +641,13 @@ class SolveOptions:
     #: towards the mean of the hypotheses' joints, each weighted by exp(-(E - E_min) /
     #: T). The clicks stay met; the depths the clicks leave open go to what the minima
     #: agree on, which is closer to the truth than the one minimum the prior prefers
-    #: (0.4 cm on the validation subjects' honest photos, docs/evaluation.md). None or 0:
-    #: the lowest-energy minimum first, as before
+    #: (honest photos: 0.45 and 0.38 cm on two validation samples, 0.78 on the test
+    #: subjects; docs/evaluation.md). None or 0: the lowest-energy minimum first
     consensus_temperature: float | None = 10.0
-    consensus_sigma_m: float = 0.03
+    consensus_sigma_m: float = 0.03  # metres: the pull on each joint
+    #: with one camera holding the 2D constraints, pull each joint only along that
+    #: camera's ray through the minimum's pixel (the clicks keep the pixels: 2.6 px
+    #: from 4 px clicks against 2.9 for the full 3D pull, at the same gain)
     consensus_depth_only: bool = True
 
 
@@ -1089,8 +1092,9 @@ class Solver:
         (:attr:`SolveOptions.consensus_temperature`): a warm solve from the lowest-energy
         minimum with every joint pulled towards the weighted mean of the hypotheses'
         joints (each similarity-aligned onto the first's: their figures may differ in
-        size), then scored on ``cset`` itself. ``res`` as it is with fewer than two
-        hypotheses, no temperature, or past the time cap."""
+        size; with :attr:`SolveOptions.consensus_depth_only`, the mean's depth on the
+        minimum's ray), then scored on ``cset`` itself. ``res`` as it is with fewer than
+        two hypotheses, no temperature, or past the time cap."""
         temperature, hyps = self.options.consensus_temperature, res.hypotheses
         t0 = time.perf_counter()
         if not temperature or len(hyps) < 2 or self._late(t0):
@@ -1106,11 +1110,12 @@ class Solver:
         if cam is not None and self.options.consensus_depth_only:
             # along the photo's rays: each joint where the minimum sees it, at the
             # average's depth (the clicks decide the pixels, the minima the depths)
-            c0 = P[0] @ cam.R.T + cam.t
-            cm = mean @ cam.R.T + cam.t
-            ok = (c0[:, 2] > MIN_DEPTH) & (cm[:, 2] > MIN_DEPTH)
-            c = np.where(ok[:, None], c0 * (cm[:, 2] / np.where(ok, c0[:, 2], 1.0))[:, None], cm)
-            mean = (c - cam.t) @ cam.R
+            seen = P[0] @ cam.R.T + cam.t  # camera coordinates
+            avg = mean @ cam.R.T + cam.t
+            ok = (seen[:, 2] > MIN_DEPTH) & (avg[:, 2] > MIN_DEPTH)
+            scale = avg[:, 2] / np.where(ok, seen[:, 2], 1.0)
+            on_rays = np.where(ok[:, None], seen * scale[:, None], avg)
+            mean = (on_rays - cam.t) @ cam.R
         pull = cset.copy()
         if first.proportions is not None and cset.proportions is not None:
             pull.set_proportions(first.proportions.with_fit(cset.proportions.fit))

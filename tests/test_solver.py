@@ -375,6 +375,14 @@ def test_a_search_answers_first_with_the_consensus_of_its_minima(ch, prior, pose
     # one pose asked: the lowest minimum, as before
     one = solver.solve(cs, hypotheses=1)
     assert one.minimum is None and one.start != "consensus"
+    # without a photo (3D points only) the pull is towards the mean itself
+    cs3 = ConstraintSet(ch)
+    P = K.point_positions(ch, poses[3], K.compile_points(ch, ["head", "left_wrist", "right_ankle"]))
+    for n, t in zip(["head", "left_wrist", "right_ankle"], P, strict=True):
+        cs3.add(Point3D(point=n, target=t, sigma=0.05))
+    r3 = solver.solve(cs3, hypotheses=3)
+    assert len(r3.hypotheses) >= 2  # three points leave much free: several minima
+    assert r3.start == "consensus" and r3.energy >= r3.minimum_energy - 1e-6
 
 
 def _refit(cs, p):
