@@ -128,7 +128,8 @@ def table1_table(d: dict) -> str:
 
 
 def _hypotheses(r: dict, key: str) -> str:
-    """MFA's depth hypotheses: the first (lowest energy) / the best of the three, cm."""
+    """MFA's depth hypotheses: the first answer (the consensus of the minima) / the best
+    of the three, cm."""
     if key == "photo":  # posetrace solve's thorough search
         h = r.get("photo_hypotheses") or {}
         a, b = h.get("first_cm"), h.get("best_of_3_cm")
