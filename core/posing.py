@@ -83,6 +83,11 @@ NEXT_LANDMARK: dict[str, str] = {
 #: on screen: a sudden jump to a barely better pose is worse than none.
 ADOPT_RELATIVE_GAIN = 1e-3
 
+#: A search's consensus answer (core.solver.SolveOptions.consensus_temperature) and the
+#: lowest minimum it comes from: that minimum is offered as an alternative too when the
+#: two differ by more than this (metres, mean over the joints)
+SHOWN_MINIMUM_M = 0.01
+
 #: Constraint sources that count as clicks: the user's (None), imported keypoints and
 #: the detector's points (core.detect).
 CLICK_SOURCES = (None, "keypoints", "detect")
@@ -749,14 +754,22 @@ class Posing:
             self._adopt(replace(best, hypotheses=[]))
             here, terms = best.energy, best.energies
         current = self.x
+        # the search's consensus answer stays first, the rest by energy; the lowest minimum
+        # it comes from is an alternative too when it looks different (the most natural
+        # pose by the prior)
+        lead = [hyps[0]] if hyps[0].minimum is not None else []
+        rest = list(hyps[len(lead) :])
+        if lead and _mpjpe(self.character, lead[0].minimum.x, lead[0].x) > SHOWN_MINIMUM_M:
+            rest.append(lead[0].minimum)
         # the pose on screen is one of the alternatives, whether the search found it or not
-        if all(_mpjpe(self.character, h.x, current) > self.options.distinct_mpjpe for h in hyps):
+        if all(
+            _mpjpe(self.character, h.x, current) > self.options.distinct_mpjpe for h in lead + rest
+        ):
             on_screen = self.result
             if on_screen is None or not np.array_equal(on_screen.x, current):
                 on_screen = SolveResult(current.copy(), here, terms, 0, 0.0, True, "on screen")
-            # the search's first answer stays first (by energy, the rest)
-            lead = [hyps[0]] if hyps[0].minimum is not None else []
-            hyps = lead + sorted([on_screen, *hyps[len(lead) :]], key=lambda h: h.energy)
+            rest.append(on_screen)
+        hyps = lead + sorted(rest, key=lambda h: h.energy)
         self.hypotheses = list(hyps)
         self.hypothesis_index = int(
             np.argmin([_mpjpe(self.character, h.x, current) for h in self.hypotheses])

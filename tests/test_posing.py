@@ -9,7 +9,15 @@ import pytest
 
 from core.constraints import DEFAULT_SIGMA
 from core.errors import ConstraintError
-from core.posing import ADOPT_RELATIVE_GAIN, PHOTO, Posing, default_camera, search
+from core.posing import (
+    ADOPT_RELATIVE_GAIN,
+    PHOTO,
+    SHOWN_MINIMUM_M,
+    Posing,
+    _mpjpe,
+    default_camera,
+    search,
+)
 from core.sample import sample_poses
 from core.skeleton import PHOTO_JOINTS
 
@@ -172,6 +180,9 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
     assert posing.hypotheses[0] is first and first.start == "consensus"
     energies = [h.energy for h in posing.hypotheses[1:]]
     assert energies == sorted(energies)  # the other alternatives by energy
+    # the minimum behind the consensus is offered when it looks different
+    differs = _mpjpe(ch, first.minimum.x, first.x) > SHOWN_MINIMUM_M
+    assert any(h is first.minimum for h in posing.hypotheses) == differs
     if len(posing.hypotheses) > 1:
         i = posing.hypothesis_index
         j = posing.cycle_hypothesis()
@@ -184,6 +195,34 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
     req2 = posing.search_request()
     posing.set_point2d("head", px["head"] + 5)
     assert not posing.offer(req2, res)  # the user edited meanwhile
+
+
+def test_the_lowest_minimum_is_an_alternative_beside_a_consensus_that_left_it(ch, prior):
+    # the bundled sample's clicks: two minima of nearly equal energy, so the consensus
+    # sits between them, centimetres from either (its alternatives: the consensus, the
+    # lowest minimum, the others by energy)
+    from core import kinematics as K
+    from core.camera import PinholeCamera
+    from core.resources import resource_path
+
+    photo = resource_path("photos/mannequin_kick.jpg")
+    side = json.loads(photo.with_suffix(".json").read_text())
+    truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
+    p = Posing.for_image(ch, prior, cam.width, cam.height)
+    for n in PHOTO_JOINTS:
+        p.set_point2d(n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0]))
+    req = p.search_request()
+    res = search(ch, prior, req)
+    assert res.start == "consensus" and _mpjpe(ch, res.minimum.x, res.x) > SHOWN_MINIMUM_M
+    assert p.offer(req, res)
+    assert np.array_equal(p.x, res.x)  # the consensus on screen
+    hyps = p.hypotheses
+    assert hyps[0] is res.hypotheses[0] and hyps[1] is res.minimum
+    assert [h.energy for h in hyps[1:]] == sorted(h.energy for h in hyps[1:])
+    assert len(hyps) == len(res.hypotheses) + 1
+    # Tab: the most natural pose by the prior, then back to the consensus with Shift+Tab
+    assert p.cycle_hypothesis() == 1 and np.array_equal(p.x, res.minimum.x)
+    assert p.cycle_hypothesis(-1) == 0 and np.array_equal(p.x, res.x)
 
 
 def test_export_bvh_and_constraint_files(tmp_path, ch, posing):
