@@ -289,8 +289,7 @@ def run_methods(
             st.ms.append((time.perf_counter() - t0) * 1e3)
             e = score_cm(r.character(ch), r.x, case)
             if hypotheses > 1:
-                low = r.minimum or r
-                st.lowest.append(score_cm(low.character(ch), low.x, case))
+                st.lowest.append(score_cm(r.lowest.character(ch), r.lowest.x, case))
             st.errors.append(e)
             st.by_subject.setdefault(case.subject, []).append(e)
             st.iterations.append(r.iterations)
@@ -326,8 +325,8 @@ def run_hypotheses(
         hyps = r.hypotheses or [r]
         e = [score_cm(h.character(ch), h.x, case) for h in hyps]
         first.append(e[0])
-        low = hyps[0].minimum
-        minimum.append(e[0] if low is None else score_cm(low.character(ch), low.x, case))
+        low = hyps[0].lowest  # the lowest-energy minimum behind a consensus answer
+        minimum.append(score_cm(low.character(ch), low.x, case))
         best.append(min(e))
         found.append(len(hyps))
         first_best += int(np.argmin(e) == 0)

@@ -382,8 +382,8 @@ def photo_hypotheses(
         P = K.joint_positions(ch, x)
         e = [100 * pa_mpjpe(K.joint_positions(ch, h.x), P) for h in hyps]
         first.append(e[0])
-        low = hyps[0].minimum  # the lowest-energy minimum behind a consensus answer
-        lowest.append(e[0] if low is None else 100 * pa_mpjpe(K.joint_positions(ch, low.x), P))
+        low = hyps[0].lowest  # the lowest-energy minimum behind a consensus answer
+        lowest.append(100 * pa_mpjpe(K.joint_positions(ch, low.x), P))
         best.append(min(e))
         got.append(len(hyps))
         first_best += int(np.argmin(e) == 0)

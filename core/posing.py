@@ -737,9 +737,10 @@ class Posing:
 
     def offer(self, request: SearchRequest, result: SolveResult) -> bool:
         """Take a search result computed for ``request``: keep its hypotheses for
-        cycling, and put its best pose on screen if it is clearly better than the one
-        there.  Stale results (the user edited since) are dropped.  Returns whether the
-        result was taken."""
+        cycling, and put its first answer on screen: a minimum when it is clearly lower in
+        energy than the pose there, a consensus unless the pose there is clearly lower
+        than the consensus's minimum.  Stale results (the user edited since) are
+        dropped.  Returns whether the result was taken."""
         if request.owner != self._token or request.version != self.edits:
             return False
         hyps = result.hypotheses or [result]
@@ -753,7 +754,6 @@ class Posing:
         if request.adopt and better:
             self._adopt(replace(best, hypotheses=[]))
             here, terms = best.energy, best.energies
-        current = self.x
         # the search's consensus answer stays first, the rest by energy; the lowest minimum
         # it comes from is an alternative too when it looks different (the most natural
         # pose by the prior)
@@ -762,6 +762,7 @@ class Posing:
         if lead and _mpjpe(self.character, lead[0].minimum.x, lead[0].x) > SHOWN_MINIMUM_M:
             rest.append(lead[0].minimum)
         # the pose on screen is one of the alternatives, whether the search found it or not
+        current = self.x
         if all(
             _mpjpe(self.character, h.x, current) > self.options.distinct_mpjpe for h in lead + rest
         ):

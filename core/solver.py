@@ -675,9 +675,14 @@ class SolveResult:
     minimum: SolveResult | None = None
 
     @property
+    def lowest(self) -> SolveResult:
+        """The lowest-energy minimum behind this pose: :attr:`minimum`, or itself."""
+        return self if self.minimum is None else self.minimum
+
+    @property
     def minimum_energy(self) -> float:
         """The energy of the lowest minimum behind this pose (its own for a minimum)."""
-        return self.energy if self.minimum is None else self.minimum.energy
+        return self.lowest.energy
 
     def character(self, ch: Character) -> Character:
         """The character the pose is for (``ch`` scaled by :attr:`proportions`)."""
@@ -733,7 +738,7 @@ def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | No
 
 def _the_photo_camera(cset: ConstraintSet) -> PinholeCamera | None:
     """The one camera the set's enabled 2D constraints use (None: none, or several)."""
-    names = {c.camera for c in cset.enabled() if getattr(c, "camera", None) is not None}
+    names = {c.camera for c in cset.enabled() if c.screen and c.camera}
     return cset.cameras[names.pop()] if len(names) == 1 else None
 
 
@@ -741,6 +746,14 @@ def _with_proportions(cset: ConstraintSet, p: Proportions) -> ConstraintSet:
     out = cset.copy()
     out.set_proportions(p)
     return out
+
+
+def _on_figure_of(cset: ConstraintSet, h: SolveResult) -> ConstraintSet:
+    """``cset`` for the figure minimum ``h`` was found on (its fitted proportions, the
+    set's own Fit flag): a copy, or ``cset`` itself when there is nothing to change."""
+    if h.proportions is None or cset.proportions is None:
+        return cset
+    return _with_proportions(cset, h.proportions.with_fit(cset.proportions.fit))
 
 
 class _Param:
@@ -1073,10 +1086,7 @@ class Solver:
                 out.append(replace(h, energy=energy, energies=terms, hypotheses=[]))
                 limited = True
                 continue
-            cs = cset
-            if h.proportions is not None and cset.proportions is not None:
-                cs = _with_proportions(cset, h.proportions.with_fit(cset.proportions.fit))
-            r = self._run(cs, h.x, 1, None)
+            r = self._run(_on_figure_of(cset, h), h.x, 1, None)
             out.append(replace(r, start=h.start))
             limited = limited or r.reason == "time limit"
         out = self._distinct(sorted(out, key=lambda r: r.energy), hypotheses)
@@ -1116,9 +1126,9 @@ class Solver:
             scale = avg[:, 2] / np.where(ok, seen[:, 2], 1.0)
             on_rays = np.where(ok[:, None], seen * scale[:, None], avg)
             mean = (on_rays - cam.t) @ cam.R
-        pull = cset.copy()
-        if first.proportions is not None and cset.proportions is not None:
-            pull.set_proportions(first.proportions.with_fit(cset.proportions.fit))
+        pull = _on_figure_of(cset, first)
+        if pull is cset:
+            pull = cset.copy()
         for name, target in zip(self.ch.names, mean, strict=True):
             pull.add(Point3D(point=name, target=target, sigma=self.options.consensus_sigma_m))
         r = self._run(pull, first.x, 1, None)
