@@ -97,6 +97,9 @@ CLICK_SOURCES = (None, "keypoints", "detect")
 #: continues from this pose) at about half the time per move; release solves in full.
 DRAG_ITERATIONS = 8
 
+#: The torso's joints, which a drag of a limb leaves anchored (:meth:`Posing._anchored`).
+TORSO_JOINTS = frozenset({"root", "lowerback", "upperback", "thorax"})
+
 #: 2D points (a 3D point counts twice) before the background search runs (see
 #: :meth:`Posing.determined`).
 MIN_POINTS_FOR_SEARCH = 4
@@ -109,6 +112,7 @@ class _State:
     constraints: dict
     x: np.ndarray
     label: str
+    anchor: tuple[np.ndarray, float] | None = None
 
 
 @dataclass
@@ -139,6 +143,9 @@ class DragRequest:
     options: SolveOptions
     owner: int
     drag: int  # which drag of that photo (an answer never lands on a later drag)
+    #: the constraints carry the consensus's anchor (:meth:`Posing._anchored`): the
+    #: answer's energy is scored again on the user's own set
+    anchored: bool = False
 
 
 class Posing:
@@ -180,6 +187,9 @@ class Posing:
         #: the joint the user turns (a CMU joint name), see :meth:`select_joint`
         self.selected: str | None = None
         self._turning: tuple[str, int] | None = None  # (joint, edits) of the last turn
+        #: the consensus on screen's pull (SolveResult.anchor), kept in the drags' warm
+        #: solves until an edit, another pose or the next search (see _anchored)
+        self._anchor: tuple[np.ndarray, float] | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -291,7 +301,7 @@ class Posing:
 
     # ------------------------------------------------------------------ undo
     def _snapshot(self, label: str) -> _State:
-        return _State(self.cset.to_dict(), self.x.copy(), label)
+        return _State(self.cset.to_dict(), self.x.copy(), label, self._anchor)
 
     def _record(self, label: str) -> None:
         self._undo.append(self._snapshot(label))
@@ -304,6 +314,7 @@ class Posing:
         keep = self.hypotheses if st.constraints == self.cset.to_dict() else []
         self.cset = ConstraintSet.from_dict(st.constraints, self._standard, "undo")
         self.x = st.x.copy()
+        self._anchor = st.anchor
         self._touched()
         self.result = None
         if keep:
@@ -345,13 +356,14 @@ class Posing:
         """Run one edit with undo; a failing edit leaves everything as it was."""
         before = self._snapshot(label)
         result = self.result
+        self._anchor = None  # the edit is the user's: the figure settles where it asks
         try:
             out = fn()
             if solve:
                 self.solve()
         except Exception:
             self.cset = ConstraintSet.from_dict(before.constraints, self._standard, "undo")
-            self.x, self.result = before.x, result
+            self.x, self.result, self._anchor = before.x, result, before.anchor
             self.changed.emit("constraints")
             self.changed.emit("pose")
             raise
@@ -469,8 +481,14 @@ class Posing:
         nothing to solve)."""
         if self._drag is None or not self.cset.enabled():
             return None
+        cset = self._anchored()
         return DragRequest(
-            self.cset.to_dict(), self.x.copy(), self.drag_options(), self._token, self._drags
+            cset.to_dict(),
+            self.x.copy(),
+            self.drag_options(),
+            self._token,
+            self._drags,
+            cset is not self.cset,
         )
 
     def offer_drag(self, request: DragRequest, result: SolveResult) -> bool:
@@ -484,7 +502,7 @@ class Posing:
             or not np.array_equal(request.x, self.x)
         ):
             return False
-        self._adopt(result)
+        self._adopt(self._scored(result) if request.anchored else result)
         return True
 
     def end_drag(self) -> None:
@@ -640,6 +658,7 @@ class Posing:
         """Back to the standing pose (the constraints stay)."""
         self._record("reset pose")
         self.x = self.standing_pose()
+        self._anchor = None
         self._touched()
         self.result = None
         self.changed.emit("pose")
@@ -653,9 +672,53 @@ class Posing:
         if not self.cset.enabled():
             self.result = None
             return None
-        res = solve_or_say(self.solver, self.cset, None if cold else self.x)
+        if cold:
+            self._anchor = None  # a pose from scratch is no longer the consensus
+        cset = self.cset if cold else self._anchored()
+        res = solve_or_say(self.solver, cset, None if cold else self.x)
+        if cset is not self.cset:
+            res = self._scored(res)
         self._adopt(res)
         return res
+
+    def _anchored(self) -> ConstraintSet:
+        """The set a warm solve uses: the user's own, or, while a consensus answer (or a
+        drag of it) is on screen, a copy with its pull (``SolveResult.anchor``): a
+        ``point3d`` per joint at the pull's target and sigma, the dragged point's limb
+        left free (its joint, the joints below it, and above it up to the torso: a
+        dragged wrist frees the arm, the collarbone included; the pelvis frees all).
+
+        Why: the consensus is the minimum of the user's energy plus that pull, not of the
+        user's energy; without the pull the first mouse move would settle the whole
+        figure at the nearest minimum (1.6-2.1 cm, and 5-7.5 cm in one photo in ten:
+        docs/app.md), the limbs the user is not touching included. With it, a drag
+        moves what is dragged. The next search's answer replaces the anchor."""
+        if self._anchor is None:
+            return self.cset
+        targets, sigma = self._anchor
+        ch = self.character
+        free: set[int] = set()
+        if self._drag is not None:
+            try:
+                j = ch.joint_index(joint_of(ch, self._drag[0]))
+            except (ConstraintError, KeyError):  # a click on no joint's point: no anchor
+                return self.cset
+            free = {k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)}
+            k = ch.joints[j].parent
+            while k >= 0 and ch.joints[k].name not in TORSO_JOINTS:
+                free.add(k)
+                k = ch.joints[k].parent
+        held = self.cset.copy()
+        for k, (name, target) in enumerate(zip(ch.names, targets, strict=True)):
+            if k not in free:
+                held.add(Point3D(point=name, target=target, sigma=sigma, id=f"anchor-{name}"))
+        return held
+
+    def _scored(self, res: SolveResult) -> SolveResult:
+        """``res`` with the energy of the user's own set (an anchored solve's includes
+        the anchor)."""
+        energy, terms = self.solver.energy(self.cset, res.x, res.proportions)
+        return replace(res, energy=energy, energies=terms)
 
     def _adopt(self, res: SolveResult) -> None:
         self.x = res.x.copy()
@@ -753,6 +816,7 @@ class Posing:
         better = best.minimum_energy <= here + gain if best.minimum else best.energy < here - gain
         if request.adopt and better:
             self._adopt(replace(best, hypotheses=[]))
+            self._anchor = best.anchor
             here, terms = best.energy, best.energies
         # the search's consensus answer stays first, the rest by energy; the lowest minimum
         # it comes from is an alternative too when it looks different (the most natural
@@ -786,6 +850,7 @@ class Posing:
         self._record("alternative pose")
         h = self.hypotheses[self.hypothesis_index]
         self.x = h.x.copy()
+        self._anchor = h.anchor
         self.result = h
         self._take_proportions(h)
         self.changed.emit("pose")

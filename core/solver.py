@@ -673,6 +673,12 @@ class SolveResult:
     #: a consensus pose (:attr:`SolveOptions.consensus_temperature`): the lowest-energy
     #: minimum it was pulled from
     minimum: SolveResult | None = None
+    #: a consensus pose: the targets its joints were pulled to (world metres, one row
+    #: per joint of the solver's character) and the pull's sigma in metres. The
+    #: consensus is the minimum of the set's energy plus that pull, so a warm solve that
+    #: keeps the pull starts where it is (the window's drags: ``Posing``), while one
+    #: without it settles at the nearest minimum of the set's energy
+    anchor: tuple[np.ndarray, float] | None = None
 
     @property
     def lowest(self) -> SolveResult:
@@ -1141,6 +1147,7 @@ class Solver:
             hypotheses=[],
             minimum=replace(first, hypotheses=[]),
             warnings=[],
+            anchor=(mean.copy(), self.options.consensus_sigma_m),
         )
         return replace(
             c,

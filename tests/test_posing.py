@@ -14,8 +14,10 @@ from core.posing import (
     PHOTO,
     SHOWN_MINIMUM_M,
     Posing,
+    _below,
     _mpjpe,
     default_camera,
+    drag_solve,
     search,
 )
 from core.sample import sample_poses
@@ -197,10 +199,9 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
     assert not posing.offer(req2, res)  # the user edited meanwhile
 
 
-def test_the_lowest_minimum_is_an_alternative_beside_a_consensus_that_left_it(ch, prior):
-    # the bundled sample's clicks: two minima of nearly equal energy, so the consensus
-    # sits between them, centimetres from either (its alternatives: the consensus, the
-    # lowest minimum, the others by energy)
+def _consensus_on_screen(ch, prior):
+    """The bundled sample's clicks, searched: two minima of nearly equal energy, so the
+    consensus sits between them, centimetres from either."""
     from core import kinematics as K
     from core.camera import PinholeCamera
     from core.resources import resource_path
@@ -215,6 +216,12 @@ def test_the_lowest_minimum_is_an_alternative_beside_a_consensus_that_left_it(ch
     res = search(ch, prior, req)
     assert res.start == "consensus" and _mpjpe(ch, res.minimum.x, res.x) > SHOWN_MINIMUM_M
     assert p.offer(req, res)
+    return p, res
+
+
+def test_the_lowest_minimum_is_an_alternative_beside_a_consensus_that_left_it(ch, prior):
+    # its alternatives: the consensus, the lowest minimum, the others by energy
+    p, res = _consensus_on_screen(ch, prior)
     assert np.array_equal(p.x, res.x)  # the consensus on screen
     hyps = p.hypotheses
     assert hyps[0] is res.hypotheses[0] and hyps[1] is res.minimum
@@ -223,6 +230,82 @@ def test_the_lowest_minimum_is_an_alternative_beside_a_consensus_that_left_it(ch
     # Tab: the most natural pose by the prior, then back to the consensus with Shift+Tab
     assert p.cycle_hypothesis() == 1 and np.array_equal(p.x, res.minimum.x)
     assert p.cycle_hypothesis(-1) == 0 and np.array_equal(p.x, res.x)
+
+
+def _limb_moved(ch, x, y, limb_root: str) -> float:
+    """Mean distance in metres between two poses' joints of one limb (``limb_root`` and
+    every joint below it)."""
+    from core import kinematics as K
+
+    j = ch.joint_index(limb_root)
+    ks = [k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)]
+    P, Q = K.joint_positions(ch, x)[ks], K.joint_positions(ch, y)[ks]
+    return float(np.mean(np.linalg.norm(P - Q, axis=1)))
+
+
+def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
+    # the consensus is no minimum of the user's energy: without its anchor the first
+    # mouse move settled the whole figure at the nearest minimum, 4.5 cm away on this
+    # sample, the limbs the user was not touching included
+    p, res = _consensus_on_screen(ch, prior)
+    consensus = p.x.copy()
+    px = p.landmark_pixels()["left_wrist"]
+    p.begin_drag("left_wrist")
+    req = p.drag_request()
+    assert req.anchored
+    assert not any(c["id"].startswith("anchor-") for c in p.cset.to_dict()["constraints"])
+    p.drag_to(px)  # pressed, not yet moved
+    assert _mpjpe(ch, p.x, consensus) < 0.01
+    assert _limb_moved(ch, p.x, consensus, "rhipjoint") < 0.005  # the other leg stays
+    # the window's drag process, from the same snapshot: the same answer, and the
+    # energy shown is the user's own (not the anchor's)
+    p2, res2 = _consensus_on_screen(ch, prior)
+    p2.begin_drag("left_wrist")
+    p2.drag_to(px, solve=False)
+    req = p2.drag_request()
+    assert req.anchored and p2.offer_drag(req, drag_solve(ch, prior, req))
+    assert _mpjpe(ch, p2.x, res2.x) < 0.01
+    assert p2.energy == pytest.approx(p2.solver.energy(p2.cset, p2.x)[0])
+    # a real move: the wrist follows, the right leg stays where the consensus put it
+    p.drag_to(px + (25.0, -15.0))
+    p.drag_to(px + (25.0, -15.0))
+    assert np.linalg.norm(p.landmark_pixels()["left_wrist"] - (px + (25.0, -15.0))) < 3.0
+    p.end_drag()
+    assert _limb_moved(ch, p.x, consensus, "rhipjoint") < 0.01
+    assert p.energy == pytest.approx(p.solver.energy(p.cset, p.x)[0])
+    # undo brings the consensus back, and its anchor with it
+    p.undo()
+    assert np.array_equal(p.x, consensus)
+    p.begin_drag("right_ankle")
+    assert p.drag_request().anchored
+    p.end_drag()
+    # the most natural pose (Tab) has no anchor; back to the consensus (Shift+Tab), it has
+    p3, res3 = _consensus_on_screen(ch, prior)
+    assert p3.cycle_hypothesis() == 1
+    p3.begin_drag("left_wrist")
+    assert not p3.drag_request().anchored
+    p3.end_drag()
+    assert p3.cycle_hypothesis(-1) == 0 and np.array_equal(p3.x, res3.x)
+    p3.begin_drag("left_wrist")
+    assert p3.drag_request().anchored
+    p3.end_drag()
+    # an edit settles the figure where the user asks: no anchor after it
+    p.set_point2d("head", p.landmark_pixels()["head"] + (3.0, 0.0))
+    p.begin_drag("left_wrist")
+    assert not p.drag_request().anchored
+    p.end_drag()
+
+
+def test_without_its_anchor_a_consensus_settles_on_the_first_move(ch, prior):
+    # the control for the test above: the same press, the anchor dropped
+    p, res = _consensus_on_screen(ch, prior)
+    consensus = p.x.copy()
+    p._anchor = None
+    px = p.landmark_pixels()["left_wrist"]
+    p.begin_drag("left_wrist")
+    p.drag_to(px)
+    assert _mpjpe(ch, p.x, consensus) > 0.03
+    assert _limb_moved(ch, p.x, consensus, "rhipjoint") > 0.02
 
 
 def test_export_bvh_and_constraint_files(tmp_path, ch, posing):
