@@ -415,10 +415,11 @@ def test_mirror_actions_from_the_edit_menu(qtbot, sample):
     win = sample
     p, acts = win.posing, win.posing_tools.actions
     # the search's first answer on screen is the consensus of its minima, not itself a
-    # minimum: any edit's warm solve settles it (docs/app.md, "Alternatives"); settled
-    # first, so that the mirror is compared with a minimum's mirror
+    # minimum: an edit's warm solve settles it (docs/app.md, "Alternatives"); the lowest
+    # minimum behind it (one Tab away) first, so that the mirror is compared with a
+    # minimum's mirror
     assert p.hypotheses and p.hypotheses[0].start == "consensus"
-    p.solve()
+    p.choose_hypothesis(next(i for i, h in enumerate(p.hypotheses) if h is p.hypotheses[0].minimum))
     x = p.x.copy()
     acts["mirror_pose"].trigger()
     msg = win.statusBar().currentMessage()
