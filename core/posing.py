@@ -99,6 +99,8 @@ DRAG_ITERATIONS = 8
 
 #: The torso's joints, which a drag of a limb leaves anchored (:meth:`Posing._anchored`).
 TORSO_JOINTS = frozenset({"root", "lowerback", "upperback", "thorax"})
+#: The ids of an anchor's constraints (never in the user's set, only in solves' copies).
+ANCHOR_ID = "anchor-"
 
 #: 2D points (a 3D point counts twice) before the background search runs (see
 #: :meth:`Posing.determined`).
@@ -143,8 +145,8 @@ class DragRequest:
     options: SolveOptions
     owner: int
     drag: int  # which drag of that photo (an answer never lands on a later drag)
-    #: the constraints carry the consensus's anchor (:meth:`Posing._anchored`): the
-    #: answer's energy is scored again on the user's own set
+    #: the constraints carry the consensus's anchor (:meth:`Posing._anchored`):
+    #: :func:`drag_solve` scores the answer's energy on the user's own set
     anchored: bool = False
 
 
@@ -502,7 +504,7 @@ class Posing:
             or not np.array_equal(request.x, self.x)
         ):
             return False
-        self._adopt(self._scored(result) if request.anchored else result)
+        self._adopt(result)  # (an anchored one was scored on the user's set there)
         return True
 
     def end_drag(self) -> None:
@@ -711,7 +713,7 @@ class Posing:
         held = self.cset.copy()
         for k, (name, target) in enumerate(zip(ch.names, targets, strict=True)):
             if k not in free:
-                held.add(Point3D(point=name, target=target, sigma=sigma, id=f"anchor-{name}"))
+                held.add(Point3D(point=name, target=target, sigma=sigma, id=ANCHOR_ID + name))
         return held
 
     def _scored(self, res: SolveResult) -> SolveResult:
@@ -1324,7 +1326,14 @@ def drag_solve(ch: Character, prior: Any, request: DragRequest) -> SolveResult:
     solver.options = request.options
     cset = ConstraintSet.from_dict(request.constraints, ch, "drag")
     sk.rederive_sketches(cset)
-    return solve_or_say(solver, cset, request.x)
+    res = solve_or_say(solver, cset, request.x)
+    if request.anchored:  # the energy shown is the user's set's, not the anchor's
+        for c in list(cset):
+            if c.id.startswith(ANCHOR_ID):
+                cset.remove(c.id)
+        energy, terms = solver.energy(cset, res.x, res.proportions)
+        res = replace(res, energy=energy, energies=terms)
+    return res
 
 
 def solve_or_say(
