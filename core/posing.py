@@ -99,6 +99,9 @@ DRAG_ITERATIONS = 8
 
 #: The torso's joints, which a drag of a limb leaves anchored (:meth:`Posing._anchored`).
 TORSO_JOINTS = frozenset({"root", "lowerback", "upperback", "thorax"})
+#: How far (px) a drag goes before its anchor gives way: beyond it the anchor's sigma
+#: grows in proportion (twice as far, twice the sigma), so that a far reach is followed.
+ANCHOR_FADE_PX = 20.0
 #: The ids of an anchor's constraints (never in the user's set, only in solves' copies).
 ANCHOR_ID = "anchor-"
 
@@ -181,6 +184,7 @@ class Posing:
         self._undo: list[_State] = []
         self._redo: list[_State] = []
         self._drag: tuple[str, str] | None = None  # (landmark, constraint id)
+        self._drag_from = np.zeros(2)  # where the drag began (px)
         self._drags = 0  # drags begun (DragRequest.drag)
         #: LM iterations per mouse move (``posetrace bench drag`` lifts it for a baseline)
         self.drag_iterations = DRAG_ITERATIONS
@@ -429,6 +433,7 @@ class Posing:
             self._touched()
             self.changed.emit("constraints")
         self._drag = (name, cid)
+        self._drag_from = np.asarray(self.cset[cid].target, dtype=float).copy()
         self._drags += 1
 
     def pick_click(self, pixel: Sequence[float], radius: float) -> str | None:
@@ -701,6 +706,11 @@ class Posing:
         ch = self.character
         free: set[int] = set()
         if self._drag is not None:
+            # it gives way as the drag goes further (the body follows a far reach)
+            moved = float(
+                np.linalg.norm(np.asarray(self.cset[self._drag[1]].target) - self._drag_from)
+            )
+            sigma *= max(1.0, moved / ANCHOR_FADE_PX)
             try:
                 j = ch.joint_index(joint_of(ch, self._drag[0]))
             except (ConstraintError, KeyError):  # a click on no joint's point: no anchor

@@ -11,6 +11,7 @@ from core.constraints import DEFAULT_SIGMA
 from core.errors import ConstraintError
 from core.posing import (
     ADOPT_RELATIVE_GAIN,
+    ANCHOR_FADE_PX,
     PHOTO,
     SHOWN_MINIMUM_M,
     Posing,
@@ -250,6 +251,7 @@ def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
     p, res = _consensus_on_screen(ch, prior)
     consensus = p.x.copy()
     px = p.landmark_pixels()["left_wrist"]
+    click = np.asarray(p.cset[p.constraint_on("left_wrist")].target)  # where the drag begins
     p.begin_drag("left_wrist")
     req = p.drag_request()
     assert req.anchored
@@ -266,6 +268,15 @@ def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
     assert req.anchored and p2.offer_drag(req, drag_solve(ch, prior, req))
     assert _mpjpe(ch, p2.x, res2.x) < 0.01
     assert p2.energy == pytest.approx(p2.solver.energy(p2.cset, p2.x)[0])
+
+    # the anchor gives way as the drag goes further (a far reach is followed)
+    def anchor_sigmas(req):
+        return {c["sigma"] for c in req.constraints["constraints"] if c["id"].startswith("anchor-")}
+
+    sigma = res.anchor[1]
+    assert anchor_sigmas(p.drag_request()) == {sigma}
+    p.drag_to(click + (4 * ANCHOR_FADE_PX, 0.0), solve=False)
+    assert [round(v / sigma, 9) for v in anchor_sigmas(p.drag_request())] == [4.0]
     # a real move: the wrist follows, the right leg stays where the consensus put it
     p.drag_to(px + (25.0, -15.0))
     p.drag_to(px + (25.0, -15.0))

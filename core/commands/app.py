@@ -115,6 +115,7 @@ def bench_drag(moves: int = 60) -> dict:
                 "iterations_per_move_mean": round(float(np.mean(its20)), 2),
                 "tracking_px": _tracking(lag20),
             }
+    out["14_consensus"] = _bench_anchored(ch, prior, moves)
     out["figure"] = _bench_figure(ch, prior, moves)
     std14 = out["14"]
     out["figure"]["warm_over_standard_14_median"] = round(
@@ -124,6 +125,51 @@ def bench_drag(moves: int = 60) -> dict:
         out["figure"]["warm_ms_per_iteration"] / max(std14["warm_ms_per_iteration"], 1e-9), 2
     )
     out["render"] = _bench_render(ch, probe.x, moves)
+    return out
+
+
+def _bench_anchored(ch, prior, moves: int) -> dict:
+    """The 14-click drag from the search's consensus answer, as the window puts it on
+    screen: each move keeps the consensus's anchor outside the dragged arm
+    (``Posing._anchored``); the baseline is the same drag without it, in the same
+    process. ``"settle_cm"``: how far the first move (the mouse not yet moved) takes the
+    figure from the consensus (mean over the joints)."""
+    import numpy as np
+
+    from core.posing import Posing, _mpjpe, search
+    from core.sample import sample_poses
+    from core.skeleton import PHOTO_JOINTS
+
+    posing = Posing.for_image(ch, prior, 960, 1280)
+    x = sample_poses(prior, ch, 1, random_state=2).X[0].copy()
+    x[[0, 2]] = posing.standing_pose()[[0, 2]]
+    px = posing.landmark_pixels(x)
+    for n in PHOTO_JOINTS:
+        posing.set_point2d(n, px[n])
+    req = posing.search_request()
+    posing.offer(req, search(ch, prior, req))
+    anchor, consensus = posing._anchor, posing.x.copy()
+    start = posing.landmark_pixels()["left_wrist"]
+    path = start + np.outer(np.linspace(0, 1, moves), [-120.0, -200.0])
+    out: dict = {"anchored": anchor is not None}
+    for key, a in (("warm_anchored", anchor), ("baseline_without_anchor", None)):
+        posing.x, posing._anchor = consensus.copy(), a
+        posing.cset.update(posing.constraint_on("left_wrist"), target=tuple(start))
+        warm, its, lag = _drag_along(posing, path[:1])
+        settle = _mpjpe(posing.character, posing.x, consensus)
+        posing.x, posing._anchor = consensus.copy(), a
+        warm, its, lag = _drag_along(posing, path)
+        out[key] = {
+            "warm_solve": _stats(warm),
+            "iterations_per_move_mean": round(float(np.mean(its)), 2),
+            "tracking_px": _tracking(lag),
+            "settle_cm": round(100 * settle, 2),
+        }
+    out["anchored_over_baseline_median"] = round(
+        out["warm_anchored"]["warm_solve"]["median_ms"]
+        / max(out["baseline_without_anchor"]["warm_solve"]["median_ms"], 1e-9),
+        2,
+    )
     return out
 
 
