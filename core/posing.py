@@ -996,6 +996,16 @@ class Posing:
         ch = self.character
         S, c0 = mirror.sagittal_reflection(ch, self.x)
         x1 = mirror.mirror_pose(ch, self.x)
+        anchor = None
+        if self._anchor is not None:
+            # a consensus mirrored stays the mirrored consensus: its anchor goes along
+            # (without it, the solve after the mirror settled the sample 8.4 cm away)
+            targets, sigma = self._anchor
+            mirrored = np.empty_like(targets)
+            for k, name in enumerate(ch.names):
+                m = ch.joint_index(mirror.mirror_joint_name(ch, name))
+                mirrored[m] = S @ (targets[k] - c0) + c0
+            anchor = (mirrored, sigma)
 
         def do() -> int:
             n = 0
@@ -1020,6 +1030,7 @@ class Posing:
                 self.cset.sketches.clear()
             self._mirror_detector_ids()
             self.x = x1
+            self._anchor = anchor
             self.result = None
             if self.cset.enabled():
                 self._solve_held()

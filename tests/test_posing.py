@@ -307,6 +307,29 @@ def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
     p.end_drag()
 
 
+def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
+    # Mirror pose of a consensus shows the mirrored consensus: its anchor is mirrored
+    # along; without it, the solve after the mirror settled the figure 8.4 cm away
+    from core import mirror
+
+    p, res = _consensus_on_screen(ch, prior)
+    want = mirror.mirror_pose(p.character, p.x)
+    p.mirror_pose()
+    assert _mpjpe(ch, p.x, want) < 0.02
+    assert p.energy == pytest.approx(p.solver.energy(p.cset, p.x)[0])
+    p.begin_drag("left_wrist")
+    assert p.drag_request().anchored
+    p.end_drag()
+    p.undo()
+    p.undo()
+    assert np.array_equal(p.x, res.x)
+    q, _ = _consensus_on_screen(ch, prior)
+    q._anchor = None  # the control
+    want = mirror.mirror_pose(q.character, q.x)
+    q.mirror_pose()
+    assert _mpjpe(ch, q.x, want) > 0.04
+
+
 def test_without_its_anchor_a_consensus_settles_on_the_first_move(ch, prior):
     # the control for the test above: the same press, the anchor dropped
     p, res = _consensus_on_screen(ch, prior)
@@ -369,10 +392,13 @@ def test_bench_drag_reports_every_case():
     from core.commands.app import bench_drag
 
     out = bench_drag(moves=3)
-    assert set(out) == {"1", "6", "14", "figure", "render"}
+    assert set(out) == {"1", "6", "14", "14_consensus", "figure", "render"}
     for case in ("1", "6", "14"):
         assert out[case]["warm_solve"]["median_ms"] > 0
         assert out[case]["cold_solve_baseline"]["median_ms"] > 0
+    con = out["14_consensus"]  # the drag of a consensus, anchored, against no anchor
+    assert con["anchored"] and con["anchored_over_baseline_median"] > 0
+    assert con["warm_anchored"]["settle_cm"] < con["baseline_without_anchor"]["settle_cm"]
     fig = out["figure"]  # a fitted chibi figure: scales fixed while dragging, refitted after
     assert fig["warm_solve"]["median_ms"] > 0 and fig["iterations_per_move_mean"] > 0
     assert fig["proportions_fixed_while_dragging"] and fig["refitted_on_release"]
