@@ -196,6 +196,7 @@ class Posing:
         #: the consensus on screen's pull (SolveResult.anchor), kept in the drags' warm
         #: solves until an edit, another pose or the next search (see _anchored)
         self._anchor: tuple[np.ndarray, float] | None = None
+        self._turned: str | None = None  # the joint a turn's solve leaves free
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -693,7 +694,8 @@ class Posing:
         drag of it) is on screen, a copy with its pull (``SolveResult.anchor``): a
         ``point3d`` per joint at the pull's target and sigma, the dragged point's limb
         left free (its joint, the joints below it, and above it up to the torso: a
-        dragged wrist frees the arm, the collarbone included; the pelvis frees all).
+        dragged wrist frees the arm, the collarbone included; the pelvis frees all), or
+        the turned joint's (:meth:`rotate_joint`).
 
         Why: the consensus is the minimum of the user's energy plus that pull, not of the
         user's energy; without the pull the first mouse move would settle the whole
@@ -711,8 +713,10 @@ class Posing:
                 np.linalg.norm(np.asarray(self.cset[self._drag[1]].target) - self._drag_from)
             )
             sigma *= max(1.0, moved / ANCHOR_FADE_PX)
+        limb = self._drag[0] if self._drag is not None else self._turned
+        if limb is not None:
             try:
-                j = ch.joint_index(joint_of(ch, self._drag[0]))
+                j = ch.joint_index(joint_of(ch, limb))
             except (ConstraintError, KeyError):  # a click on no joint's point: no anchor
                 return self.cset
             free = {k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)}
@@ -923,6 +927,7 @@ class Posing:
         # the frame is asked to turn; what the joint cannot do itself (a hinge about
         # another axis, past a limit) the joints above it do, as the solver finds
         target = turn @ W[j]
+        anchor = self._anchor  # a consensus's: the rest of the body stays through the turn
 
         def do() -> str:
             mine = None
@@ -939,7 +944,11 @@ class Posing:
             else:
                 self.cset.update(mine, rotation=target, enabled=True)
             self.x = x1
-            self._solve_held()
+            self._anchor, self._turned = anchor, name
+            try:
+                self._solve_held()
+            finally:
+                self._turned = None
             return mine
 
         again = self._turning == (name, self.edits)

@@ -330,6 +330,28 @@ def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
     assert _mpjpe(ch, q.x, want) > 0.04
 
 
+def test_turning_a_joint_of_a_consensus_moves_that_limb(ch, prior):
+    # the 3D view's turn (arrow keys) keeps the consensus's anchor outside the turned
+    # limb; without it, three 5-degree turns of the left elbow moved the other arm 22 cm
+    def turned(keep: bool):
+        p, _ = _consensus_on_screen(ch, prior)
+        if not keep:
+            p._anchor = None
+        before = p.x.copy()
+        p.select_joint("left_elbow")
+        for _ in range(3):
+            p.rotate_joint((0.0, 1.0, 0.0), 5.0)
+        return p, before
+
+    p, before = turned(True)
+    assert _limb_moved(ch, p.x, before, "rclavicle") < 0.01
+    assert _limb_moved(ch, p.x, before, "rhipjoint") < 0.01
+    assert _limb_moved(ch, p.x, before, "lradius") > 0.02  # the forearm did turn
+    assert p.energy == pytest.approx(p.solver.energy(p.cset, p.x)[0])
+    q, before = turned(False)  # the control
+    assert _limb_moved(ch, q.x, before, "rclavicle") > 0.05
+
+
 def test_without_its_anchor_a_consensus_settles_on_the_first_move(ch, prior):
     # the control for the test above: the same press, the anchor dropped
     p, res = _consensus_on_screen(ch, prior)
