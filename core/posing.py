@@ -1104,6 +1104,8 @@ class Posing:
         def on_dest(c: Constraint) -> bool:
             return any(resolve_point(ch, p, c.label).joint in joints for p in c.points())
 
+        anchor = self._anchor  # a consensus's: the rest of the body keeps its place
+
         def do() -> str:
             for c in list(self.cset):
                 if not on_dest(c):
@@ -1117,7 +1119,11 @@ class Posing:
             for j in moving:
                 self.cset.add(Orientation3D(joint=ch.names[j], rotation=W1[j]))
             self.x = x1
-            self._solve_held()
+            self._anchor, self._turned = anchor, ch.names[min(joints)]  # the limb's top
+            try:
+                self._solve_held()
+            finally:
+                self._turned = None
             return dest
 
         return self._edit(f"mirror {limb.replace('_', ' ')}", do, solve=False)

@@ -352,6 +352,20 @@ def test_turning_a_joint_of_a_consensus_moves_that_limb(ch, prior):
     assert _limb_moved(ch, q.x, before, "rclavicle") > 0.05
 
 
+def test_mirroring_a_limb_of_a_consensus_moves_that_limb(ch, prior):
+    # Mirror limb poses the other arm; the legs keep the consensus's place (6 cm of
+    # settling without its anchor on this sample)
+    for keep in (True, False):
+        p, _ = _consensus_on_screen(ch, prior)
+        if not keep:
+            p._anchor = None  # the control
+        before = p.x.copy()
+        p.mirror_limb("left_arm")
+        legs = max(_limb_moved(ch, p.x, before, j) for j in ("lhipjoint", "rhipjoint"))
+        assert _limb_moved(ch, p.x, before, "rclavicle") > 0.05  # the copy
+        assert (legs < 0.01) if keep else (legs > 0.03)
+
+
 def test_without_its_anchor_a_consensus_settles_on_the_first_move(ch, prior):
     # the control for the test above: the same press, the anchor dropped
     p, res = _consensus_on_screen(ch, prior)
