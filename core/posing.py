@@ -193,8 +193,9 @@ class Posing:
         #: the joint the user turns (a CMU joint name), see :meth:`select_joint`
         self.selected: str | None = None
         self._turning: tuple[str, int] | None = None  # (joint, edits) of the last turn
-        #: the consensus on screen's pull (SolveResult.anchor), kept in the drags' warm
-        #: solves until an edit, another pose or the next search (see _anchored)
+        #: the consensus on screen's pull (SolveResult.anchor), kept in the warm solves
+        #: of drags, turns and mirrors until another edit, another pose or the next
+        #: search (see _anchored)
         self._anchor: tuple[np.ndarray, float] | None = None
         self._turned: str | None = None  # the joint a turn's solve leaves free
 
@@ -700,8 +701,8 @@ class Posing:
         Why: the consensus is the minimum of the user's energy plus that pull, not of the
         user's energy; without the pull the first mouse move would settle the whole
         figure at the nearest minimum (1.6-2.1 cm, and 5-7.5 cm in one photo in ten:
-        docs/app.md), the limbs the user is not touching included. With it, a drag
-        moves what is dragged. The next search's answer replaces the anchor."""
+        docs/app.md), the limbs the user is not touching included. With it, a drag or a
+        turn moves what it moves. The next search's answer replaces the anchor."""
         if self._anchor is None:
             return self.cset
         targets, sigma = self._anchor

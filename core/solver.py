@@ -676,7 +676,7 @@ class SolveResult:
     #: a consensus pose: the targets its joints were pulled to (world metres, one row
     #: per joint of the solver's character) and the pull's sigma in metres. The
     #: consensus is the minimum of the set's energy plus that pull, so a warm solve that
-    #: keeps the pull starts where it is (the window's drags: ``Posing``), while one
+    #: keeps the pull starts where it is (the window's drags and turns: ``Posing``), while one
     #: without it settles at the nearest minimum of the set's energy
     anchor: tuple[np.ndarray, float] | None = None
 
