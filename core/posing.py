@@ -519,6 +519,7 @@ class Posing:
             return
         try:
             self.solve()  # the whole iteration budget, once
+            self._hold_anchor()
         finally:  # the drag ends whatever the solver did; its undo step is kept
             if self._drag_state is not None:
                 self._undo.append(self._drag_state)
@@ -706,30 +707,59 @@ class Posing:
         if self._anchor is None:
             return self.cset
         targets, sigma = self._anchor
-        ch = self.character
-        free: set[int] = set()
-        if self._drag is not None:
-            # it gives way as the drag goes further (the body follows a far reach)
-            moved = float(
-                np.linalg.norm(np.asarray(self.cset[self._drag[1]].target) - self._drag_from)
-            )
-            sigma *= max(1.0, moved / ANCHOR_FADE_PX)
-        limb = self._drag[0] if self._drag is not None else self._turned
-        if limb is not None:
-            try:
-                j = ch.joint_index(joint_of(ch, limb))
-            except (ConstraintError, KeyError):  # a click on no joint's point: no anchor
-                return self.cset
-            free = {k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)}
-            k = ch.joints[j].parent
-            while k >= 0 and ch.joints[k].name not in TORSO_JOINTS:
-                free.add(k)
-                k = ch.joints[k].parent
+        free, ch = self._free_joints(), self.character
         held = self.cset.copy()
         for k, (name, target) in enumerate(zip(ch.names, targets, strict=True)):
             if k not in free:
-                held.add(Point3D(point=name, target=target, sigma=sigma, id=ANCHOR_ID + name))
+                held.add(
+                    Point3D(
+                        point=name, target=target, sigma=sigma * self._fade(), id=ANCHOR_ID + name
+                    )
+                )
         return held
+
+    def _free_joints(self) -> set[int]:
+        """The joints an anchored solve leaves free: the dragged click's limb, or the
+        turned joint's (see :meth:`_anchored`); none otherwise."""
+        ch = self.character
+        if self._drag is not None:  # the joint the dragged click's point rides on
+            c = self.cset[self._drag[1]]
+            j = resolve_point(ch, c.point, c.label).joint
+        elif self._turned is not None:
+            j = ch.joint_index(self._turned)
+        else:
+            return set()
+        free = {k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)}
+        k = ch.joints[j].parent
+        while k >= 0 and ch.joints[k].name not in TORSO_JOINTS:
+            free.add(k)
+            k = ch.joints[k].parent
+        return free
+
+    def _fade(self) -> float:
+        """How much the anchor's sigma has grown: 1 until the drag is
+        :data:`ANCHOR_FADE_PX` from where it began, then in proportion (a far reach is
+        followed)."""
+        if self._drag is None:
+            return 1.0
+        moved = np.linalg.norm(np.asarray(self.cset[self._drag[1]].target) - self._drag_from)
+        return max(1.0, float(moved) / ANCHOR_FADE_PX)
+
+    def _hold_anchor(self) -> None:
+        """After an anchored drag or turn, before it lets go: the limb it moved is held
+        where it is now (its anchor targets become its joints), and so is the whole
+        figure after a drag that went far enough for the anchor to give way. Kept as
+        they were, the consensus's targets would pull them back at full strength on the
+        next press (tens of centimetres after a far drag). The rest keeps the
+        consensus's own targets, at whose balance it stays."""
+        if self._anchor is None:
+            return
+        targets, sigma = self._anchor
+        now = K.joint_positions(self.character, self.x)
+        held = now if self._fade() > 1.0 else targets.copy()
+        free = sorted(self._free_joints())
+        held[free] = now[free]
+        self._anchor = (held, sigma)
 
     def _scored(self, res: SolveResult) -> SolveResult:
         """``res`` with the energy of the user's own set (an anchored solve's includes
@@ -948,6 +978,7 @@ class Posing:
             self._anchor, self._turned = anchor, name
             try:
                 self._solve_held()
+                self._hold_anchor()
             finally:
                 self._turned = None
             return mine
@@ -1123,6 +1154,7 @@ class Posing:
             self._anchor, self._turned = anchor, ch.names[min(joints)]  # the limb's top
             try:
                 self._solve_held()
+                self._hold_anchor()
             finally:
                 self._turned = None
             return dest

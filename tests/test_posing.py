@@ -307,6 +307,25 @@ def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
     p.end_drag()
 
 
+def test_after_a_far_drag_the_next_press_keeps_the_pose(ch, prior):
+    # the anchor gives way during a far drag; kept as it was after the release, the
+    # consensus's targets pulled the dragged arm back on the next press (38 cm on this
+    # sample after a 150 px drag): the released pose is what the anchor holds now
+    p, _ = _consensus_on_screen(ch, prior)
+    start = p.landmark_pixels()["left_wrist"].copy()
+    p.begin_drag("left_wrist")
+    for k in range(1, 11):
+        p.drag_to(start + np.array([-0.6, -0.8]) * 15.0 * k)
+    p.end_drag()
+    released = p.x.copy()
+    p.begin_drag("right_ankle")
+    assert p.drag_request().anchored
+    p.drag_to(p.landmark_pixels()["right_ankle"])  # pressed, not moved
+    p.end_drag()
+    assert _limb_moved(ch, p.x, released, "lclavicle") < 0.01
+    assert _mpjpe(ch, p.x, released) < 0.02
+
+
 def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
     # Mirror pose of a consensus shows the mirrored consensus: its anchor is mirrored
     # along; without it, the solve after the mirror settled the figure 8.4 cm away
