@@ -409,6 +409,26 @@ def test_ctrl_click_on_the_photo_selects_without_a_click(qtbot, window):
     assert p.selected == "lradius" and [c.point for c in p.clicks()] == ["left_elbow"]
 
 
+def test_a_press_on_the_consensus_in_the_photo_keeps_the_pose(qtbot, sample):
+    # the search's consensus on screen: a press and release of the mouse on the left
+    # wrist without moving (through Qt, as a user clicks) leaves the figure where it is;
+    # before its anchor, the release's solve settled it 4.5 cm away
+    from PySide6.QtCore import QPointF, Qt
+    from PySide6.QtTest import QTest
+
+    from core.posing import _mpjpe
+
+    win, p = sample, sample.posing
+    assert p.hypotheses and p.hypotheses[0].start == "consensus"
+    assert np.array_equal(p.x, p.hypotheses[0].x)
+    consensus = p.x.copy()
+    pos = win.photo.mapFromScene(QPointF(*p.landmark_pixels()["left_wrist"]))
+    QTest.mousePress(win.photo.viewport(), Qt.LeftButton, Qt.NoModifier, pos)
+    QTest.mouseRelease(win.photo.viewport(), Qt.LeftButton, Qt.NoModifier, pos)
+    assert p.dragging is None
+    assert _mpjpe(p.character, p.x, consensus) < 0.01
+
+
 def test_mirror_actions_from_the_edit_menu(qtbot, sample):
     from core import mirror
 
