@@ -722,18 +722,19 @@ class Posing:
         """The joints an anchored solve leaves free: the dragged click's limb, or the
         turned joint's (see :meth:`_anchored`); none otherwise."""
         ch = self.character
+        moving = []
         if self._drag is not None:  # the joint the dragged click's point rides on
             c = self.cset[self._drag[1]]
-            j = resolve_point(ch, c.point, c.label).joint
-        elif self._turned is not None:
-            j = ch.joint_index(self._turned)
-        else:
-            return set()
-        free = {k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)}
-        k = ch.joints[j].parent
-        while k >= 0 and ch.joints[k].name not in TORSO_JOINTS:
-            free.add(k)
-            k = ch.joints[k].parent
+            moving.append(resolve_point(ch, c.point, c.label).joint)
+        if self._turned is not None:  # (a turn may come during a drag)
+            moving.append(ch.joint_index(self._turned))
+        free: set[int] = set()
+        for j in moving:
+            free |= {k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)}
+            k = ch.joints[j].parent
+            while k >= 0 and ch.joints[k].name not in TORSO_JOINTS:
+                free.add(k)
+                k = ch.joints[k].parent
         return free
 
     def _fade(self) -> float:
