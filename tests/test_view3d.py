@@ -429,6 +429,39 @@ def test_a_press_on_the_consensus_in_the_photo_keeps_the_pose(qtbot, sample):
     assert _mpjpe(p.character, p.x, consensus) < 0.01
 
 
+def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sample):
+    # Ctrl+click the left elbow on the photo, then the Left arrow three times: the forearm
+    # turns, the other limbs stay where the consensus put them (its anchor)
+    from PySide6.QtCore import QPointF, Qt
+    from PySide6.QtTest import QTest
+
+    from core.posing import _below
+
+    win, p = sample, sample.posing
+    assert p.hypotheses and p.hypotheses[0].start == "consensus"
+    ch, before = p.character, p.x.copy()
+    pos = win.photo.mapFromScene(QPointF(*p.landmark_pixels()["left_elbow"]))
+    QTest.mouseClick(win.photo.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)
+    assert p.selected == "lradius"
+    for _ in range(3):
+        QTest.keyClick(win.photo, Qt.Key_Left)
+    assert "turned the left elbow" in win.statusBar().currentMessage()
+
+    def moved(joint: str) -> float:
+        j = ch.joint_index(joint)
+        ks = [k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)]
+        return float(
+            np.mean(
+                np.linalg.norm(
+                    K.joint_positions(ch, p.x)[ks] - K.joint_positions(ch, before)[ks], axis=1
+                )
+            )
+        )
+
+    assert moved("lradius") > 0.02
+    assert moved("rhipjoint") < 0.01 and moved("rclavicle") < 0.01
+
+
 def test_mirror_actions_from_the_edit_menu(qtbot, sample):
     from core import mirror
 
