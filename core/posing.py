@@ -102,6 +102,8 @@ TORSO_JOINTS = frozenset({"root", "lowerback", "upperback", "thorax"})
 #: How far (px) a drag goes before its anchor gives way: beyond it the anchor's sigma
 #: grows in proportion (twice as far, twice the sigma), so that a far reach is followed.
 ANCHOR_FADE_PX = 20.0
+#: Joints this close (mean, metres) are the same pose (a pose read back from a file).
+SAME_POSE_M = 1e-4
 #: The ids of an anchor's constraints (never in the user's set, only in solves' copies).
 ANCHOR_ID = "anchor-"
 
@@ -866,6 +868,11 @@ class Posing:
             self._adopt(replace(best, hypotheses=[]))
             self._anchor = best.anchor
             here, terms = best.energy, best.energies
+        elif self._anchor is None and best.anchor is not None:
+            # the pose on screen is this consensus already (a session saved with it,
+            # reopened; a photo solved in a batch): it gets its anchor back
+            if _mpjpe(self.character, best.x, self.x) < SAME_POSE_M:
+                self._anchor = best.anchor
         # the search's consensus answer stays first, the rest by energy; the lowest minimum
         # it comes from is an alternative too when it looks different (the most natural
         # pose by the prior)

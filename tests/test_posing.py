@@ -385,6 +385,23 @@ def test_mirroring_a_limb_of_a_consensus_moves_that_limb(ch, prior):
         assert (legs < 0.01) if keep else (legs > 0.03)
 
 
+def test_a_consensus_read_back_gets_its_anchor_from_the_search(ch, prior):
+    # a session saved with the consensus on screen, reopened: the window's search does
+    # not replace the pose (adopt=False), and the pose gets its anchor back
+    from core.constraints import ConstraintSet
+
+    p, res = _consensus_on_screen(ch, prior)
+    saved = json.loads(json.dumps({"constraints": p.cset.to_dict(), "pose": p.x.tolist()}))
+    for pose, anchored in ((saved["pose"], True), (p.hypotheses[1].x.tolist(), False)):
+        q = Posing(ch, prior, ConstraintSet.from_dict(saved["constraints"], ch, "s"), pose)
+        req = q.search_request(adopt=False)
+        assert q.offer(req, search(ch, prior, req))
+        assert np.array_equal(q.x, np.asarray(pose))  # the pose on screen stays
+        q.begin_drag("left_wrist")
+        assert q.drag_request().anchored == anchored
+        q.end_drag()
+
+
 def test_without_its_anchor_a_consensus_settles_on_the_first_move(ch, prior):
     # the control for the test above: the same press, the anchor dropped
     p, res = _consensus_on_screen(ch, prior)
