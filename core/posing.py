@@ -709,15 +709,11 @@ class Posing:
         if self._anchor is None:
             return self.cset
         targets, sigma = self._anchor
-        free, ch = self._free_joints(), self.character
+        free, ch, sigma = self._free_joints(), self.character, sigma * self._fade()
         held = self.cset.copy()
         for k, (name, target) in enumerate(zip(ch.names, targets, strict=True)):
             if k not in free:
-                held.add(
-                    Point3D(
-                        point=name, target=target, sigma=sigma * self._fade(), id=ANCHOR_ID + name
-                    )
-                )
+                held.add(Point3D(point=name, target=target, sigma=sigma, id=ANCHOR_ID + name))
         return held
 
     def _free_joints(self) -> set[int]:
@@ -763,6 +759,16 @@ class Posing:
         free = sorted(self._free_joints())
         held[free] = now[free]
         self._anchor = (held, sigma)
+
+    def _solve_turned(self, anchor: tuple[np.ndarray, float] | None, joint: str) -> None:
+        """The solve of a turn or a limb's mirror: with ``anchor`` (the consensus's, which
+        the edit cleared) outside ``joint``'s limb, then held where the limb now is."""
+        self._anchor, self._turned = anchor, joint
+        try:
+            self._solve_held()
+            self._hold_anchor()
+        finally:
+            self._turned = None
 
     def _scored(self, res: SolveResult) -> SolveResult:
         """``res`` with the energy of the user's own set (an anchored solve's includes
@@ -983,12 +989,7 @@ class Posing:
             else:
                 self.cset.update(mine, rotation=target, enabled=True)
             self.x = x1
-            self._anchor, self._turned = anchor, name
-            try:
-                self._solve_held()
-                self._hold_anchor()
-            finally:
-                self._turned = None
+            self._solve_turned(anchor, name)
             return mine
 
         again = self._turning == (name, self.edits)
@@ -1159,12 +1160,7 @@ class Posing:
             for j in moving:
                 self.cset.add(Orientation3D(joint=ch.names[j], rotation=W1[j]))
             self.x = x1
-            self._anchor, self._turned = anchor, ch.names[min(joints)]  # the limb's top
-            try:
-                self._solve_held()
-                self._hold_anchor()
-            finally:
-                self._turned = None
+            self._solve_turned(anchor, ch.names[min(joints)])  # the limb's top joint
             return dest
 
         return self._edit(f"mirror {limb.replace('_', ' ')}", do, solve=False)
