@@ -21,10 +21,10 @@ def build_window(args: argparse.Namespace | None = None):
         exit_if_cannot_start()
     from PySide6.QtWidgets import QApplication
 
-    from app.main_window import MainWindow
+    from app.window.main_window import MainWindow
+    from core.body.skeleton import default_character
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.skeleton import default_character
 
     files = list(getattr(args, "files", None) or [])
     model = getattr(args, "model", None)
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace | None = None) -> int:
     # widgets, so nothing is left to finalizers at interpreter exit
     win.release_renderers()
     win.stop_processes()
-    from app.render_service import render_service
+    from app.workers.render_service import render_service
 
     render_service().shutdown()
     win.deleteLater()

@@ -27,7 +27,7 @@ needs_data = pytest.mark.skipif(
 
 @pytest.fixture(scope="session")
 def ch():
-    from core.skeleton import default_character
+    from core.body.skeleton import default_character
 
     return default_character()
 
@@ -85,10 +85,10 @@ def released_test_mouse():
 
 
 class DialogScript:
-    """The answers a test gives to the window's dialogs (``app.dialogs``, the one
+    """The answers a test gives to the window's dialogs (``app.window.dialogs``, the one
     seam every file, input, question, message dialog and context menu goes
     through).  ``answer(kind, value, title=None)`` queues an answer (``value`` may be
-    a function of the :class:`app.dialogs.Ask`); messages (information, warning) need
+    a function of the :class:`app.window.dialogs.Ask`); messages (information, warning) need
     none and are only recorded; anything else nobody answered raises, so a modal
     dialog can never wait for a person in CI."""
 
@@ -108,7 +108,7 @@ class DialogScript:
         return [a.text for a in self.asked if a.kind in ("information", "warning")]
 
     def __call__(self, ask):
-        from app.dialogs import Unanswered
+        from app.window.dialogs import Unanswered
 
         self.asked.append(ask)
         for k, (kind, title, value) in enumerate(self._answers):
@@ -139,7 +139,7 @@ def pytest_runtest_teardown(item):
 def dialogs(request):
     """Every test runs with the window's dialogs answered by a :class:`DialogScript`."""
     try:
-        from app import dialogs as seam
+        from app.window import dialogs as seam
     except ImportError:  # pragma: no cover - a checkout without the application
         yield None
         return

@@ -3,7 +3,7 @@
 Raw CMU files must never be committed, so the readers are tested on files made
 here: an ASF whose bones are the character's (directions, lengths in ASF units,
 ``axis`` frames, CMU's DOF lists) and AMC frames that are the exact inverse of
-:func:`core.mocap.retarget.amc_to_poses`, so reading them back must give the
+:func:`core.retarget.retarget.amc_to_poses`, so reading them back must give the
 same joint positions. :func:`daz_bvh` makes a Daz/Poser-like BVH (Daz joint
 names and hierarchy, a reference frame prepended) from character poses, on a
 figure whose rest offsets and rest frames differ from the character's.
@@ -16,9 +16,9 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from core.kinematics import forward, forward_batch_with_rotations
+from core.body.kinematics import forward, forward_batch_with_rotations
+from core.body.skeleton import Character
 from core.mocap.asf import INCH
-from core.skeleton import Character
 
 #: DOFs CMU gives bones the character keeps rigid (toes, wrist twist, hands, fingers, thumbs).
 RIGID_DOFS: dict[str, tuple[str, ...]] = {
@@ -263,7 +263,7 @@ def daz_bvh(
     does since the T-pose, W_s(f) = W_char(f) W_char(T)^T W_s(T); the others are
     rigid on their parent.
     """
-    from core.mocap.retarget import tpose
+    from core.retarget.retarget import tpose
 
     X = np.atleast_2d(X)
     F = len(X)
@@ -361,8 +361,8 @@ def split_evenly(ch: Character, X: np.ndarray) -> np.ndarray:
     since the T-pose) between their parent and the next joint up, as the Daz converter
     assumes for the joints the Daz figure lacks; everything from the upper joint on keeps
     its world rotation."""
-    from core.kinematics import local_rotations_batch
-    from core.mocap.retarget import project_joint, tpose
+    from core.body.kinematics import local_rotations_batch
+    from core.retarget.retarget import project_joint, tpose
 
     X = np.array(np.atleast_2d(X), dtype=float)
     WT = forward(ch, tpose(ch)).rotations

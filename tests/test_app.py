@@ -16,11 +16,11 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
-from app.main_window import MainWindow  # noqa: E402
-from core.constraints import DEFAULT_SIGMA  # noqa: E402
-from core.sample import sample_poses  # noqa: E402
-from core.session import Session  # noqa: E402
-from core.skeleton import PHOTO_JOINTS  # noqa: E402
+from app.window.main_window import MainWindow  # noqa: E402
+from core.annotate.session import Session  # noqa: E402
+from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.prior.sample import sample_poses  # noqa: E402
+from core.solve.constraints import DEFAULT_SIGMA  # noqa: E402
 
 
 @pytest.fixture
@@ -188,7 +188,7 @@ def test_3d_view_shows_the_pose(win):
     img = win.view3d.render_image()
     assert img.ndim == 3 and img.shape[2] == 3
     if win.view3d._fallback is not None:  # then the window draws lines: still checked below
-        from app.render3d import SkeletonRenderer
+        from app.render.render3d import SkeletonRenderer
 
         with pytest.raises(RuntimeError):  # the fallback is only for a machine without GL
             SkeletonRenderer(win.character, 64, 64).render(win.posing.x, win.view3d.orbit)
@@ -337,7 +337,7 @@ def test_posetrace_starts_the_window(photo, monkeypatch):
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
-    from core.cli import main
+    from core.cli.main import main
 
     seen = []
 
@@ -396,8 +396,8 @@ def test_opening_a_session_asks_before_discarding_work(tmp_path, qtbot, win, ch,
 
 
 def test_the_search_process_answers_drops_and_restarts(qtbot, ch, prior):
-    from app.search_worker import SearchError, SearchWorker
-    from core.posing import Posing
+    from app.workers.search_worker import SearchError, SearchWorker
+    from core.annotate.posing import Posing
 
     p = Posing.for_image(ch, prior, 960, 1280)
     x = sample_poses(prior, ch, 1, random_state=9).X[0].copy()
@@ -507,7 +507,7 @@ def test_closing_the_window_frees_gl_and_stops_reader_threads(qtbot, win, ch, pr
 def test_the_solvers_warnings_reach_the_status_bar(qtbot, win, monkeypatch):
     """A solve that had to fall back (SolveResult.warnings: a numerical failure turned
     into the best finite pose) says so in the status bar after the user's drag."""
-    from core.solver import Solver
+    from core.solve.solver import Solver
 
     original = Solver.solve
 

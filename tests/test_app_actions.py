@@ -33,12 +33,12 @@ from PySide6.QtGui import QAction, QContextMenuEvent  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication, QDockWidget, QToolBar, QWidgetAction  # noqa: E402
 
-from app.main_window import MainWindow, menu_actions  # noqa: E402
+from app.window.main_window import MainWindow, menu_actions  # noqa: E402
 from core import kinematics as K  # noqa: E402
-from core.camera import PinholeCamera  # noqa: E402
+from core.annotate.session import Session  # noqa: E402
+from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.geometry.camera import PinholeCamera  # noqa: E402
 from core.resources import resource_path  # noqa: E402
-from core.session import Session  # noqa: E402
-from core.skeleton import PHOTO_JOINTS  # noqa: E402
 
 SAMPLE = resource_path("photos/mannequin_kick.jpg")
 
@@ -75,7 +75,7 @@ class Files:
         # the photo state: a saved session with 14 clicks and a pin
         s = Session.new(ch)
         s.add_images([self.photo])
-        from core.posing import Posing
+        from core.annotate.posing import Posing
 
         p = Posing(ch, prior, s.constraint_set(0, ch))
         for n, uv in truth_clicks(ch).items():
@@ -226,7 +226,7 @@ def set_state(win: MainWindow, state: str, files: Files) -> None:
         p.set_point2d("head", uv + [3.0, 0.0])
         p.set_point2d("head", uv + [6.0, 0.0])
         p.undo()
-        win._store_current()
+        win.store_current()
     win.set_tool("drag")
     win.limb_choice = None
     win.worker.cancel()  # the opened photo's search for alternatives: not waited for

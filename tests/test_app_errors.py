@@ -18,10 +18,10 @@ import pytest  # noqa: E402
 pytest.importorskip("pytestqt")
 from PySide6.QtCore import Qt  # noqa: E402
 
-from app.main_window import MainWindow  # noqa: E402
+from app.window.main_window import MainWindow  # noqa: E402
+from core.annotate.session import Session  # noqa: E402
 from core.errors import SessionError  # noqa: E402
 from core.resources import resource_path  # noqa: E402
-from core.session import Session  # noqa: E402
 
 SAMPLE = resource_path("photos/mannequin_kick.jpg")
 
@@ -97,7 +97,7 @@ def test_a_moved_photo_is_drawn_missing_and_located_again(tmp_path, qtbot, ch, p
     shutil.copy(SAMPLE, photo)
     s = Session.new(ch)
     s.add_images([photo])
-    from core.posing import Posing
+    from core.annotate.posing import Posing
 
     p = Posing(ch, prior, s.constraint_set(0, ch))
     for name in ("head", "left_wrist", "right_ankle", "left_knee", "pelvis"):

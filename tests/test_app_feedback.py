@@ -15,9 +15,9 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
-from app.constraints_panel import LEVEL_COLOURS, RESIDUAL  # noqa: E402
-from app.main_window import MainWindow  # noqa: E402
-from app.solver_panel import RATIO_CAP  # noqa: E402
+from app.window.constraints_panel import LEVEL_COLOURS, RESIDUAL  # noqa: E402
+from app.window.main_window import MainWindow  # noqa: E402
+from app.window.solver_panel import RATIO_CAP  # noqa: E402
 from core.resources import resource_path  # noqa: E402
 
 SAMPLE = resource_path("photos/mannequin_kick.jpg")

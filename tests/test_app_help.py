@@ -17,7 +17,7 @@ from PySide6.QtGui import QKeySequence  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QWidgetAction  # noqa: E402
 
-from app.main_window import MainWindow, menu_actions  # noqa: E402
+from app.window.main_window import MainWindow, menu_actions  # noqa: E402
 
 TOP = Path(__file__).resolve().parents[1]
 
@@ -57,7 +57,7 @@ def test_quit_asks_to_save_unsaved_work(win, dialogs, tmp_path):
     import cv2
     import numpy as np
 
-    from core.posing import Posing
+    from core.annotate.posing import Posing
 
     photo = tmp_path / "p.png"
     cv2.imwrite(str(photo), np.full((640, 480, 3), 128, np.uint8))
@@ -104,7 +104,7 @@ def _table_rows(text: str) -> list[tuple[list[str], str]]:
 
 def test_the_readme_key_table_is_what_the_menus_show(win):
     """Each key the README names (the redo key among them) is the one its action shows
-    in the menu; docs/app.md lists every key of every menu, made by python -m app.keys."""
+    in the menu; docs/app.md lists every key of every menu, made by python -m app.window.keys."""
     by_text = {}
     for _, a in menu_actions(win.menuBar()):
         by_text.setdefault(a.text().replace("&", "").rstrip("…"), a)
@@ -119,7 +119,7 @@ def test_the_readme_key_table_is_what_the_menus_show(win):
     doc = (TOP / "docs" / "app.md").read_text()
     assert win.shortcut_markdown() in doc, (
         "docs/app.md's key table is not what the menus show: paste the output of "
-        "`python -m app.keys` into it"
+        "`python -m app.window.keys` into it"
     )
 
 

@@ -24,7 +24,7 @@ from PySide6.QtCore import QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from core.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
 
 PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
 #: a man standing by a truck, a man seated on a dark stage (MPII labels: head_top,
@@ -54,7 +54,7 @@ def people() -> dict[str, dict]:
 def start_posetrace(qtbot):
     """The window as ``posetrace`` (no command) builds it."""
     from app.main import build_window
-    from core.cli import build_parser
+    from core.cli.main import build_parser
 
     win = build_window(build_parser().parse_args([]))
     qtbot.addWidget(win)
@@ -101,8 +101,8 @@ def click_row(widget, row: int) -> None:
 def test_a_newcomer_poses_two_real_photos_and_exports_them(qtbot, tmp_path, dialogs):
     import bvhio
 
+    from core.annotate.session import Session
     from core.mocap.bvh import read_bvh
-    from core.session import Session
 
     labelled = people()
     photos = [PHOTOS / name for name in CHOSEN]

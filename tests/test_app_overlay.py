@@ -19,9 +19,9 @@ from PySide6.QtCore import QPointF, Qt  # noqa: E402
 from PySide6.QtGui import QColor  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
-from app.main_window import MainWindow  # noqa: E402
-from app.photo_view import LEFT, RIGHT, side_colour  # noqa: E402
-from core.skeleton import LANDMARKS  # noqa: E402
+from app.window.main_window import MainWindow  # noqa: E402
+from app.window.photo_view import LEFT, RIGHT, side_colour  # noqa: E402
+from core.body.skeleton import LANDMARKS  # noqa: E402
 
 
 def _window(qtbot, ch, prior, dialogs, tmp_path, bgr=(128, 128, 128)):
@@ -106,10 +106,10 @@ def test_a_clicked_point_keeps_its_colour_with_a_ring(qtbot, ch, prior, dialogs,
 def test_handles_scale_with_the_screen(qtbot, ch, prior, dialogs, tmp_path):
     win = _window(qtbot, ch, prior, dialogs, tmp_path)
     view = win.photo
-    r1, pick1 = view.handle_radius("left_knee"), view._scene_radius()
+    r1, pick1 = view.handle_radius("left_knee"), view.scene_radius()
     view._ui_scale = 2.0  # a screen at 192 logical dpi
     assert view.handle_radius("left_knee") == pytest.approx(2 * r1)
-    assert view._scene_radius() == pytest.approx(2 * pick1)
+    assert view.scene_radius() == pytest.approx(2 * pick1)
     assert view.handle_radius("left_toe") < view.handle_radius("left_knee")
     win.stop_processes()
 
@@ -177,11 +177,11 @@ import numpy as np
 from PySide6.QtWidgets import QApplication
 from PySide6.QtCore import QPointF
 app = QApplication([])
-from app.photo_view import PhotoView, side_colour
-from core.posing import Posing
+from app.window.photo_view import PhotoView, side_colour
+from core.annotate.posing import Posing
 from core.prior import load_prior
 from core.resources import DEFAULT_PRIOR, resource_path
-from core.skeleton import default_character
+from core.body.skeleton import default_character
 ch = default_character()
 p = Posing.for_image(ch, load_prior(resource_path(DEFAULT_PRIOR)), 960, 1280)
 v = PhotoView(p)

@@ -15,8 +15,8 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from core.annotate.posing import Posing  # noqa: E402
 from core.errors import SketchError  # noqa: E402
-from core.posing import Posing  # noqa: E402
 
 PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
 LIMB_JOINTS = {
@@ -99,7 +99,7 @@ pytest.importorskip("pytestqt")
 
 @pytest.fixture
 def win(qtbot, ch, prior, tmp_path, dialogs):
-    from app.main_window import MainWindow
+    from app.window.main_window import MainWindow
 
     photo = tmp_path / "wide.jpg"
     cv2.imwrite(str(photo), np.full((720, 1280, 3), 170, np.uint8))

@@ -14,13 +14,13 @@ import synth
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from core.body.kinematics import forward_batch
+from core.body.skeleton import build_character
 from core.errors import MocapFormatError
-from core.kinematics import forward_batch
 from core.mocap import amc as amc_mod
 from core.mocap.amc import bind_amc, parse_amc
 from core.mocap.asf import parse_asf
-from core.mocap.retarget import amc_to_poses
-from core.skeleton import build_character
+from core.retarget.retarget import amc_to_poses
 
 
 @pytest.fixture(scope="module")

@@ -22,9 +22,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from core import limits
+from core.annotate.session import Session, image_size
 from core.errors import ImageError, SessionError
-from core.images import check_image, read_image
-from core.session import Session, image_size
+from core.photo.images import check_image, read_image
 
 RNG = np.random.default_rng(0)
 
@@ -178,11 +178,11 @@ def test_the_window_refuses_a_huge_photo_without_decoding_it(tmp_path, qtbot):
     """The window reads photos through the same check: a session photo replaced by a
     JPEG declaring 32000 x 32000 shows a blank canvas and says why, at once."""
     pytest.importorskip("pytestqt")
-    from app.main_window import MainWindow
-    from core.images import MAX_DECODED_MIB
+    from app.window.main_window import MainWindow
+    from core.body.skeleton import default_character
+    from core.photo.images import MAX_DECODED_MIB
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.skeleton import default_character
 
     ch = default_character()
     photo = tmp_path / "kick.jpg"

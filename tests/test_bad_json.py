@@ -1,6 +1,6 @@
 """Every JSON reader refuses bad input cleanly (constraint sets, sessions, keypoints).
 
-One bounded reading path (:func:`core.fileio.loads_json`): depth, number size, NaN;
+One bounded reading path (:func:`core.util.fileio.loads_json`): depth, number size, NaN;
 then each file's own checks, which name the field. Fuzzed: only the area's error or
 success ever comes out, and what loads also saves, solves and exports.
 """
@@ -17,7 +17,12 @@ from fuzzing import fuzz_settings, mutated_json
 from hypothesis import given
 
 from core import limits
-from core.constraints import (
+from core.annotate.posing import default_camera
+from core.annotate.session import Session
+from core.body.skeleton import default_character
+from core.errors import ConstraintError, PosetraceError, SessionError
+from core.photo.keypoints import read_keypoints
+from core.solve.constraints import (
     ConstraintSet,
     Distance2D,
     Distance3D,
@@ -26,19 +31,14 @@ from core.constraints import (
     Point2D,
     Point3D,
 )
-from core.errors import ConstraintError, PosetraceError, SessionError
-from core.fileio import loads_json, read_json
-from core.keypoints import read_keypoints
-from core.posing import default_camera
-from core.session import Session
-from core.skeleton import default_character
-from core.solver import Problem
+from core.solve.solver import Problem
+from core.util.fileio import loads_json, read_json
 
 CH = default_character()
 
 
 def _cset() -> ConstraintSet:
-    from core.sketch import add_limb_sketch
+    from core.solve.sketch import add_limb_sketch
 
     cs = ConstraintSet(CH, cameras={"photo": default_camera(CH, 1280, 960)})
     cs.extend(
@@ -164,7 +164,7 @@ def test_every_type_mismatch_names_the_field(tmp_path, edit, message):
 
 
 def test_the_sigma_minimum_is_per_type_and_documented(tmp_path):
-    from core.constraints import DEFAULT_SIGMA, min_sigma
+    from core.solve.constraints import DEFAULT_SIGMA, min_sigma
 
     for kind, s in DEFAULT_SIGMA.items():
         assert min_sigma(kind) == pytest.approx(s * limits.MIN_SIGMA_FRACTION)
@@ -311,7 +311,7 @@ def test_fuzz_session_json(tmp_path_factory, text):
     text=mutated_json(COCO) | mutated_json(COCO_DATASET) | mutated_json(OPENPOSE),
 )
 def test_fuzz_keypoint_json(tmp_path_factory, text):
-    from core.keypoints import choose_person, to_constraints
+    from core.photo.keypoints import choose_person, to_constraints
 
     p = _write(tmp_path_factory, text, "kp.json")
     try:
@@ -340,7 +340,7 @@ def test_a_full_disk_names_the_file_and_keeps_the_old_one(tmp_path, monkeypatch)
     import errno
     import os
 
-    from core import fileio
+    from core.util import fileio
 
     target = tmp_path / "s.json"
     target.write_text("old")
@@ -376,7 +376,8 @@ def test_a_full_disk_names_the_file_and_keeps_the_old_one(tmp_path, monkeypatch)
 def test_the_cli_prints_the_file_on_a_full_disk(tmp_path, monkeypatch, capsys):
     import errno
 
-    from core import cli, fileio
+    from core.cli.main import main as cli
+    from core.util import fileio
 
     c = tmp_path / "c.json"
     _cset().save(c)
@@ -395,13 +396,13 @@ def test_killed_saves_temporaries_are_removed_by_the_next_save(tmp_path):
     import subprocess
     import sys
 
-    from core import fileio
+    from core.util import fileio
 
     target = tmp_path / "s.json"
     # a save killed mid-write: another process made a temporary and died
     code = (
         "import os, sys, tempfile; sys.path.insert(0, sys.argv[2]);"
-        "from core.fileio import _tmp_prefix; from pathlib import Path;"
+        "from core.util.fileio import _tmp_prefix; from pathlib import Path;"
         "t = Path(sys.argv[1]);"
         "fd, p = tempfile.mkstemp(prefix=f'{_tmp_prefix(t)}{os.getpid()}-', suffix='.tmp',"
         " dir=t.parent); os.write(fd, b'half'); os.kill(os.getpid(), 9)"

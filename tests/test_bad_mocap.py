@@ -24,14 +24,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from core import limits
-from core.dataset import iter_converted, stats
+from core.body.skeleton import default_character
+from core.data.dataset import iter_converted, stats
 from core.errors import DatasetError, MocapFormatError
-from core.export import write_character_bvh
 from core.mocap.asf import parse_asf
 from core.mocap.bvh import parse_bvh, read_bvh_any
-from core.mocap.retarget import bvh_to_poses
 from core.mocap.sources import iter_source_files
-from core.skeleton import default_character
+from core.retarget.export import write_character_bvh
+from core.retarget.retarget import bvh_to_poses
 
 CH = default_character()
 X3 = synth.random_poses(CH, np.random.default_rng(3), 3)

@@ -22,11 +22,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from core import limits
-from core.dataset import PoseDatabase
+from core.data.dataset import PoseDatabase
 from core.errors import DatasetError, ModelFormatError
-from core.npzio import NpzReader
 from core.prior import load_prior
 from core.prior.mfa import MFA
+from core.util.npzio import NpzReader
 
 RNG = np.random.default_rng(0)
 Q = RNG.normal(size=(200, 6))

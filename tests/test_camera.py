@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from core.camera import MIN_DEPTH, OrbitCamera, PinholeCamera, look_at
 from core.errors import CameraError
+from core.geometry.camera import MIN_DEPTH, OrbitCamera, PinholeCamera, look_at
 
 
 def random_camera(rng: np.random.Generator, square: bool = False) -> PinholeCamera:

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import synth
 
-import core.fileio as fileio
-from core.cli import main
-from core.dataset import PoseDatabase
+import core.util.fileio as fileio
+from core.cli.main import main
+from core.data.dataset import PoseDatabase
 
 
 @pytest.fixture

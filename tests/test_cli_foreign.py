@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from test_foreign_bvh import custom_map, custom_skeleton, mixamo, share_chain, unreal, upright_poses
 
-from core import evaluate as E
-from core.cli import main
-from core.dataset import PoseDatabase, stats
-from core.eval_foreign import external_test_poses
-from core.kinematics import forward_batch
+from core.body.kinematics import forward_batch
+from core.cli.main import main
+from core.data.dataset import PoseDatabase, stats
+from core.evaluation import evaluate as E
+from core.evaluation.foreign import external_test_poses
 from core.mocap.bvh import read_bvh
-from core.mocap.figures import figure_bvh
-from core.mocap.retarget import bvh_to_poses
+from core.retarget.figures import figure_bvh
+from core.retarget.retarget import bvh_to_poses
 
 
 def run(capsys, *args) -> tuple[int, str, str]:
@@ -165,7 +165,7 @@ def test_write_foreign_makes_a_test_set_and_reads_it_back(ch, tmp_path, capsys):
     assert rep["clips"] == 1 and rep["frames"] == 30 and rep["roundtrip_cm"]["mean"] < 3.0
     assert sorted(p.name for p in (tmp_path / "fs").iterdir()) == ["02_01.bvh"]
     # the poses read back, in the held-out poses' order: eval --test-data draws the same
-    from core.dataset import train_test_split
+    from core.data.dataset import train_test_split
 
     paired = PoseDatabase.load(tmp_path / "paired.npz")
     _, test = train_test_split(db)
@@ -216,7 +216,7 @@ def test_a_test_set_in_the_held_out_order_is_evaluated_pose_for_pose(ch, tmp_pat
         n_test=3, sizes=("full",), methods=("IK", "PPCA"), photo_hypotheses=1, max_iterations=100
     )
     db = _database(ch)
-    _, test = E._split(cfg, db)
+    _, test = E.split_poses(cfg, db)
     sk = {"02": _subject(ch)}
     held = E.run(cfg, ch, db, skeletons=sk)
     ext = E.run(
@@ -254,7 +254,7 @@ def test_eval_on_foreign_data_without_held_out_subjects_says_what_to_do(
 def test_eval_data_on_a_foreign_database_splits_by_its_named_subjects(ch, tmp_path, monkeypatch):
     """Foreign takes whose names say who was captured split like CMU's: the priors
     train on subject 77's takes and are tested on subject 02's."""
-    from core.dataset import build_database
+    from core.data.dataset import build_database
 
     monkeypatch.setenv("POSETRACE_CACHE", str(tmp_path))
     rng = np.random.default_rng(41)

@@ -8,14 +8,14 @@ import json
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core.cli import main
-from core.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D
-from core.posing import default_camera
+from core.annotate.posing import default_camera
+from core.body import kinematics as K
+from core.body.skeleton import LANDMARKS, PHOTO_JOINTS
+from core.cli.main import main
 from core.prior import load_prior
+from core.prior.sample import sample_poses
 from core.resources import DEFAULT_PRIOR, resource_path
-from core.sample import sample_poses
-from core.skeleton import LANDMARKS, PHOTO_JOINTS
+from core.solve.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D
 
 
 @pytest.fixture(scope="module")

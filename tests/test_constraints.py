@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 from numeric import central_difference, random_pose
 
-from core import kinematics as K
-from core.camera import PinholeCamera
-from core.constraints import (
+from core.body import kinematics as K
+from core.body.skeleton import default_character
+from core.errors import ConstraintError
+from core.geometry.camera import PinholeCamera
+from core.solve.constraints import (
     ConstraintSet,
     Distance2D,
     Distance3D,
@@ -20,9 +22,7 @@ from core.constraints import (
     Point3D,
     constraint_from_dict,
 )
-from core.errors import ConstraintError
-from core.skeleton import default_character
-from core.solver import Problem
+from core.solve.solver import Problem
 
 
 @pytest.fixture()

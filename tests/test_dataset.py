@@ -1,4 +1,4 @@
-"""The pose database (core.dataset) and the character file (core.skeleton).
+"""The pose database (core.data.dataset) and the character file (core.body.skeleton).
 
 A small synthetic mocap folder (synthesised ASF + AMC clips, a posetrace BVH, a
 Daz-like "salsa" BVH and a few broken files) is read as a folder, a zip and tar
@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 import synth
 
-import core.dataset as dataset
-from core.dataset import (
+import core.data.dataset as dataset
+from core.body.skeleton import Character, default_character
+from core.data.dataset import (
     PoseDatabase,
     build_database,
     load_or_build,
@@ -28,8 +29,7 @@ from core.dataset import (
     train_test_split,
 )
 from core.errors import DatasetError
-from core.export import write_character_bvh
-from core.skeleton import Character, default_character
+from core.retarget.export import write_character_bvh
 
 # --------------------------------------------------------------------------- the folder
 
@@ -166,7 +166,7 @@ def test_build_database_poses_are_the_clips_poses(files, variants, ch, built):
     """The database holds what the readers give (no reordering or mixing of clips)."""
     from core.mocap.amc import bind_amc, parse_amc
     from core.mocap.asf import parse_asf
-    from core.mocap.retarget import amc_to_poses
+    from core.retarget.retarget import amc_to_poses
 
     db, _ = built["folder"]
     asf = parse_asf(files["77/77.asf"].decode(), "77.asf")

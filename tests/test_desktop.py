@@ -37,7 +37,7 @@ def _posetrace() -> list[str]:
     """The ``posetrace`` command as installed (the console script beside this Python),
     else the same entry point through ``python -m``."""
     script = Path(sys.executable).with_name("posetrace")
-    return [str(script)] if script.is_file() else [sys.executable, "-m", "core.cli"]
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "core.cli.main"]
 
 
 def _desktop_env(display: str, **extra: str) -> dict[str, str]:
@@ -319,9 +319,9 @@ def test_pyrender_egl_works_with_a_display_set(desktop, capsys):
     renders and is not blank; its time is reported."""
     code = (
         "import os, time, json\n"
-        "from app.render3d import SkeletonRenderer\n"
-        "from core.camera import OrbitCamera\n"
-        "from core.skeleton import default_character\n"
+        "from app.render.render3d import SkeletonRenderer\n"
+        "from core.geometry.camera import OrbitCamera\n"
+        "from core.body.skeleton import default_character\n"
         "ch = default_character()\n"
         "r = SkeletonRenderer(ch, 640, 480)\n"
         "x = ch.neutral_pose()\n"

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core import detect as D
-from core.constraints import ConstraintSet, Direction3D, Point2D, constraint_from_dict
+from core.body.skeleton import default_character
 from core.errors import ConstraintError
-from core.skeleton import default_character
+from core.photo import detect as D
+from core.solve.constraints import ConstraintSet, Direction3D, Point2D, constraint_from_dict
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "resources" / "photos" / "mannequin_kick.jpg"
@@ -98,7 +98,7 @@ def test_crowded_photo_every_labelled_person_found():
     """A COCO photo of 5 labelled people (BlazePose's whole-photo detector finds 1,
     the tiles 4): with HOG boxes, the face fallback and the refining pass all 5 are
     paired with a detected person of their own, most joints within 10% of the box."""
-    from core.eval_detect import SCORED, label_box, match_people
+    from core.evaluation.detect import SCORED, label_box, match_people
 
     ann = json.loads((PHOTOS / "annotations.json").read_text())
     recs = [dict(r, bbox=list(label_box(r))) for r in ann if r["image"] == "coco/000000197388.jpg"]
@@ -135,7 +135,7 @@ def test_one_person_seen_from_several_regions_is_one_person(monkeypatch):
     people = det.detect(np.zeros((64, 64, 3), np.uint8))
     assert len(people) == 2
     assert any(p is dup for p in people) and any(p is near for p in people)
-    assert D._iou(people[0].box, people[1].box) > 0.5  # boxes alone would have merged them
+    assert D.iou(people[0].box, people[1].box) > 0.5  # boxes alone would have merged them
 
 
 def test_region_from_hips_and_body_circle_is_upright_and_25_times_the_radius():
@@ -218,7 +218,7 @@ def test_user_clicks_win_and_redetect_replaces_only_detected(ch):
 
 
 def _camera():
-    from core.posing import default_camera
+    from core.annotate.posing import default_camera
 
     return default_camera(default_character(), 1000, 1000)
 
@@ -227,7 +227,7 @@ def _camera():
 
 
 def test_direction3d_residual_and_jacobian_match_finite_differences(ch):
-    from core.solver import Problem
+    from core.solve.solver import Problem
 
     cam = _camera()
     c = Direction3D(a="left_shoulder", b="left_elbow", direction=(0.2, 0.9, -0.4), camera="photo")
@@ -264,20 +264,20 @@ def test_direction3d_json_and_bad_fields(ch):
 def test_depth_term_picks_the_limb_depth_the_clicks_leave_open(ch):
     """The 2D clicks of a bent arm and its depth-flipped twin are the same; a 3D
     direction on the forearm makes the solve pick the true one."""
-    from core.camera import PinholeCamera
-    from core.evaluate import pa_mpjpe
-    from core.kinematics import joint_positions
+    from core.body.kinematics import joint_positions
+    from core.body.skeleton import PHOTO_JOINTS
+    from core.geometry.camera import PinholeCamera
+    from core.geometry.metrics import pa_mpjpe
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.skeleton import PHOTO_JOINTS
-    from core.solver import Solver
+    from core.solve.solver import Solver
 
     prior = load_prior(resource_path(DEFAULT_PRIOR))
     side = json.loads(SAMPLE.with_suffix(".json").read_text())  # a held-out kick
     x_true = np.array(side["pose"])
     cam = PinholeCamera.from_dict(side["camera"])
     cset = ConstraintSet(ch, cameras={"photo": cam})
-    from core import kinematics as K
+    from core.body import kinematics as K
 
     pts = [ch.body_point(n) for n in PHOTO_JOINTS]
     P, _ = K.point_jacobian(ch, x_true, K.compile_points(ch, pts))
@@ -304,7 +304,7 @@ def test_depth_term_picks_the_limb_depth_the_clicks_leave_open(ch):
 
 
 def _run(*argv) -> int:
-    from core.cli import main
+    from core.cli.main import main
 
     return main(list(argv))
 
@@ -327,7 +327,7 @@ def test_cli_detect_writes_a_constraint_set_per_photo(tmp_path, capsys, ch):
 def test_cli_session_detect_saves_and_keeps_the_users_click(tmp_path, capsys, ch):
     import shutil
 
-    from core.session import Session
+    from core.annotate.session import Session
 
     photo = tmp_path / "kick.jpg"
     shutil.copy(SAMPLE, photo)

@@ -16,9 +16,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
-from app.main_window import MainWindow  # noqa: E402
+from app.window.main_window import MainWindow  # noqa: E402
 from core import detect as D  # noqa: E402
-from core.constraints import Point2D  # noqa: E402
+from core.solve.constraints import Point2D  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "resources" / "photos" / "mannequin_kick.jpg"
 needs_detector = pytest.mark.skipif(not D.available(), reason=D.install_hint())
@@ -185,7 +185,7 @@ def test_detect_on_open_still_works_after_file_open_session(win, tmp_path, dialo
     """The preference follows the window's session: after File > Open session the
     photos opened through File > Open photos are detected (they were not: the
     controller listened to the session the window started with)."""
-    from core.session import Session
+    from core.annotate.session import Session
 
     saved = tmp_path / "saved.json"
     s = Session.new(win.character)

@@ -1,4 +1,4 @@
-"""Direct posing in the model (core.posing, no Qt): select a joint, turn it (an
+"""Direct posing in the model (core.annotate.posing, no Qt): select a joint, turn it (an
 orientation3d constraint the solver keeps), mirror the pose or a limb, swap the photo's
 left and right, pick an alternative; each one undoable edit."""
 
@@ -7,13 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core import mirror
-from core.constraints import Orientation3D, Point2D
+from core.annotate.posing import Posing
+from core.body import kinematics as K
+from core.body import mirror
+from core.body.skeleton import PHOTO_JOINTS
 from core.errors import ConstraintError
-from core.posing import Posing
-from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS
+from core.prior.sample import sample_poses
+from core.solve.constraints import Orientation3D, Point2D
 
 
 def angle_deg(A, B) -> float:
@@ -261,7 +261,7 @@ def test_a_detectors_offset_clicks_change_side_with_their_names(ch, prior):
 
 
 def test_choose_hypothesis(ch, prior):
-    from core.posing import search
+    from core.annotate.posing import search
 
     p, _ = clicked(ch, prior, seed=11)
     res = search(ch, prior, p.search_request())
@@ -277,7 +277,7 @@ def test_choose_hypothesis(ch, prior):
 
 def test_every_joint_is_named_in_words(ch):
     """The 3D view says which joint is selected: a word, never CMU's ``lhipjoint``."""
-    from core.posing import joint_label
+    from core.annotate.posing import joint_label
 
     labels = {j.name: joint_label(ch, j.name) for j in ch.joints}
     assert all(lab == "head" or lab != name for name, lab in labels.items()), labels

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from core.mocap.schemes import schemes_markdown
+from core.retarget.schemes import schemes_markdown
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "mocap.md"
 
@@ -16,5 +16,5 @@ def test_the_naming_scheme_table_is_the_codes():
     )
     end = text.index("<!-- end of the generated table -->")
     assert text[start:end] == schemes_markdown(), (
-        "docs/mocap.md's table differs from core.mocap.schemes: paste schemes_markdown()"
+        "docs/mocap.md's table differs from core.retarget.schemes: paste schemes_markdown()"
     )

@@ -1,4 +1,4 @@
-"""A drag's moves are solved in the window's drag process (app.drag_solver): the
+"""A drag's moves are solved in the window's drag process (app.workers.drag_solver): the
 snapshot solved there is the move solved here, a stale answer is dropped, the window's
 GUI thread solves nothing while the process answers, and a process that is starting or
 dies leaves the drag solved on the GUI thread, the user's drag intact."""
@@ -16,10 +16,10 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from core import kinematics as K  # noqa: E402
-from core.camera import PinholeCamera  # noqa: E402
-from core.posing import Posing, drag_solve  # noqa: E402
+from core.annotate.posing import Posing, drag_solve  # noqa: E402
+from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.geometry.camera import PinholeCamera  # noqa: E402
 from core.resources import resource_path  # noqa: E402
-from core.skeleton import PHOTO_JOINTS  # noqa: E402
 
 
 @pytest.fixture
@@ -76,7 +76,7 @@ from PySide6.QtTest import QTest  # noqa: E402
 
 
 def _window_clicked(qtbot, ch, prior):
-    from app.main_window import MainWindow
+    from app.window.main_window import MainWindow
 
     win = MainWindow(ch, prior)
     qtbot.addWidget(win)
@@ -96,7 +96,7 @@ def _window_clicked(qtbot, ch, prior):
 @pytest.fixture
 def gui_solves(monkeypatch):
     """Every Solver.solve made in this process, with the thread and whether a drag was on."""
-    from core.solver import Solver
+    from core.solve.solver import Solver
 
     seen: list[str] = []
     original = Solver.solve
@@ -182,7 +182,7 @@ def test_an_answer_that_arrives_after_shutdown_is_dropped(qtbot, ch, prior, clic
     """The reader thread may have queued a reply just before the window shut the process
     down (Quit, a test's teardown): it is dropped, not finished against nothing (it
     raised in the event loop once, in test_detect_app's teardown)."""
-    from app.search_worker import SearchWorker
+    from app.workers.search_worker import SearchWorker
 
     w = SearchWorker(ch, prior)
     done = []

@@ -1,5 +1,5 @@
-"""The honest photo case (core.eval_photo), subjects' own skeletons (core.subjects) and
-the annotator landmarks (core.landmark_fit, LANDMARKS)."""
+"""The honest photo case (core.evaluation.photo), subjects' own skeletons (core.data.subjects) and
+the annotator landmarks (docs.tools.landmark_fit, LANDMARKS)."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import synth
 
-from core import eval_photo as EP
-from core import kinematics as K
+from core.body import kinematics as K
+from core.body.skeleton import LABELLED_JOINTS, LANDMARKS, MOCAP_PHOTO_POINTS
+from core.data.subjects import load_subject_characters, subject_character
 from core.errors import MocapFormatError
+from core.evaluation import photo as EP
 from core.mocap.asf import parse_asf
-from core.skeleton import LABELLED_JOINTS, LANDMARKS, MOCAP_PHOTO_POINTS
-from core.subjects import load_subject_characters, subject_character
 
 PHOTOS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "photos"
 
@@ -82,8 +82,8 @@ def test_subject_skeletons_load_from_a_folder_and_are_cached(ch, tmp_path, monke
 
 def _cases(ch, n=4, **kw):
     from core.prior import load_prior
+    from core.prior.sample import sample_poses
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.sample import sample_poses
 
     X = sample_poses(load_prior(resource_path(DEFAULT_PRIOR)), ch, n, random_state=2).X
     sk = {"99": scaled(ch)}
@@ -160,7 +160,7 @@ def test_landmarks_resolve_on_scaled_characters(ch):
 @pytest.mark.skipif(not (PHOTOS / "annotations.json").is_file(), reason="no labelled photos "
                     f"at {PHOTOS}")  # fmt: skip
 def test_landmark_offsets_are_the_measured_ones(ch):
-    from core.landmark_fit import measure
+    from docs.tools.landmark_fit import measure
 
     m = measure(PHOTOS / "annotations.json", ch)
     r, c = m["ratios"], m["character"]

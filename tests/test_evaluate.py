@@ -1,4 +1,4 @@
-"""The evaluation protocols (core.evaluate) on a small synthetic database: the error
+"""The evaluation protocols (core.evaluation.evaluate) on a small synthetic database: the error
 measures, the Table-1 and photo protocols end to end, and the markdown report."""
 
 from __future__ import annotations
@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from core import evaluate as E
-from core import kinematics as K
-from core.dataset import PoseDatabase
+from core.body import kinematics as K
+from core.data.dataset import PoseDatabase
+from core.evaluation import evaluate as E
 from core.prior import load_prior
+from core.prior.sample import sample_poses
 from core.resources import DEFAULT_PRIOR, resource_path
-from core.sample import sample_poses
 
 
 def test_pa_mpjpe_ignores_a_similarity_transform(ch):
@@ -130,14 +130,14 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
 def test_validation_mode_holds_out_the_validation_subjects(ch, tmp_path, monkeypatch):
     db = _database(ch)
     db.clip_subjects = np.array(["16", "02"])
-    train, test = E._split(E.EvalConfig(validation=True), db)
+    train, test = E.split_poses(E.EvalConfig(validation=True), db)
     assert set(db.subjects[test]) == {"16"} and len(train) == 0  # 02 is a test subject
-    train, test = E._split(E.EvalConfig(), db)
+    train, test = E.split_poses(E.EvalConfig(), db)
     assert set(db.subjects[test]) == {"02"} and set(db.subjects[train]) == {"16"}
 
 
 def test_eval_cli_rejects_a_bad_test_count_and_a_missing_database(tmp_path, capsys):
-    from core.cli import main
+    from core.cli.main import main
 
     assert main(["eval", "--quick", "--n-test", "0"]) == 2
     assert "--n-test must be >= 1" in capsys.readouterr().err
@@ -171,7 +171,7 @@ def test_nearest_training_pose_matches_brute_force(ch):
 def test_the_honest_example_draws_the_best_median_and_worst_case(ch, tmp_path):
     import cv2
 
-    from core.examples import honest_example
+    from core.evaluation.examples import honest_example
 
     prior = load_prior(resource_path(DEFAULT_PRIOR))
     f = tmp_path / "honest.png"
@@ -191,7 +191,7 @@ def test_the_honest_example_draws_the_best_median_and_worst_case(ch, tmp_path):
 def test_the_honest_case_variants_of_the_command_line():
     from argparse import Namespace
 
-    from core.commands.solve import _honest_variant
+    from core.cli.solve import _honest_variant
     from core.errors import DatasetError
 
     base = E.EvalConfig()

@@ -1,4 +1,4 @@
-"""BVH export of the character (core.export), clip conversion, and atomic writes (core.fileio)."""
+"""BVH export of the character (core.retarget.export), clip conversion, and atomic writes (core.util.fileio)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 import synth
 
-import core.fileio as fileio
+import core.util.fileio as fileio
+from core.body.kinematics import forward_batch
+from core.data.convert import convert_clip
 from core.errors import MocapFormatError
-from core.export import convert_clip, write_character_bvh
-from core.fileio import atomic_open, atomic_write_bytes, atomic_write_text
-from core.kinematics import forward_batch
 from core.mocap.bvh import read_bvh
-from core.mocap.retarget import bvh_to_poses
+from core.retarget.export import write_character_bvh
+from core.retarget.retarget import bvh_to_poses
+from core.util.fileio import atomic_open, atomic_write_bytes, atomic_write_text
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +184,7 @@ def test_convert_bad_inputs(ch, amc_folder):
     assert not (amc_folder / "o.bvh").exists()
 
 
-# --------------------------------------------------------------------------- core.fileio
+# --------------------------------------------------------------------------- core.util.fileio
 
 
 def test_atomic_write_replaces_and_keeps_permissions(tmp_path):

@@ -1,4 +1,4 @@
-"""BVH export with a standard T-pose rest (core.export, rest="tpose").
+"""BVH export with a standard T-pose rest (core.retarget.export, rest="tpose").
 
 The same world poses as the character's own rest (joint positions within 0.01 mm,
 read back by our reader and by bvhio), a zero pose retargeting tools expect (legs
@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 import synth
 
-from core.cli import main
-from core.export import write_character_bvh
-from core.kinematics import forward, forward_batch, local_rotations_batch
+from core.body.kinematics import forward, forward_batch, local_rotations_batch
+from core.body.skeleton import Character
+from core.cli.main import main
 from core.mocap.bvh import bvh_local_transforms, bvh_world_transforms, read_bvh
-from core.mocap.retarget import bvh_to_poses, standard_tpose, zero_pose_geometry
-from core.mocap.schemes import map_skeleton
-from core.skeleton import Character
+from core.retarget.export import write_character_bvh
+from core.retarget.retarget import bvh_to_poses, standard_tpose, zero_pose_geometry
+from core.retarget.schemes import map_skeleton
 
 
 @pytest.fixture(scope="module")
@@ -179,10 +179,10 @@ def test_commands_write_the_rest_asked_for(ch, tmp_path, capsys):
 def test_the_window_exports_a_tpose_rest(ch, tmp_path):
     """Posing.export_bvh (File > Export BVH) and Session.export_bvhs (Export all posed
     photos) write the T-pose rest unless told otherwise."""
-    from core.posing import Posing
+    from core.annotate.posing import Posing
+    from core.annotate.session import Session
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.session import Session
 
     prior = load_prior(resource_path(DEFAULT_PRIOR))
     p = Posing.for_image(ch, prior, 640, 480)

@@ -1,4 +1,4 @@
-"""core.feedback: each constraint's residual in its own unit, its ratio to its sigma
+"""core.solve.feedback: each constraint's residual in its own unit, its ratio to its sigma
 as the solver sees it, names a person reads, and constraints that can never be met."""
 
 from __future__ import annotations
@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import feedback as F
-from core.constraints import Distance3D, Orientation2D, Point2D
+from core.annotate.posing import NEXT_LANDMARK, Posing
 from core.errors import ConstraintError
-from core.posing import NEXT_LANDMARK, Posing
+from core.solve import feedback as F
+from core.solve.constraints import Distance3D, Orientation2D, Point2D
 
 
 @pytest.fixture

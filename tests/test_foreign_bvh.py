@@ -1,4 +1,4 @@
-"""Foreign BVH skeletons retargeted onto the character (core.mocap.retarget, .schemes).
+"""Foreign BVH skeletons retargeted onto the character (core.retarget.retarget, .schemes).
 
 Round trips: character poses -> a foreign skeleton's BVH -> read back. Each naming
 scheme gets a skeleton written here, with the scheme's joint names (literal, not from
@@ -19,12 +19,12 @@ import pytest
 import synth
 from scipy.spatial.transform import Rotation
 
+from core.body.kinematics import forward, forward_batch, forward_batch_with_rotations
 from core.errors import MocapFormatError
-from core.kinematics import forward, forward_batch, forward_batch_with_rotations
 from core.mocap.bvh import parse_bvh
-from core.mocap.figures import FIGURES, figure_bvh, humanoid
-from core.mocap.retarget import _slerp_world, bvh_to_poses, project_joint, standard_tpose
-from core.mocap.schemes import load_joint_map, match_skeleton
+from core.retarget.figures import FIGURES, figure_bvh, humanoid
+from core.retarget.retarget import bvh_to_poses, project_joint, slerp_world, standard_tpose
+from core.retarget.schemes import load_joint_map, match_skeleton
 
 
 def upright_poses(ch, rng, n: int, spread: float = 0.5) -> np.ndarray:
@@ -48,7 +48,7 @@ def share_chain(ch, X: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
     Dp, Dt = W[:, p] @ WT[p].T, W[:, idx[-1]] @ WT[idx[-1]].T
     Wn = W.copy()
     for q, j in enumerate(idx[:-1], start=1):
-        Wn[:, j] = _slerp_world(Dp, Dt, q / len(idx)) @ WT[j]
+        Wn[:, j] = slerp_world(Dp, Dt, q / len(idx)) @ WT[j]
     X = X.copy()
     for j in idx:
         A = np.einsum("fji,fjk->fik", Wn[:, ch.joints[j].parent], Wn[:, j])
@@ -523,7 +523,7 @@ def test_a_file_bvhio_writes_reads_without_nan(ch, tmp_path):
     a joint moves, no channels on joints that never turn)."""
     bvhio = pytest.importorskip("bvhio")
     glm = pytest.importorskip("glm")
-    from core.mocap.figures import figure_rest_pose
+    from core.retarget.figures import figure_rest_pose
 
     fig = humanoid(
         "bvhio-figure", hips="Hips",
@@ -543,7 +543,7 @@ def test_a_file_bvhio_writes_reads_without_nan(ch, tmp_path):
     X = upright_poses(ch, rng, 25, spread=0.35)
     ours = parse_bvh(figure_bvh(ch, X, fig), "ours.bvh")
     from core.mocap.bvh import bvh_world_transforms
-    from core.mocap.retarget import _zero_pose
+    from core.retarget.retarget import _zero_pose
 
     P, W = bvh_world_transforms(ours)
     P0 = _zero_pose(ours.skeleton)
@@ -648,7 +648,7 @@ def test_real_cmu_conversions_through_the_general_path(ch, cmu_data, tmp_path):
     the Daz figure's joint centres, which are not in line in its T-pose. Measured on
     the first 6 clips of each: mean 2.2 cm (MotionBuilder), 4.3 cm (Daz) and 3.3 cm
     with the Daz figure's limbs taken as straight (``straight_limbs``)."""
-    from core.mocap.retarget import foreign_bvh_to_poses
+    from core.retarget.retarget import foreign_bvh_to_poses
 
     res = {}
     for archive, straight in (("cmu-bvh-mb2.tar.xz", False), ("cmu-bvh-daz.tar.xz", False),
@@ -712,6 +712,6 @@ def test_straight_limbs_calibrates_forearms_and_shins_along_the_upper_bones(ch, 
     ],
 )
 def test_the_unit_reported_is_what_the_legs_say(leg, unit):
-    from core.mocap.retarget import _unit_guess
+    from core.retarget.retarget import _unit_guess
 
     assert _unit_guess(leg, 0.83) == unit  # a report: the root path is scaled by the legs anyway

@@ -1,4 +1,4 @@
-"""core.foreign_table: the foreign-skeleton tables filled from the runs' JSON."""
+"""docs.tools.foreign_table: the foreign-skeleton tables filled from the runs' JSON."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from core import foreign_table as T
-from core.evaluate import METHODS
+from core.evaluation.evaluate import METHODS
+from docs.tools import foreign_table as T
 
 
 def _eval(scale: float, honest: bool = True) -> dict:

@@ -18,16 +18,17 @@ from fuzzing import fuzz_settings, mutated_json
 from hypothesis import given
 from hypothesis import strategies as st
 
-from core.bench_solve_cap import random_constraint_set
+from core.body.skeleton import default_character
 from core.errors import ConstraintError, MocapFormatError, ModelFormatError
+from core.evaluation.bench_solve_cap import random_constraint_set
+from core.evaluation.train_grid import GridRow, grid_markdown
 from core.mocap.bvh import parse_bvh
-from core.mocap.figures import FIGURES, figure_bvh
-from core.mocap.retarget import bvh_to_poses
-from core.mocap.schemes import load_joint_map
 from core.resources import DEFAULT_PRIOR, resource_path
-from core.skeleton import default_character
-from core.solver import SolveOptions, Solver
-from core.train import GridRow, TrainConfig, grid_markdown, read_sidecar, sidecar_path
+from core.retarget.figures import FIGURES, figure_bvh
+from core.retarget.retarget import bvh_to_poses
+from core.retarget.schemes import load_joint_map
+from core.solve.solver import SolveOptions, Solver
+from core.training.train import TrainConfig, read_sidecar, sidecar_path
 
 CH = default_character()
 

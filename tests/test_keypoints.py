@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from core import keypoints as kp
-from core.constraints import Point2D
+from core.annotate.session import Session
+from core.body.skeleton import default_character
 from core.errors import SessionError
-from core.session import Session
-from core.skeleton import default_character
+from core.photo import keypoints as kp
+from core.solve.constraints import Point2D
 
 
 def _image(path, w=640, h=480):
@@ -197,9 +197,9 @@ def test_keypoint_orders(ch, layout, n, where):
 
 
 def test_the_users_clicks_win_over_imported_keypoints():
-    from core.camera import PinholeCamera
-    from core.constraints import ConstraintSet, Point2D
-    from core.keypoints import apply_to_set
+    from core.geometry.camera import PinholeCamera
+    from core.photo.keypoints import apply_to_set
+    from core.solve.constraints import ConstraintSet, Point2D
 
     ch = default_character()
     cset = ConstraintSet(ch, {"photo": PinholeCamera.for_image(640, 480)})

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numeric import central_difference
 
-from core import kinematics as K
-from core.skeleton import LANDMARKS
+from core.body import kinematics as K
+from core.body.skeleton import LANDMARKS
 
 
 def random_pose(ch, rng, wide: bool = False) -> np.ndarray:

@@ -1,5 +1,5 @@
-"""Mirroring poses left <-> right (core.mirror) and fitting a joint's coordinates to a
-rotation (core.joint_fit), on poses from the prior and, when built, the pose database."""
+"""Mirroring poses left <-> right (core.body.mirror) and fitting a joint's coordinates to a
+rotation (core.body.joint_fit), on poses from the prior and, when built, the pose database."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core import mirror
-from core.joint_fit import fit_coordinates, local_rotation
-from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS, Character
+from core.body import kinematics as K
+from core.body import mirror
+from core.body.joint_fit import fit_coordinates, local_rotation
+from core.body.skeleton import PHOTO_JOINTS, Character
+from core.prior.sample import sample_poses
 
 DATABASE = Path(__file__).resolve().parents[2] / "poses.npz"  # posetrace data build ... -o
 
@@ -27,7 +27,7 @@ def poses(ch, prior):
     X[:, :3] = rng.normal(0, 1.0, (len(X), 3))
     X[:, 3:6] = rng.normal(0, 0.8, (len(X), 3))  # any heading, lean and tilt
     if DATABASE.is_file():
-        from core.dataset import PoseDatabase
+        from core.data.dataset import PoseDatabase
 
         db = PoseDatabase.load(DATABASE)
         idx = np.random.default_rng(1).choice(len(db.pose_vectors), 150, replace=False)
@@ -71,7 +71,7 @@ def test_fit_coordinates_is_exact_for_rotations_a_joint_can_make(ch):
     j = ch.joint_index("ltibia")
     a = ch.joints[j].frame[:, 0]
     other = np.cross(a, [0.0, 1.0, 0.0])
-    from core.rotations import rotvec_to_matrix
+    from core.geometry.rotations import rotvec_to_matrix
 
     A = rotvec_to_matrix(a * 0.8) @ rotvec_to_matrix(other / np.linalg.norm(other) * 0.3)
     assert fit_coordinates(ch, j, A)[0] == pytest.approx(0.8, abs=0.05)
@@ -185,7 +185,7 @@ def test_mirror_limb_copies_one_limb_mirrored(ch, poses):
 
 
 def test_names_mirror_both_ways(ch):
-    from core.skeleton import LANDMARKS
+    from core.body.skeleton import LANDMARKS
 
     for n in list(LANDMARKS) + ch.names + ["lradius.end", "head.mid"]:
         other = mirror.mirror_body_point(ch, n)

@@ -9,11 +9,11 @@ import numeric
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core.constraints import ConstraintSet, Orientation3D, Point3D, constraint_from_dict
+from core.body import kinematics as K
 from core.errors import ConstraintError
-from core.rotations import rotvec_to_matrix
-from core.solver import Problem, Solver
+from core.geometry.rotations import rotvec_to_matrix
+from core.solve.constraints import ConstraintSet, Orientation3D, Point3D, constraint_from_dict
+from core.solve.solver import Problem, Solver
 
 #: a ball joint, a hinge, a saddle, the root, the spine, the head, and a landmark
 JOINTS = ("lhumerus", "rtibia", "lfoot", "root", "thorax", "head", "left_elbow")
@@ -133,7 +133,7 @@ def test_fit_proportions_leave_an_orientation_unchanged(ch):
     """With the figure's bone scales as variables (Fit proportions), a bone's length
     scales the points on it; the orientation term reads only directions, so its
     residual does not depend on the scales and its Jacobian still matches."""
-    from core.proportions import Proportions, scale_fit
+    from core.body.proportions import Proportions, scale_fit
 
     rng = np.random.default_rng(4)
     cs = ConstraintSet(ch)

@@ -1,4 +1,4 @@
-"""core.posing: every action of the window as a plain call (no Qt)."""
+"""core.annotate.posing: every action of the window as a plain call (no Qt)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from core.constraints import DEFAULT_SIGMA
-from core.errors import ConstraintError
-from core.posing import (
+from core.annotate.posing import (
     ADOPT_RELATIVE_GAIN,
     ANCHOR_FADE_PX,
     PHOTO,
@@ -21,8 +19,10 @@ from core.posing import (
     drag_solve,
     search,
 )
-from core.sample import sample_poses
-from core.skeleton import PHOTO_JOINTS
+from core.body.skeleton import PHOTO_JOINTS
+from core.errors import ConstraintError
+from core.prior.sample import sample_poses
+from core.solve.constraints import DEFAULT_SIGMA
 
 
 @pytest.fixture
@@ -203,8 +203,8 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
 def _consensus_on_screen(ch, prior):
     """The bundled sample's clicks, searched: two minima of nearly equal energy, so the
     consensus sits between them, centimetres from either."""
-    from core import kinematics as K
-    from core.camera import PinholeCamera
+    from core.body import kinematics as K
+    from core.geometry.camera import PinholeCamera
     from core.resources import resource_path
 
     photo = resource_path("photos/mannequin_kick.jpg")
@@ -236,7 +236,7 @@ def test_the_lowest_minimum_is_an_alternative_beside_a_consensus_that_left_it(ch
 def _limb_moved(ch, x, y, limb_root: str) -> float:
     """Mean distance in metres between two poses' joints of one limb (``limb_root`` and
     every joint below it)."""
-    from core import kinematics as K
+    from core.body import kinematics as K
 
     j = ch.joint_index(limb_root)
     ks = [k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)]
@@ -329,7 +329,7 @@ def test_after_a_far_drag_the_next_press_keeps_the_pose(ch, prior):
 def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
     # Mirror pose of a consensus shows the mirrored consensus: its anchor is mirrored
     # along; without it, the solve after the mirror settled the figure 8.4 cm away
-    from core import mirror
+    from core.body import mirror
 
     p, res = _consensus_on_screen(ch, prior)
     want = mirror.mirror_pose(p.character, p.x)
@@ -388,7 +388,7 @@ def test_mirroring_a_limb_of_a_consensus_moves_that_limb(ch, prior):
 def test_a_consensus_read_back_gets_its_anchor_from_the_search(ch, prior):
     # a session saved with the consensus on screen, reopened: the window's search does
     # not replace the pose (adopt=False), and the pose gets its anchor back
-    from core.constraints import ConstraintSet
+    from core.solve.constraints import ConstraintSet
 
     p, res = _consensus_on_screen(ch, prior)
     saved = json.loads(json.dumps({"constraints": p.cset.to_dict(), "pose": p.x.tolist()}))
@@ -434,7 +434,7 @@ def test_export_bvh_and_constraint_files(tmp_path, ch, posing):
 
 
 def test_pose_checked(ch, prior):
-    from core.constraints import ConstraintSet
+    from core.solve.constraints import ConstraintSet
 
     cset = ConstraintSet(ch, {PHOTO: default_camera(ch, 640, 480)})
     with pytest.raises(ConstraintError, match="finite"):
@@ -444,7 +444,7 @@ def test_pose_checked(ch, prior):
 
 
 def test_a_drag_step_is_bounded_and_release_finishes(ch, prior, posing):
-    from core.posing import DRAG_ITERATIONS
+    from core.annotate.posing import DRAG_ITERATIONS
 
     x, px = _truth(ch, prior, posing)
     for name in PHOTO_JOINTS:
@@ -461,7 +461,7 @@ def test_a_drag_step_is_bounded_and_release_finishes(ch, prior, posing):
 
 
 def test_bench_drag_reports_every_case():
-    from core.commands.app import bench_drag
+    from core.cli.app import bench_drag
 
     out = bench_drag(moves=3)
     assert set(out) == {"1", "6", "14", "14_consensus", "figure", "render"}
@@ -507,7 +507,7 @@ def test_solver_failures_roll_the_edit_back(posing, monkeypatch):
 
 
 def test_a_detector_keypoint_is_corrected_by_dragging_it(posing):
-    from core.constraints import Point2D
+    from core.solve.constraints import Point2D
 
     posing.cset.add(
         Point2D(
@@ -559,7 +559,7 @@ def test_a_drag_ends_even_when_the_solver_fails_at_release(posing, monkeypatch):
 
 
 def test_a_detectors_neck_on_an_offset_point_is_dragged_itself(posing):
-    from core.constraints import Point2D
+    from core.solve.constraints import Point2D
 
     neck = {"joint": "lowerneck", "offset": [0.0, 0.067, 0.0]}
     cid = posing.cset.add(

@@ -121,12 +121,12 @@ def test_loglik_never_decreases_realistic_poses(shared):
 
 
 def real_pose_database():
-    """A pose matrix built from the raw data by core.dataset, if one exists: the file
+    """A pose matrix built from the raw data by core.data.dataset, if one exists: the file
     named by POSETRACE_POSES, else the largest cached ``poses-*.npz``."""
     # TODO(prior): once the lead ships a trained default prior / a fixture for a built
     # pose database, use it here instead of looking for a cache.
     dataset = pytest.importorskip(
-        "core.dataset", reason="TODO(prior): core.dataset not written yet"
+        "core.data.dataset", reason="TODO(prior): core.data.dataset not written yet"
     )
     candidates = []
     if os.environ.get("POSETRACE_POSES"):
@@ -565,7 +565,7 @@ def test_bench_train_command_prints_rows(capsys):
     import argparse
     import json
 
-    from core.commands import prior_bench
+    from core.cli.main import prior_bench
 
     parser = argparse.ArgumentParser()
     commands = parser.add_subparsers()

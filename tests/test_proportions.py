@@ -10,13 +10,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core.camera import PinholeCamera
-from core.cli import main
-from core.constraints import ConstraintSet, Point2D
-from core.errors import ConstraintError
-from core.evaluate import pa_mpjpe
-from core.proportions import (
+from core.body import kinematics as K
+from core.body.proportions import (
     HEIGHT,
     KEYS,
     PRESETS,
@@ -33,13 +28,18 @@ from core.proportions import (
     scale_errors,
     scale_fit,
     scaled_character,
-    spread_from_data,
     standard_of,
     standing_height,
 )
+from core.body.skeleton import LANDMARKS, PHOTO_JOINTS, default_character
+from core.cli.main import main
+from core.data.subjects import spread_from_data
+from core.errors import ConstraintError
+from core.geometry.camera import PinholeCamera
+from core.geometry.metrics import pa_mpjpe
 from core.resources import resource_path
-from core.skeleton import LANDMARKS, PHOTO_JOINTS, default_character
-from core.solver import SolveOptions, Solver
+from core.solve.constraints import ConstraintSet, Point2D
+from core.solve.solver import SolveOptions, Solver
 
 #: the segments 14 photo clicks measure (hands, feet: no click; the neck and head share
 #: the head-neck distance)
@@ -440,7 +440,7 @@ def test_cli_solve_fits_and_exports_the_figure(std, prior, tmp_path, capsys):
 
 
 def test_posing_drags_with_fixed_scales_and_refits_on_release(std, prior, tmp_path):
-    from core.posing import Posing
+    from core.annotate.posing import Posing
 
     truth, x, cam = _chibi_case(std, prior, 2)
     cs, y, _ = _clicks(std, truth, x, cam, sigma=2.0)
@@ -495,7 +495,7 @@ def _offset_length(path, joint: str) -> float:
 
 
 def test_posing_fit_toggle_and_fit_on_demand(std, prior):
-    from core.posing import Posing
+    from core.annotate.posing import Posing
 
     truth, x, cam = _chibi_case(std, prior, 3)
     _, y, _ = _clicks(std, truth, x, cam, sigma=2.0)
@@ -530,8 +530,8 @@ def _photos(tmp_path, n=2, size=(640, 480)):
 
 
 def test_session_stores_each_photos_figure_and_loads_version_1(std, prior, tmp_path):
+    from core.annotate.session import Session
     from core.mocap.bvh import read_bvh
-    from core.session import Session
 
     s = Session.new()
     s.set_default_proportions(Proportions.from_preset("chibi"))
@@ -605,7 +605,7 @@ def test_session_stores_each_photos_figure_and_loads_version_1(std, prior, tmp_p
 
 
 def test_cli_session_with_a_preset(tmp_path, capsys):
-    from core.session import Session
+    from core.annotate.session import Session
 
     photos = _photos(tmp_path, 1)
     f = tmp_path / "s.json"
@@ -625,8 +625,8 @@ def test_cli_session_with_a_preset(tmp_path, capsys):
 @pytest.mark.parametrize("rest", ["cmu", "tpose"])
 def test_a_figurine_bvh_reads_back_with_its_scaled_offsets(std, tmp_path, rest):
     bvhio = pytest.importorskip("bvhio")
-    from core.export import write_character_bvh
     from core.mocap.bvh import read_bvh
+    from core.retarget.export import write_character_bvh
 
     fig = scaled_character(std, Proportions.from_preset("chibi", head=1.7, left_forearm=0.5))
     x = _pose(fig, 7)

@@ -16,11 +16,11 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
-from app.main_window import MainWindow  # noqa: E402
+from app.window.main_window import MainWindow  # noqa: E402
 from core import kinematics as K  # noqa: E402
-from core.proportions import Proportions, sample_proportions, scaled_character  # noqa: E402
-from core.sample import sample_poses  # noqa: E402
-from core.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.body.proportions import Proportions, sample_proportions, scaled_character  # noqa: E402
+from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.prior.sample import sample_poses  # noqa: E402
 
 
 def _photo(tmp_path, name="toy.png"):
@@ -102,7 +102,7 @@ def test_preset_menu_changes_the_photos_figure_and_the_views_draw_it(qtbot, win,
     if win.view3d._renderer is not None:
         assert win.view3d._renderer.ch is win.posing.character
     # the session keeps the figure with the photo
-    win._store_current()
+    win.store_current()
     assert win.session.item_proportions(0).key() == win.posing.proportions.key()
 
 

@@ -6,8 +6,8 @@ import json
 import re
 from pathlib import Path
 
-from core.constraints import ConstraintSet
-from core.skeleton import default_character
+from core.body.skeleton import default_character
+from core.solve.constraints import ConstraintSet
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -15,7 +15,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def test_readme_constraint_example_loads_and_solves():
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.solver import Solver
+    from core.solve.solver import Solver
 
     blocks = re.findall(r"```json\n(.*?)```", README.read_text(), flags=re.S)
     assert blocks, "README has no JSON example"
@@ -33,7 +33,7 @@ def test_readme_constraint_example_loads_and_solves():
     assert abs(r.energy - sum(r.energies.values())) < 1e-6
     # the example was made from a natural standing pose: its solution stands on the
     # floor (y = 0) with the pelvis at hip height, not lying in the air
-    from core import kinematics as K
+    from core.body import kinematics as K
 
     P = K.joint_positions(ch, r.x)
     assert abs(P[:, 1].min()) < 0.06

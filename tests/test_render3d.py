@@ -1,4 +1,4 @@
-"""The 3D view's renderer (app.render3d): pixels against the camera, pose changes,
+"""The 3D view's renderer (app.render.render3d): pixels against the camera, pose changes,
 ghosts / highlights / targets, resizing, closing and bad input.
 
 Needs an OpenGL context (EGL; Mesa's software renderer is enough); skips with the
@@ -15,9 +15,9 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from app.render3d import BACKGROUND, COLOURS, SkeletonRenderer  # noqa: E402
+from app.render.render3d import BACKGROUND, COLOURS, SkeletonRenderer  # noqa: E402
 from core import kinematics as K  # noqa: E402
-from core.camera import OrbitCamera  # noqa: E402
+from core.geometry.camera import OrbitCamera  # noqa: E402
 
 W, H = 480, 360
 FRONT = OrbitCamera(azimuth=0.0, elevation=0.0, distance=3.5, target=(0.0, 0.9, 0.0))
@@ -67,7 +67,7 @@ def disc_centre(mask: np.ndarray) -> np.ndarray:
     v, u = np.nonzero(mask)
     assert len(u) > 0, "no pixels of that colour"
     (cu, cv), _ = cv2.minEnclosingCircle(np.stack([u, v], 1).astype(np.float32))
-    return np.array([cu, cv])  # pixel indices are pixel centres, as in core.camera
+    return np.array([cu, cv])  # pixel indices are pixel centres, as in core.geometry.camera
 
 
 def test_image_shape_dtype_and_not_blank(renderer, ch):

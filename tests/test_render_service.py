@@ -1,4 +1,4 @@
-"""The render thread (app.render_service): calls wait and return or raise, queued
+"""The render thread (app.workers.render_service): calls wait and return or raise, queued
 frames of one key are replaced by newer ones, and while the user drags in the window
 the 3D view's and the camera view's frames are made there, never on the GUI thread."""
 
@@ -17,7 +17,7 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
-from app.render_service import RenderService  # noqa: E402
+from app.workers.render_service import RenderService  # noqa: E402
 
 
 def test_call_returns_the_result_on_the_render_thread_and_raises_its_error(qapp):
@@ -65,8 +65,8 @@ def test_while_dragging_no_frame_is_rendered_on_the_gui_thread(qtbot, monkeypatc
     """14 clicks, the camera view on, a drag of 30 mouse moves: every render during the
     drag ran on the render thread, both views got new frames, and after the release
     the still frames are full size again."""
-    from app import render3d
-    from core.commands.app import sample_window_clicked
+    from app.render import render3d
+    from core.cli.app import sample_window_clicked
 
     app, win = sample_window_clicked()
     qtbot.addWidget(win)

@@ -1,4 +1,4 @@
-"""Retargeting onto the character (core.mocap.retarget) and the character's BVH export.
+"""Retargeting onto the character (core.retarget.retarget) and the character's BVH export.
 
 * posetrace's own BVH: write -> read -> poses gives the same joint positions (1e-6 m),
   and an independent parser (bvhio) sees the same joints our FK computes.
@@ -18,10 +18,9 @@ import pytest
 import synth
 from scipy.spatial.transform import Rotation
 
-from core.dataset import subject_of
+from core.body.kinematics import forward, forward_batch, local_rotations_batch
+from core.data.dataset import subject_of
 from core.errors import MocapFormatError
-from core.export import write_character_bvh
-from core.kinematics import forward, forward_batch, local_rotations_batch
 from core.mocap.amc import bind_amc, parse_amc
 from core.mocap.asf import parse_asf
 from core.mocap.bvh import (
@@ -31,7 +30,9 @@ from core.mocap.bvh import (
     parse_bvh,
     read_bvh,
 )
-from core.mocap.retarget import (
+from core.mocap.sources import iter_source_files
+from core.retarget.export import write_character_bvh
+from core.retarget.retarget import (
     CMU_TPOSE,
     MB2_MAP,
     amc_to_poses,
@@ -40,7 +41,6 @@ from core.mocap.retarget import (
     project_local_rotations,
     tpose,
 )
-from core.mocap.sources import iter_source_files
 
 
 def max_joint_error(ch, X, Y) -> float:
@@ -262,7 +262,7 @@ def mb2_to_amc_values(motion, asf, first: int) -> tuple[dict[str, np.ndarray], d
     """AMC values (radians, ASF units) from an MB2 BVH's local rotations A: the ASF
     rotation is R = C^T A C; returns the values and, for bones with fewer than three
     DOFs, how far R is from what those DOFs can make (max |R - R_dofs|)."""
-    from core.mocap.retarget import _dof_rotation
+    from core.retarget.retarget import _dof_rotation
 
     _, Rl = bvh_local_transforms(motion)
     names = motion.skeleton.names
@@ -379,7 +379,7 @@ def test_real_daz_clips_look_like_amc_clips(ch, cmu):
 def test_real_daz_indian_dance_keeps_its_sources_floor(ch, cmu):
     """Subject 94's source figure itself goes 14 cm below its floor: the conversion must
     follow the source (ankle heights scaled by leg length), not invent a floor."""
-    from core.mocap.retarget import tpose as _tpose
+    from core.retarget.retarget import tpose as _tpose
 
     pT = forward(ch, _tpose(ch)).positions
     J = ch.joint_index

@@ -12,13 +12,13 @@ import cv2
 import numpy as np
 import pytest
 
-from core import keypoints as kp
-from core import kinematics as K
-from core.cli import main
-from core.constraints import Point2D
+from core.annotate.session import Session
+from core.body import kinematics as K
+from core.cli.main import main
 from core.errors import SessionError
 from core.mocap.bvh import read_bvh
-from core.session import Session
+from core.photo import keypoints as kp
+from core.solve.constraints import Point2D
 
 
 def _image(path, w=640, h=480):
@@ -252,8 +252,8 @@ def _natural_pose(ch):
     """A natural pose: a sample of the shipped prior, standing, turned a little, centred
     on the default photo camera's target (the origin)."""
     from core.prior import load_prior
+    from core.prior.sample import sample_poses
     from core.resources import DEFAULT_PRIOR, resource_path
-    from core.sample import sample_poses
 
     prior = load_prior(resource_path(DEFAULT_PRIOR))
     x = sample_poses(prior, ch, 1, random_state=np.random.default_rng(3)).X[0]
@@ -358,7 +358,7 @@ def _posable_session(ch, tmp_path, n=3):
 
 def test_cli_solve_continues_after_a_failure_and_saves_each_item(ch, tmp_path, capsys, monkeypatch):
     from core.errors import ConstraintError
-    from core.solver import Solver
+    from core.solve.solver import Solver
 
     _, f = _posable_session(ch, tmp_path)
     real, calls = Solver.solve, []
@@ -409,7 +409,7 @@ def test_cli_bad_files_are_one_line_errors(ch, photos, tmp_path, capsys):
 def test_phone_photos_are_measured_upright(tmp_path):
     """A JPEG stored landscape with EXIF orientation 6 is seen (and detected) portrait."""
     PIL = pytest.importorskip("PIL.Image")
-    from core.session import image_size
+    from core.annotate.session import image_size
 
     img = PIL.new("RGB", (640, 480), (120, 80, 40))
     exif = img.getexif()

@@ -1,4 +1,4 @@
-"""Sketches -> constraints (core.sketch) and the sketch evaluation's strokes (core.sketch_eval).
+"""Sketches -> constraints (core.solve.sketch) and the sketch evaluation's strokes (core.evaluation.sketch).
 
 Ground-truth poses are samples of the shipped prior placed in front of a random photo
 camera; no raw data is needed.
@@ -12,12 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core.constraints import ConstraintSet, Orientation2D, Point2D
+from core.body import kinematics as K
+from core.body.skeleton import LIMBS, default_character
 from core.errors import SketchError
-from core.evaluate import random_camera
-from core.skeleton import LIMBS, default_character
-from core.sketch import (
+from core.evaluation.evaluate import random_camera
+from core.evaluation.sketch import StrokeNoise, hint_pose, synth_limb_stroke, synth_spine_stroke
+from core.solve.constraints import ConstraintSet, Orientation2D, Point2D
+from core.solve.sketch import (
     LIMB_ALGORITHM,
     SPINE_JOINTS,
     add_limb_sketch,
@@ -29,8 +30,7 @@ from core.sketch import (
     sketch_constraints,
     spine_bone_lengths,
 )
-from core.sketch_eval import StrokeNoise, hint_pose, synth_limb_stroke, synth_spine_stroke
-from core.solver import Solver
+from core.solve.solver import Solver
 
 
 def _pose(ch, prior, seed: int) -> np.ndarray:
@@ -161,7 +161,7 @@ def test_limb_inference_picks_the_drawn_limb(ch, prior, limb, backwards):
 
 
 def test_noisy_strokes_recover_joints_and_directions(ch, prior):
-    """Hand-like strokes (core.sketch_eval's noise) over many projected limbs."""
+    """Hand-like strokes (core.evaluation.sketch's noise) over many projected limbs."""
     rng = np.random.default_rng(7)
     joint_err, dir_err = [], []
     for seed in range(25):
@@ -372,7 +372,7 @@ def test_solving_moves_the_sketched_limb_onto_the_stroke(ch, prior):
 
 
 def test_cli_solves_a_constraint_file_with_sketches(ch, prior, tmp_path, capsys):
-    from core.cli import main
+    from core.cli.main import main
 
     cs, *_ = _sketched_set(ch, prior)
     f = tmp_path / "sketch.json"
@@ -489,8 +489,8 @@ def test_synthetic_strokes_look_hand_drawn():
 
 def test_run_sketch_eval_on_a_tiny_database(ch, prior):
     """The evaluation end to end on prior samples posing as held-out subjects."""
-    from core.dataset import TEST_SUBJECTS, PoseDatabase
-    from core.sketch_eval import run_sketch_eval
+    from core.data.dataset import TEST_SUBJECTS, PoseDatabase
+    from core.evaluation.sketch import run_sketch_eval
 
     n = 4
     Q = np.clip(prior.sample(n, random_state=3)[:, : ch.n_coords], ch.lower, ch.upper)
@@ -542,7 +542,7 @@ def test_run_sketch_eval_on_a_tiny_database(ch, prior):
 
 
 def test_example_command_names_a_missing_database(tmp_path, capsys):
-    from core.cli import main
+    from core.cli.main import main
 
     assert main(["example", "sketch", "-o", str(tmp_path / "s.txt"), "--data", "/nonexistent"]) == 2
     assert "no such file" in capsys.readouterr().err
@@ -552,8 +552,8 @@ def test_an_arm_drawn_from_a_hand_on_the_hip_is_an_arm():
     """Hand on the hip, stroke drawn hand -> elbow -> shoulder (overshooting the
     shoulder): its start is nearer the hip than its end is to the shoulder, but a leg
     does not run up the torso."""
-    from core.camera import PinholeCamera
-    from core.sketch import infer_limb
+    from core.geometry.camera import PinholeCamera
+    from core.solve.sketch import infer_limb
 
     ch = default_character()
     x = ch.neutral_pose()
@@ -575,7 +575,7 @@ def test_an_arm_drawn_from_a_hand_on_the_hip_is_an_arm():
 
 @pytest.mark.parametrize("limb", [[], {}, 3, None, "left_tail"])
 def test_a_sketch_record_with_a_nonsense_limb_is_refused_naming_the_field(ch, limb):
-    from core.sketch import checked_records
+    from core.solve.sketch import checked_records
 
     cset = ConstraintSet(ch)
     rec = {

@@ -8,14 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from core import kinematics as K
-from core.camera import PinholeCamera
-from core.cli import main
-from core.constraints import ConstraintSet, Point2D, Point3D
+from core.body import kinematics as K
+from core.body.skeleton import PHOTO_JOINTS
+from core.cli.main import main
 from core.errors import ConstraintError
-from core.evaluate import TABLE1_POINTS, mpjpe
-from core.skeleton import PHOTO_JOINTS
-from core.solver import SolveOptions, Solver
+from core.evaluation.evaluate import TABLE1_POINTS
+from core.geometry.camera import PinholeCamera
+from core.geometry.metrics import mpjpe
+from core.solve.constraints import ConstraintSet, Point2D, Point3D
+from core.solve.solver import SolveOptions, Solver
 
 
 @pytest.fixture(scope="module")
@@ -303,8 +304,8 @@ def test_cli_searches_depth_flips_unless_told_not_to(ch, tmp_path, capsys, poses
 def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior, poses):
     # 2 px clicks: the thorough search finds its minima with the clicks at 4 px
     # (SolveOptions.search_sigma_px), then each is refined on the user's own set
-    from core.proportions import Proportions
-    from core.solver import _loosened
+    from core.body.proportions import Proportions
+    from core.solve.solver import _loosened
 
     cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
     before = cs.to_dict()
@@ -335,7 +336,7 @@ def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior
 def test_a_search_answers_first_with_the_consensus_of_its_minima(ch, prior, poses):
     # SolveOptions.consensus_temperature: the lowest-energy minimum pulled towards the
     # energy-weighted mean of the hypotheses' joints; the other hypotheses unchanged
-    from core.proportions import Proportions
+    from core.body.proportions import Proportions
 
     for i, fit in ((3, False), (3, True), (11, False)):
         cs, _ = points2d(ch, poses[i], cam(), sigma=2.0)
@@ -386,14 +387,14 @@ def test_a_search_answers_first_with_the_consensus_of_its_minima(ch, prior, pose
 
 
 def _refit(cs, p):
-    from core.solver import _with_proportions
+    from core.solve.solver import _with_proportions
 
     return _with_proportions(cs, p.with_fit(True))
 
 
 def test_a_detectors_points_keep_their_own_sigma_in_the_search(ch, poses):
-    from core.detect import SOURCE
-    from core.solver import DETECT_SOURCE, _loosened
+    from core.photo.detect import SOURCE
+    from core.solve.solver import DETECT_SOURCE, _loosened
 
     assert DETECT_SOURCE == SOURCE
     cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
@@ -410,7 +411,7 @@ def test_proportions_within_rounding_of_the_standard_solve_on_the_standard_figur
     # a fit can end with every scale within 1e-12 of 1 but not exactly 1: that figure is
     # the standard one (scaled_character gives it back), and the solver must not keep
     # making a solver for it (RecursionError in Solver.energy before)
-    from core.proportions import Proportions
+    from core.body.proportions import Proportions
 
     near = Proportions("adult", {**Proportions().scales, "height": 1.0 + 8e-13}, fit=True)
     assert near.is_standard and near.key() != Proportions().key()

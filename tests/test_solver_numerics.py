@@ -12,12 +12,12 @@ import types
 import numpy as np
 import pytest
 
-import core.solver as solver_module
-from core.camera import PinholeCamera
-from core.cli import main
-from core.constraints import ConstraintSet, Point2D, Point3D
+import core.solve.solver as solver_module
+from core.cli.main import main
 from core.errors import ConstraintError
-from core.solver import SolveOptions, Solver
+from core.geometry.camera import PinholeCamera
+from core.solve.constraints import ConstraintSet, Point2D, Point3D
+from core.solve.solver import SolveOptions, Solver
 
 FIVE = ("head", "neck", "pelvis", "left_wrist", "right_wrist")
 
@@ -192,7 +192,7 @@ def test_bench_solve_cap_runs(capsys):
 
 
 def test_compiled_2d_points_match_the_numpy_path(monkeypatch):
-    # core._solver_kernels.points2d against PinholeCamera.project_with_jacobian and the
+    # core.solve._kernels.points2d against PinholeCamera.project_with_jacobian and the
     # chain rule in numpy, with a point behind the camera (clamped depth)
     cam = camera()
     rng = np.random.default_rng(0)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from core.errors import SketchError
-from core.strokes import (
+from core.solve.strokes import (
     Segment,
     arc_length,
     cumulative_arc_length,
@@ -374,7 +374,7 @@ def test_spine_on_arc_uneven_sampling():
 
 
 def test_coordinates_far_beyond_any_screen_are_refused():
-    from core.strokes import limb_from_stroke
+    from core.solve.strokes import limb_from_stroke
 
     e = 1e100
     with pytest.raises(SketchError, match="not screen pixels"):

@@ -13,19 +13,19 @@ import json
 import numpy as np
 import pytest
 
-import core.commands.train as train_cmd
-from core import kinematics as K
-from core.cli import main
-from core.dataset import PoseDatabase
+import core.cli.train as train_cmd
+from core.body import kinematics as K
+from core.cli.main import main
+from core.data.dataset import PoseDatabase
 from core.mocap.bvh import read_bvh
 from core.prior import load_prior
+from core.prior.features import layout_for, pose_features
 from core.prior.mfa import MFA
-from core.prior_features import layout_for, pose_features
+from core.prior.sample import FOOT_POINTS, sample_poses, upright_rotation
 from core.resources import DEFAULT_PRIOR, resource_path
-from core.sample import FOOT_POINTS, sample_poses, upright_rotation
-from core.train import portable_path, sidecar_path
+from core.training.train import portable_path, sidecar_path
 
-#: (subject, poses) of each synthetic clip; 02 is a test subject (core.dataset).
+#: (subject, poses) of each synthetic clip; 02 is a test subject (core.data.dataset).
 CLIPS = (("01", 150), ("03", 150), ("02", 100))
 
 
@@ -316,7 +316,7 @@ def test_upright_rotation_matches_up_vector():
     u = rng.standard_normal((20, 3))
     u[0] = [0, 1, 0]
     u[1] = [0, -1, 0]  # upside down: any rotation by pi about a horizontal axis
-    from core.rotations import rotvec_to_matrix
+    from core.geometry.rotations import rotvec_to_matrix
 
     R = rotvec_to_matrix(upright_rotation(u))
     got = np.einsum("nji,j->ni", R, [0.0, 1.0, 0.0])
@@ -387,7 +387,7 @@ VAL_CLIPS = (("01", 150), ("03", 150), ("05", 80), ("05", 40), ("02", 100))
 def test_grid_validation_subjects_hold_out_training_subjects_and_drop_test(
     ch, tmp_path, capsys, monkeypatch
 ):
-    import core.evaluate
+    import core.evaluation.evaluate
 
     db = make_db(ch, np.random.default_rng(11), clips=VAL_CLIPS)
     p = tmp_path / "val.npz"
@@ -398,7 +398,7 @@ def test_grid_validation_subjects_hold_out_training_subjects_and_drop_test(
         seen.append(X[0].copy())
         return {"IK": {"mean_cm": 2.0}, "MFA": {"mean_cm": 1.0, "median_ms": 1.0}}
 
-    monkeypatch.setattr(core.evaluate, "table1", fake_table1)
+    monkeypatch.setattr(core.evaluation.evaluate, "table1", fake_table1)
     argv = ["train-grid", p, "--out-dir", tmp_path / "g", "--components", 2, "--factors", 2,
             "--iters", 3, "--recon", 500, "--validation-subjects", "05"]  # fmt: skip
     code, out, err = run(capsys, *argv)

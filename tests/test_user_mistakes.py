@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import synth
 
-from core import kinematics as K
-from core.camera import PinholeCamera
-from core.cli import main
-from core.constraints import DEFAULT_SIGMA, ConstraintSet, Fixed, Point2D
+from core.body import kinematics as K
+from core.body.skeleton import PHOTO_JOINTS, default_character
+from core.cli.main import main
 from core.errors import ConstraintError
-from core.fileio import atomic_write_text
-from core.skeleton import PHOTO_JOINTS, default_character
+from core.geometry.camera import PinholeCamera
+from core.solve.constraints import DEFAULT_SIGMA, ConstraintSet, Fixed, Point2D
+from core.util.fileio import atomic_write_text
 
 
 def _photo_set(ch) -> dict:
@@ -193,7 +193,7 @@ def test_atomic_write_onto_a_folder(tmp_path):
 
 
 def test_a_pose_database_or_json_given_as_the_model(tmp_path, capsys):
-    from core.dataset import PoseDatabase
+    from core.data.dataset import PoseDatabase
 
     ch = default_character()
     x = np.tile(ch.neutral_pose(), (3, 1))

@@ -15,13 +15,13 @@ import pytest  # noqa: E402
 
 pytest.importorskip("pytestqt")
 
-from app.render3d import BACKGROUND  # noqa: E402
+from app.render.render3d import BACKGROUND  # noqa: E402
 from core import kinematics as K  # noqa: E402
-from core.camera import OrbitCamera  # noqa: E402
+from core.body.skeleton import Character  # noqa: E402
 from core.errors import CameraError  # noqa: E402
+from core.geometry.camera import OrbitCamera  # noqa: E402
+from core.prior.sample import sample_poses  # noqa: E402
 from core.resources import resource_path  # noqa: E402
-from core.sample import sample_poses  # noqa: E402
-from core.skeleton import Character  # noqa: E402
 
 
 def scaled_character(ch: Character, limbs: float, head: float, name: str = "") -> Character:
@@ -92,7 +92,7 @@ def no_dialogs(monkeypatch):
 
 @pytest.fixture
 def window(qtbot, ch, prior):
-    from app.main_window import MainWindow
+    from app.window.main_window import MainWindow
 
     w = MainWindow(ch, prior)
     qtbot.addWidget(w)
@@ -148,7 +148,7 @@ def test_the_figure_stays_framed_whole_as_the_pose_changes(window, ch, prior):
     view.frame()
     _check_framed(view, "kick, from the side")
 
-    from core.posing import Posing
+    from core.annotate.posing import Posing
 
     for what, other in (
         ("chibi", scaled_character(ch, 0.55, 1.9, "chibi")),
@@ -165,7 +165,7 @@ def test_the_figure_stays_framed_whole_as_the_pose_changes(window, ch, prior):
 
 @pytest.fixture(scope="module")
 def renderer(ch):
-    from app.render3d import SkeletonRenderer
+    from app.render.render3d import SkeletonRenderer
 
     r = SkeletonRenderer(ch, 64, 64)
     try:
@@ -186,7 +186,7 @@ def _disc_centre(mask: np.ndarray) -> np.ndarray:
 
 
 def _highlight(img: np.ndarray) -> np.ndarray:
-    from app.render3d import COLOURS
+    from app.render.render3d import COLOURS
 
     f = img[..., :3].astype(float)
     ref = np.array(COLOURS["highlight"][:3]) * 255
@@ -201,7 +201,7 @@ def test_the_camera_view_lies_on_the_photos_pixels(ch, prior, renderer, scale):
     unequal fx, fy, at full size and reduced: the highlighted joints are where
     PinholeCamera.project puts them, and the figure's outline is where its projected
     surface is, within a pixel or two (in the photo's pixels)."""
-    from core.camera import PinholeCamera, look_at
+    from core.geometry.camera import PinholeCamera, look_at
 
     x = sample_poses(prior, ch, 1, random_state=7).X[0].copy()
     x[:3] = (0.1, 0.95, -0.2)
@@ -236,8 +236,8 @@ def sample(window):
     them, the background search done."""
     import json
 
-    from core.camera import PinholeCamera
-    from core.skeleton import PHOTO_JOINTS
+    from core.body.skeleton import PHOTO_JOINTS
+    from core.geometry.camera import PinholeCamera
 
     photo = resource_path("photos/mannequin_kick.jpg")
     side = json.loads(photo.with_suffix(".json").read_text())
@@ -360,7 +360,7 @@ def test_click_a_joint_in_the_3d_view_and_turn_it_with_the_keys(qtbot, window):
     assert turned == pytest.approx(15.0, abs=2.0)
     assert p.undo_label() == "turn left shoulder"  # three presses, one undo step
     # the axis is the view's vertical: the turned frame's change is about it
-    from core.rotations import matrix_to_rotvec
+    from core.geometry.rotations import matrix_to_rotvec
 
     rv = matrix_to_rotvec(after @ before.T)
     up = view.turn_axes()["up"]
@@ -416,7 +416,7 @@ def test_a_press_on_the_consensus_in_the_photo_keeps_the_pose(qtbot, sample):
     from PySide6.QtCore import QPointF, Qt
     from PySide6.QtTest import QTest
 
-    from core.posing import _mpjpe
+    from core.annotate.posing import _mpjpe
 
     win, p = sample, sample.posing
     assert p.hypotheses and p.hypotheses[0].start == "consensus"
@@ -435,7 +435,7 @@ def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sa
     from PySide6.QtCore import QPointF, Qt
     from PySide6.QtTest import QTest
 
-    from core.posing import _below
+    from core.annotate.posing import _below
 
     win, p = sample, sample.posing
     assert p.hypotheses and p.hypotheses[0].start == "consensus"
@@ -463,7 +463,7 @@ def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sa
 
 
 def test_mirror_actions_from_the_edit_menu(qtbot, sample):
-    from core import mirror
+    from core.body import mirror
 
     win = sample
     p, acts = win.posing, win.posing_tools.actions

@@ -17,7 +17,7 @@ import numpy as np
 
 from core import limits
 from core.errors import MocapFormatError
-from core.rotations import euler_to_matrix
+from core.geometry.rotations import euler_to_matrix
 
 #: CMU's conversion: ASF lengths are in 1/``length`` inches (length 0.45 -> 0.056444 m/unit).
 INCH = 0.0254

@@ -928,10 +928,10 @@ def write_bvh(
         channels,
         zero_root_offset=zero_root_offset,
     )
-    from core.fileio import atomic_write_text
+    from core.util.fileio import atomic_write_text
 
     p = Path(path)
-    # core.fileio: tmp in the same folder, fsync, rename, and the usual permissions
+    # core.util.fileio: tmp in the same folder, fsync, rename, and the usual permissions
     # (a bare mkstemp file is 0600: exports would be unreadable to other users and tools)
     atomic_write_text(p, text)
     return p

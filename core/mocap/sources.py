@@ -188,7 +188,7 @@ class _Unclosing(io.RawIOBase):
 
 
 def _read(p: Path) -> bytes:
-    from core.fileio import check_regular_file
+    from core.util.fileio import check_regular_file
 
     try:
         check_regular_file(p, _Refused, limits.MAX_MOCAP_BYTES)
@@ -235,7 +235,7 @@ class _Budget:
 def _iter_archive(
     p: Path, wanted: tuple[str, ...] | None, progress: ProgressFn | None = None
 ) -> Iterator[SourceFile]:
-    from core.fileio import check_regular_file
+    from core.util.fileio import check_regular_file
 
     name = str(p).lower()
     try:

@@ -253,9 +253,9 @@ def load_prior(path: str | os.PathLike) -> PosePrior:
 
 
 def atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` through :func:`core.fileio.atomic_open` (temporary sibling, fsync,
+    """``np.savez`` through :func:`core.util.fileio.atomic_open` (temporary sibling, fsync,
     rename, the usual permissions)."""
-    from core.fileio import atomic_open
+    from core.util.fileio import atomic_open
 
     with atomic_open(path, "wb") as f:
         np.savez(f, **arrays)
@@ -263,14 +263,14 @@ def atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 class ModelReader:
     """The arrays of a model .npz, each header checked and each array read only when
-    asked for (:class:`core.npzio.NpzReader`), then checked on request.
+    asked for (:class:`core.util.npzio.NpzReader`), then checked on request.
 
     Every error is a :class:`ModelFormatError` naming the file and the array.
     """
 
     def __init__(self, path: str | os.PathLike):
-        from core.fileio import check_regular_file
-        from core.npzio import NpzReader
+        from core.util.fileio import check_regular_file
+        from core.util.npzio import NpzReader
 
         self.path = str(path)
         p = Path(self.path)
@@ -329,7 +329,7 @@ class ModelReader:
         arr = self.raw(name)
         if arr.dtype.kind != "U" or arr.shape != ():
             raise ModelFormatError(f"{self.path}: array '{name}' must be a single JSON string")
-        from core.fileio import loads_json
+        from core.util.fileio import loads_json
 
         value = loads_json(str(arr), ModelFormatError, f"{self.path}: array '{name}'")
         if not isinstance(value, dict):

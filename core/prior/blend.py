@@ -54,9 +54,7 @@ def blend(models: Sequence, shares: Sequence[float]) -> GMM:
             W.append(share * w)
             M.append(mu)
             U.append(u)
-    g = GMM(n_components=sum(len(w) for w in W))
-    g._set(np.concatenate(W), np.concatenate(M), np.concatenate(U))
-    return g
+    return GMM.from_parameters(np.concatenate(W), np.concatenate(M), np.concatenate(U))
 
 
 __all__ = ["blend"]

@@ -102,6 +102,14 @@ class GMM(PosePrior):
         self._set(gm.weights_, gm.means_, gm.precisions_cholesky_)
         return self
 
+    @classmethod
+    def from_parameters(cls, weights: np.ndarray, means: np.ndarray, prec_chol: np.ndarray) -> GMM:
+        """A fitted mixture from its parameters (weights (K,), means (K, D), upper
+        Cholesky factors of the precisions (K, D, D)): e.g. a blend of priors."""
+        g = cls(n_components=len(weights))
+        g._set(weights, means, prec_chol)
+        return g
+
     def _set(self, weights: np.ndarray, means: np.ndarray, prec_chol: np.ndarray) -> None:
         K, D = means.shape
         self.weights_ = np.asarray(weights, dtype=np.float64)

@@ -49,7 +49,7 @@ class LPCA:
         self.max_components = max_components
 
     def fit(self, X: Any, character) -> LPCA:
-        from core import kinematics as K
+        from core.body import kinematics as K
 
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != character.n_pose:
@@ -134,17 +134,12 @@ class LPCA:
             return 0.0
         return 0.5 * float(np.sum(np.log(2 * np.pi * self.local_variances_)))
 
-    def prepare(self, solver, cset, x_estimate: np.ndarray) -> None:
-        """Set ``subspace_`` for this query from the constraints (or the estimate)."""
-        from core import kinematics as K
-        from core.constraints import Point3D, resolve_point
+    def prepare(self, pts: list, targets: list, x_estimate: np.ndarray) -> None:
+        """Set ``subspace_`` for this query from the constrained body points ``pts`` (each
+        with its 3D target, or None where the constraint gives none: then the estimate's)."""
+        from core.body import kinematics as K
 
         ch = self.ch_
-        pts, targets = [], []
-        for c in cset.enabled():
-            for spec in c.points():
-                pts.append(resolve_point(ch, spec, c.label))
-                targets.append(c.target if isinstance(c, Point3D) else None)
         if not pts:
             self.subspace_ = self.local_subspace(np.arange(len(self.q_))[: self.n_neighbors])
             return

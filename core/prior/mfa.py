@@ -29,7 +29,7 @@ How the EM stays O(N K D d) and memory-bounded:
 * Log responsibilities are floored at ``e^-64`` of the best component before
   ``exp``: without it the tails underflow to subnormal numbers, whose arithmetic
   made the E-step about 5x slower (24 against 4.3 s per million poses, one thread,
-  E-step alone on ``core.prior.bench.synthetic_poses``). The floor is far below
+  E-step alone on ``core.evaluation.prior_bench.synthetic_poses``). The floor is far below
   rounding of the responsibilities' sum (>= 1).
 """
 
@@ -263,7 +263,7 @@ class MFA(PosePrior):
         20,000-pose subsample, a PPCA per cluster for ``L_k``, the pooled residual
         variance for ``Psi``, cluster sizes for the weights. ``"paper"``:
         ``mu_k = mean + chol(Cov) s_k``, ``s_k ~ N(0, I)``, ``L_k`` small random,
-        ``Psi = diag(Cov)``, equal weights. Measured on real CMU poses (core.dataset
+        ``Psi = diag(Cov)``, equal weights. Measured on real CMU poses (core.data.dataset
         at 30 fps, D = 42; trained on 123,864 poses, scored on the 12,024 poses of the
         held-out subjects 02 13 17 86 131; K = 70, d = 5, 100 EM iterations, seeds
         0-2): held-out log-likelihood per pose 21.66 (21.48 / 21.67 / 21.83) for

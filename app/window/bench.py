@@ -1,0 +1,169 @@
+"""The window's benchmarks (``posetrace bench drag --window``, ``bench panel``): GUI-thread
+time per mouse move in the real window, offscreen, on the sample photo."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from core.evaluation.timing import timing_stats
+
+
+def sample_window_clicked():
+    """(QApplication, MainWindow) on the sample photo with its 14 joints clicked where
+    its sidecar's true pose projects them, the search done: the benches' window."""
+    import os
+
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    import numpy as np
+    from PySide6.QtWidgets import QApplication
+
+    from app.window.main_window import MainWindow
+    from core.body import kinematics as K
+    from core.body.skeleton import PHOTO_JOINTS, default_character
+    from core.geometry.camera import PinholeCamera
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+
+    app = QApplication.instance() or QApplication([])
+    ch = default_character()
+    win = MainWindow(ch, load_prior(resource_path(DEFAULT_PRIOR)))
+    win.resize(1500, 900)
+    win.show()
+    photo = resource_path("photos/mannequin_kick.jpg")
+    side = json.loads(photo.with_suffix(".json").read_text())
+    win.open_photos([str(photo)])
+    truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
+    for n in PHOTO_JOINTS:
+        win.posing.set_point2d(
+            n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
+        )
+    win.wait_for_search(60_000)
+    return app, win
+
+
+def bench_window(moves: int = 60) -> dict:
+    """GUI-thread time per mouse move of a drag in the window (14 clicks held, the view
+    through the photo camera on), from the mouse event to the repainted photo view,
+    idle and with a search running, the moves solved in the window's drag process (as
+    the window does once that process is ready); the same drag with the camera view
+    off first, and with the moves solved on the GUI thread last (the window before the
+    drag process, and while it starts), as baselines in this process
+    (``camera_view_cost_median``: on / off; ``drag_process_gain_median``: GUI-thread
+    solves / drag process); how far the dragged wrist is from the mouse after each move
+    (``tracking_px``: the process answers one solve behind) and how many moves got a new
+    pose; and the camera view's own render time per frame (``overlay_frame_ms``)."""
+    import os
+
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    import numpy as np
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtTest import QTest
+
+    app, win = sample_window_clicked()
+    drags = win.drag_solver
+    drags.start()
+    end = time.monotonic() + 60
+    while not drags.ready and time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.005)
+    overlay = win.posing_tools.camera_view
+    vp = win.photo.viewport()
+    out: dict = {"clicks": len(win.posing.cset), "drag_process_ready": drags.ready}
+    frames: list[float] = []
+    cases = ("camera_view_off", "idle", "search_running", "idle_solved_on_gui_thread")
+    for case in cases:
+        if case == "idle":
+            win.posing_tools.actions["camera_view"].trigger()  # as the user's V does
+            app.processEvents()
+            out["camera_view"] = overlay.item.isVisible()
+        drags.enabled = case != "idle_solved_on_gui_thread"
+        start = win.photo.mapFromScene(QPointF(*win.posing.landmark_pixels()["left_wrist"]))
+        if case == "search_running":
+            win.start_search()
+        QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, start)
+        ms, off = [], []
+        n0, taken0 = len(overlay.frame_ms), drags.taken
+        paints0 = win.photo.overlay_paints
+        for k in range(moves):
+            mouse = start + QPoint(3 * (k % 20), -2 * (k % 20))
+            t = time.perf_counter()
+            QTest.mouseMove(vp, mouse)
+            app.processEvents()  # what the event loop does next: the repaint, the timers
+            ms.append(1e3 * (time.perf_counter() - t))
+            at = win.photo.mapToScene(mouse)
+            wrist = win.posing.landmark_pixels()["left_wrist"]
+            off.append(float(np.hypot(wrist[0] - at.x(), wrist[1] - at.y())))
+        # every move was drawn on the photo (once each: a repaint() here as well as the
+        # update the move posts drew it twice)
+        out.setdefault("photo_paints_per_move", {})[case] = round(
+            (win.photo.overlay_paints - paints0) / moves, 2
+        )
+        out.setdefault("tracking_px", {})[case] = round(float(np.median(off)), 2)
+        if drags.enabled:
+            out.setdefault("new_pose_per_move", {})[case] = round((drags.taken - taken0) / moves, 2)
+        if case != "camera_view_off":
+            frames += overlay.frame_ms[n0:]
+            pm = overlay.item.pixmap()
+            out["overlay_size_dragging"] = [pm.width(), pm.height()]
+        QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, start)
+        out[case] = timing_stats(ms, worst=True)
+        win.wait_for_search(60_000)
+    out["camera_view_cost_median"] = round(
+        out["idle"]["median_ms"] / max(out["camera_view_off"]["median_ms"], 1e-9), 2
+    )
+    out["drag_process_gain_median"] = round(
+        out["idle_solved_on_gui_thread"]["median_ms"] / max(out["idle"]["median_ms"], 1e-9), 2
+    )
+    if drags.answer_ms:
+        out["drag_answer_ms"] = timing_stats(drags.answer_ms)
+    if overlay.failed or not frames:
+        out["overlay_frame_ms"] = {"skipped": overlay.failed or "no camera-view frame"}
+    else:
+        out["overlay_frame_ms"] = timing_stats(frames)
+        out["overlay_frames"] = len(frames)
+        out["photo_size"] = [win.posing.camera.width, win.posing.camera.height]
+    win.session.path = None
+    win.stop_processes()
+    return out
+
+
+def bench_panel(moves: int = 100) -> dict:
+    import os
+
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    import numpy as np
+
+    app, win = sample_window_clicked()
+    app.processEvents()
+    p = win.posing
+    start = p.landmark_pixels()["left_wrist"]
+    path = start + np.outer(np.sin(np.linspace(0, 3 * np.pi, moves)), [60.0, -90.0])
+    update, repaint = [], []
+    p.begin_drag("left_wrist")
+    for q in path:
+        # the drag's own solve (posing.drag_to) is the solver's cost, not the panel's:
+        # it runs with the window's listeners held, then the update is timed alone
+        with p.changed.blocked():
+            p.drag_to(q)
+        t = time.perf_counter()
+        win.update_feedback()
+        update.append(1e3 * (time.perf_counter() - t))
+        t = time.perf_counter()
+        win.solver_panel.repaint()
+        win.constraints.viewport().repaint()
+        repaint.append(1e3 * (time.perf_counter() - t))
+    p.end_drag()
+    out = {
+        "constraints": len(p.cset),
+        "update": timing_stats(update),
+        "repaint": timing_stats(repaint),
+        "moves": moves,
+    }
+    win.session.path = None
+    win.session.mark_saved()  # nothing to ask at exit
+    win.stop_processes()
+    return out

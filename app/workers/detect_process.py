@@ -1,0 +1,38 @@
+"""The detection process of the window (``python -m app.workers.detect_process``): reads one JSON
+request per line on stdin (``{"id": ..., "path": ...}``), detects every person in the
+photo with :class:`core.photo.detect.BlazePose` and writes one JSON line per request on stdout
+(``{"id", "people": [...]}`` or ``{"id", "error": message}``). A separate process so
+that MediaPipe (1-2 s to import, 0.3-3 s per photo) never holds the GUI thread."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+
+def main() -> int:
+    os.environ.setdefault("GLOG_minloglevel", "2")
+    out = sys.stdout
+    sys.stdout = sys.stderr  # anything MediaPipe prints stays off the reply channel
+    from core.errors import PosetraceError
+    from core.photo.detect import BlazePose
+
+    det = BlazePose()
+    for line in sys.stdin:
+        try:
+            req = json.loads(line)
+            people = det.detect(req["path"])
+            reply = {"id": req["id"], "people": [p.to_dict() for p in people]}
+        except PosetraceError as exc:
+            reply = {"id": req.get("id"), "error": str(exc)}
+        except Exception as exc:  # keep serving: one bad photo is not the end
+            reply = {"id": None, "error": f"{type(exc).__name__}: {exc}"}
+        out.write(json.dumps(reply) + "\n")
+        out.flush()
+    det.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

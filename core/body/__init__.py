@@ -1,0 +1,1 @@
+"""The character: its skeleton, forward kinematics and Jacobians, proportions, joint turns, mirroring."""

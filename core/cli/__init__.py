@@ -1,0 +1,1 @@
+"""The ``posetrace`` command line: :func:`core.cli.main.main` and one module per command group."""

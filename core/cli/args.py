@@ -1,0 +1,128 @@
+"""What the ``posetrace`` commands share: argument types (each a usage error in words),
+the foreign-skeleton options, and the readers of the files commands name (a prior, a
+session)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (frame rates, sizes), else a usage error."""
+    v = _number(text)
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return v
+
+
+def rest_frame(text: str) -> int | str:
+    """argparse type of ``--rest-frame``: a frame number (0 = the first) or ``offsets``."""
+
+    if text == "offsets":
+        return text
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a frame number (0 = the first) or 'offsets', got {text!r}"
+        ) from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
+def add_foreign_options(p) -> None:
+    """``--map`` and ``--rest-frame``: how a foreign BVH skeleton is read (docs/mocap.md)."""
+    p.add_argument(
+        "--map",
+        metavar="M.json",
+        help="joint mapping file for BVH skeletons the naming tables do not know (docs/mocap.md)",
+    )
+    p.add_argument(
+        "--rest-frame",
+        type=rest_frame,
+        metavar="N",
+        help="BVH frame where the figure stands in its T- or A-pose (0 = the first; "
+        "'offsets': the skeleton's zero pose); default: found",
+    )
+
+
+def joint_map_of(args):
+    """The :class:`core.retarget.schemes.JointMap` of ``--map``, or None."""
+    if not getattr(args, "map", None):
+        return None
+    from core.retarget.schemes import load_joint_map
+
+    return load_joint_map(args.map)
+
+
+def add_rest_option(p) -> None:
+    """``--rest``: the rest pose of the BVH files a command writes (core.retarget.export)."""
+    p.add_argument(
+        "--rest",
+        choices=["cmu", "tpose"],
+        default="cmu",
+        help="rest pose of the BVH skeleton (the poses are the same): cmu (default: the "
+        "character's own, CMU's ASF rest) or tpose (the standard T-pose retargeting tools "
+        "expect: legs straight down, the root at hip height over the floor; the window's "
+        "default)",
+    )
+
+
+def fraction(text: str) -> float:
+    """argparse type: a number in [0, 1] (a confidence)."""
+    v = _number(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text!r}")
+    return v
+
+
+def person_choice(*words: str):
+    """argparse type: one of ``words`` (``largest``, ...) or a person index >= 0."""
+
+    def parse(text: str) -> str | int:
+        if text in words:
+            return text
+        try:
+            v = int(text)
+        except ValueError:
+            said = ", ".join(repr(w) for w in words)
+            raise argparse.ArgumentTypeError(
+                f"expected {said} or a person index, got {text!r}"
+            ) from None
+        if v < 0:
+            raise argparse.ArgumentTypeError(f"a person index is >= 0, got {v}")
+        return v
+
+    return parse
+
+
+def load_prior_file(path: str | None):
+    """The prior a ``--model`` names, or the shipped default prior."""
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
+
+    return load_prior(Path(path) if path else resource_path(DEFAULT_PRIOR))
+
+
+def open_session(path: str, writing: bool):
+    """The session a command names; for a command that writes it, refused while the
+    window's autosave holds newer work (that would be lost)."""
+    from core.annotate.session import Session
+    from core.errors import SessionError
+
+    if writing and Session.has_recovery(path):
+        raise SessionError(
+            f"{path}: {Session.autosave_path(path).name} is newer (unsaved work of the "
+            "application): open the session in posetrace to recover it, or delete the autosave"
+        )
+    return Session.load(path)

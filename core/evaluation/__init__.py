@@ -1,0 +1,1 @@
+"""Evaluations and benchmarks (``posetrace eval``, ``posetrace bench``): nothing else imports them."""

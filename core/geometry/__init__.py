@@ -1,0 +1,1 @@
+"""Geometry with no body in it: rotations, pinhole cameras, similarity alignment, pose metrics."""

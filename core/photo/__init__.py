@@ -1,0 +1,1 @@
+"""Photos: checked image decoding, keypoint files, BlazePose detection, stick-figure pictures."""

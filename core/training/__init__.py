@@ -1,0 +1,1 @@
+"""Training the pose prior on the training subjects (``posetrace train``, ``train-grid``)."""

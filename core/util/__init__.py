@@ -1,0 +1,1 @@
+"""Plumbing every area shares: atomic file writes, checked .npz reading, a minimal signal."""

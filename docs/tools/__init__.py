@@ -1,0 +1,1 @@
+"""Generators of the documentation's pictures and tables (``python -m docs.tools.NAME``); not shipped."""
