@@ -34,8 +34,8 @@ from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication, QDockWidget, QToolBar, QWidgetAction  # noqa: E402
 
 from app.window.main_window import MainWindow, menu_actions  # noqa: E402
-from core import kinematics as K  # noqa: E402
 from core.annotate.session import Session  # noqa: E402
+from core.body import kinematics as K  # noqa: E402
 from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
 from core.geometry.camera import PinholeCamera  # noqa: E402
 from core.resources import resource_path  # noqa: E402
@@ -386,7 +386,7 @@ def test_every_action_does_something_observable(qtbot, ch, prior, tmp_path, dial
         sys.excepthook = old_hook
         if win is not None and win.isVisible():
             win.session.path = None
-            win.session._saved_revision = win.session._revision  # closing asks nothing
+            win.session.mark_saved()  # closing asks nothing
             win.stop_processes()
     print(f"\n{state}: {len(done)} actions did something\n" + "\n".join(done))
     assert not raised, "actions that raised or made Qt warn:\n" + "\n".join(raised)
@@ -432,6 +432,6 @@ def test_every_shortcut_reaches_its_action(qtbot, ch, prior, tmp_path, dialogs):
         if hits != {text: 1}:
             missed.append(f"{key} ({text}): triggered {hits or 'nothing'}")
     if win.isVisible():
-        win.session._saved_revision = win.session._revision  # closing asks nothing
+        win.session.mark_saved()  # closing asks nothing
         win.stop_processes()
     assert not missed, "keys that did not reach their action:\n" + "\n".join(missed)

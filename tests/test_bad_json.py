@@ -376,7 +376,7 @@ def test_a_full_disk_names_the_file_and_keeps_the_old_one(tmp_path, monkeypatch)
 def test_the_cli_prints_the_file_on_a_full_disk(tmp_path, monkeypatch, capsys):
     import errno
 
-    from core.cli.main import main as cli
+    from core.cli import main as cli
     from core.util import fileio
 
     c = tmp_path / "c.json"

@@ -17,7 +17,7 @@ from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
 from app.window.main_window import MainWindow  # noqa: E402
-from core import detect as D  # noqa: E402
+from core.photo import detect as D  # noqa: E402
 from core.solve.constraints import Point2D  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "resources" / "photos" / "mannequin_kick.jpg"

@@ -14,9 +14,9 @@ from core.annotate.posing import (
     SHOWN_MINIMUM_M,
     Posing,
     _below,
-    _mpjpe,
     default_camera,
     drag_solve,
+    pose_distance,
     search,
 )
 from core.body.skeleton import PHOTO_JOINTS
@@ -184,7 +184,7 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
     energies = [h.energy for h in posing.hypotheses[1:]]
     assert energies == sorted(energies)  # the other alternatives by energy
     # the minimum behind the consensus is offered when it looks different
-    differs = _mpjpe(ch, first.minimum.x, first.x) > SHOWN_MINIMUM_M
+    differs = pose_distance(ch, first.minimum.x, first.x) > SHOWN_MINIMUM_M
     assert any(h is first.minimum for h in posing.hypotheses) == differs
     if len(posing.hypotheses) > 1:
         i = posing.hypothesis_index
@@ -215,7 +215,7 @@ def _consensus_on_screen(ch, prior):
         p.set_point2d(n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0]))
     req = p.search_request()
     res = search(ch, prior, req)
-    assert res.start == "consensus" and _mpjpe(ch, res.minimum.x, res.x) > SHOWN_MINIMUM_M
+    assert res.start == "consensus" and pose_distance(ch, res.minimum.x, res.x) > SHOWN_MINIMUM_M
     assert p.offer(req, res)
     return p, res
 
@@ -257,7 +257,7 @@ def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
     assert req.anchored
     assert not any(c["id"].startswith("anchor-") for c in p.cset.to_dict()["constraints"])
     p.drag_to(px)  # pressed, not yet moved
-    assert _mpjpe(ch, p.x, consensus) < 0.01
+    assert pose_distance(ch, p.x, consensus) < 0.01
     assert _limb_moved(ch, p.x, consensus, "rhipjoint") < 0.005  # the other leg stays
     # the window's drag process, from the same snapshot: the same answer, and the
     # energy shown is the user's own (not the anchor's)
@@ -266,7 +266,7 @@ def test_a_drag_of_a_consensus_moves_what_is_dragged(ch, prior):
     p2.drag_to(px, solve=False)
     req = p2.drag_request()
     assert req.anchored and p2.offer_drag(req, drag_solve(ch, prior, req))
-    assert _mpjpe(ch, p2.x, res2.x) < 0.01
+    assert pose_distance(ch, p2.x, res2.x) < 0.01
     assert p2.energy == pytest.approx(p2.solver.energy(p2.cset, p2.x)[0])
 
     # the anchor gives way as the drag goes further (a far reach is followed)
@@ -323,7 +323,7 @@ def test_after_a_far_drag_the_next_press_keeps_the_pose(ch, prior):
     p.drag_to(p.landmark_pixels()["right_ankle"])  # pressed, not moved
     p.end_drag()
     assert _limb_moved(ch, p.x, released, "lclavicle") < 0.01
-    assert _mpjpe(ch, p.x, released) < 0.02
+    assert pose_distance(ch, p.x, released) < 0.02
 
 
 def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
@@ -334,7 +334,7 @@ def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
     p, res = _consensus_on_screen(ch, prior)
     want = mirror.mirror_pose(p.character, p.x)
     p.mirror_pose()
-    assert _mpjpe(ch, p.x, want) < 0.02
+    assert pose_distance(ch, p.x, want) < 0.02
     assert p.energy == pytest.approx(p.solver.energy(p.cset, p.x)[0])
     p.begin_drag("left_wrist")
     assert p.drag_request().anchored
@@ -343,10 +343,10 @@ def test_a_mirrored_consensus_keeps_its_anchor_mirrored(ch, prior):
     p.undo()
     assert np.array_equal(p.x, res.x)
     q, _ = _consensus_on_screen(ch, prior)
-    q._anchor = None  # the control
+    q.anchor = None  # the control
     want = mirror.mirror_pose(q.character, q.x)
     q.mirror_pose()
-    assert _mpjpe(ch, q.x, want) > 0.04
+    assert pose_distance(ch, q.x, want) > 0.04
 
 
 def test_turning_a_joint_of_a_consensus_moves_that_limb(ch, prior):
@@ -355,7 +355,7 @@ def test_turning_a_joint_of_a_consensus_moves_that_limb(ch, prior):
     def turned(keep: bool):
         p, _ = _consensus_on_screen(ch, prior)
         if not keep:
-            p._anchor = None
+            p.anchor = None
         before = p.x.copy()
         p.select_joint("left_elbow")
         for _ in range(3):
@@ -377,7 +377,7 @@ def test_mirroring_a_limb_of_a_consensus_moves_that_limb(ch, prior):
     for keep in (True, False):
         p, _ = _consensus_on_screen(ch, prior)
         if not keep:
-            p._anchor = None  # the control
+            p.anchor = None  # the control
         before = p.x.copy()
         p.mirror_limb("left_arm")
         legs = max(_limb_moved(ch, p.x, before, j) for j in ("lhipjoint", "rhipjoint"))
@@ -406,11 +406,11 @@ def test_without_its_anchor_a_consensus_settles_on_the_first_move(ch, prior):
     # the control for the test above: the same press, the anchor dropped
     p, res = _consensus_on_screen(ch, prior)
     consensus = p.x.copy()
-    p._anchor = None
+    p.anchor = None
     px = p.landmark_pixels()["left_wrist"]
     p.begin_drag("left_wrist")
     p.drag_to(px)
-    assert _mpjpe(ch, p.x, consensus) > 0.03
+    assert pose_distance(ch, p.x, consensus) > 0.03
     assert _limb_moved(ch, p.x, consensus, "rhipjoint") > 0.02
 
 
@@ -460,10 +460,11 @@ def test_a_drag_step_is_bounded_and_release_finishes(ch, prior, posing):
     assert posing.solver.options.max_iterations == 100  # restored after each move
 
 
-def test_bench_drag_reports_every_case():
-    from core.cli.app import bench_drag
+def test_bench_drag_reports_every_case(capsys):
+    from core.cli.main import main
 
-    out = bench_drag(moves=3)
+    assert main(["bench", "drag", "--moves", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
     assert set(out) == {"1", "6", "14", "14_consensus", "figure", "render"}
     for case in ("1", "6", "14"):
         assert out[case]["warm_solve"]["median_ms"] > 0

@@ -565,7 +565,7 @@ def test_bench_train_command_prints_rows(capsys):
     import argparse
     import json
 
-    from core.cli.main import prior_bench
+    from core.cli import prior_bench
 
     parser = argparse.ArgumentParser()
     commands = parser.add_subparsers()

@@ -17,7 +17,7 @@ from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 
 from app.window.main_window import MainWindow  # noqa: E402
-from core import kinematics as K  # noqa: E402
+from core.body import kinematics as K  # noqa: E402
 from core.body.proportions import Proportions, sample_proportions, scaled_character  # noqa: E402
 from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
 from core.prior.sample import sample_poses  # noqa: E402

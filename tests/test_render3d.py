@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from app.render.render3d import BACKGROUND, COLOURS, SkeletonRenderer  # noqa: E402
-from core import kinematics as K  # noqa: E402
+from core.body import kinematics as K  # noqa: E402
 from core.geometry.camera import OrbitCamera  # noqa: E402
 
 W, H = 480, 360

@@ -66,7 +66,7 @@ def test_while_dragging_no_frame_is_rendered_on_the_gui_thread(qtbot, monkeypatc
     drag ran on the render thread, both views got new frames, and after the release
     the still frames are full size again."""
     from app.render import render3d
-    from core.cli.app import sample_window_clicked
+    from app.window.bench import sample_window_clicked
 
     app, win = sample_window_clicked()
     qtbot.addWidget(win)

@@ -16,7 +16,7 @@ import pytest  # noqa: E402
 pytest.importorskip("pytestqt")
 
 from app.render.render3d import BACKGROUND  # noqa: E402
-from core import kinematics as K  # noqa: E402
+from core.body import kinematics as K  # noqa: E402
 from core.body.skeleton import Character  # noqa: E402
 from core.errors import CameraError  # noqa: E402
 from core.geometry.camera import OrbitCamera  # noqa: E402
@@ -416,7 +416,7 @@ def test_a_press_on_the_consensus_in_the_photo_keeps_the_pose(qtbot, sample):
     from PySide6.QtCore import QPointF, Qt
     from PySide6.QtTest import QTest
 
-    from core.annotate.posing import _mpjpe
+    from core.annotate.posing import pose_distance
 
     win, p = sample, sample.posing
     assert p.hypotheses and p.hypotheses[0].start == "consensus"
@@ -426,7 +426,7 @@ def test_a_press_on_the_consensus_in_the_photo_keeps_the_pose(qtbot, sample):
     QTest.mousePress(win.photo.viewport(), Qt.LeftButton, Qt.NoModifier, pos)
     QTest.mouseRelease(win.photo.viewport(), Qt.LeftButton, Qt.NoModifier, pos)
     assert p.dragging is None
-    assert _mpjpe(p.character, p.x, consensus) < 0.01
+    assert pose_distance(p.character, p.x, consensus) < 0.01
 
 
 def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sample):

@@ -528,6 +528,7 @@ class ConstraintSet:
     prior_weight: float = 1.0
     sketches: list[dict] = field(default_factory=list)
     _items: dict[str, Constraint] = field(default_factory=dict)
+    _derived: set[str] = field(default_factory=set)  # ids added by extend(derived=True)
     version: int = 0
     #: the figure's proportions (:mod:`core.body.proportions`); None: the solver's character
     proportions: Proportions | None = None
@@ -567,18 +568,25 @@ class ConstraintSet:
         self._bump("added", c.id)
         return c.id
 
-    def extend(self, cs: Iterable[Constraint]) -> list[str]:
-        """Add several constraints atomically: all validated first, one signal each."""
+    def extend(self, cs: Iterable[Constraint], *, derived: bool = False) -> list[str]:
+        """Add several constraints atomically: all validated first, one signal each.
+
+        ``derived``: constraints the program made from its own solved poses (the search's
+        consensus pulls), not user input: not held to the input limits (a legal far
+        target can put the solved joints beyond them), only their ids checked."""
         cs = list(cs)
         seen = set(self._items)
         for c in cs:
             if c.id in seen:
                 raise ConstraintError(f"{c.label}: id already used")
             seen.add(c.id)
-            c.validate(self.character, self.cameras)
+            if not derived:
+                c.validate(self.character, self.cameras)
         ids = []
         for c in cs:
             self._items[c.id] = c
+            if derived:
+                self._derived.add(c.id)
             self._bump("added", c.id)
             ids.append(c.id)
         return ids
@@ -586,6 +594,7 @@ class ConstraintSet:
     def remove(self, cid: str) -> Constraint:
         c = self[cid]
         del self._items[cid]
+        self._derived.discard(cid)
         self._bump("removed", cid)
         return c
 
@@ -630,6 +639,11 @@ class ConstraintSet:
         self.extend(kept)
         return kept
 
+    @property
+    def derived_ids(self) -> frozenset[str]:
+        """Ids of the constraints the program made itself (``extend(derived=True)``)."""
+        return frozenset(self._derived)
+
     def update(self, cid: str, **fields: Any) -> Constraint:
         """Change fields of one constraint (e.g. its target while dragging, its sigma).
         Validated on a copy first: a bad value leaves the constraint as it was."""
@@ -646,6 +660,7 @@ class ConstraintSet:
 
     def clear(self) -> None:
         self._items.clear()
+        self._derived.clear()
         self.sketches.clear()
         self._bump("cleared", None)
 
@@ -680,6 +695,7 @@ class ConstraintSet:
             proportions=self.proportions,
         )
         out._items = {k: copy.deepcopy(c) for k, c in self._items.items()}
+        out._derived = set(self._derived)
         return out
 
     def set_proportions(self, p: Proportions | None) -> None:

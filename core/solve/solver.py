@@ -37,7 +37,7 @@ import copy
 import math
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -398,10 +398,17 @@ class Problem:
 
     @classmethod
     def compile(
-        cls, ch: Character, cons: Sequence[Constraint], cameras: dict, extra: Sequence = ()
+        cls,
+        ch: Character,
+        cons: Sequence[Constraint],
+        cameras: dict,
+        extra: Sequence = (),
+        derived: Collection[str] = (),
     ) -> Problem:
         """``extra``: (body points, builder) pairs of energy terms that are not user
-        constraints (:func:`scene_terms`); each builder gets its points' indices."""
+        constraints (:func:`scene_terms`); each builder gets its points' indices.
+        ``derived``: ids of constraints the program made itself (not checked against
+        the input limits, see :meth:`ConstraintSet.extend`)."""
         pts: list = []
         key_to_idx: dict[tuple, int] = {}
 
@@ -417,7 +424,8 @@ class Problem:
         for c in cons:
             if not c.enabled:
                 continue
-            c.validate(ch, cameras)
+            if c.id not in derived:
+                c.validate(ch, cameras)
             w = 1.0 / c.sigma
             cam = cameras.get(c.camera) if c.screen else None
             if isinstance(c, Point2D):
@@ -848,7 +856,9 @@ class Solver:
         if self._problem is None or not same or self._problem_version != cset.version:
             cons = cset.enabled()
             extra = scene_terms(self.options, cset.cameras, cons)
-            self._problem = Problem.compile(self.ch, cons, cset.cameras, extra)
+            self._problem = Problem.compile(
+                self.ch, cons, cset.cameras, extra, derived=cset.derived_ids
+            )
             self._problem_ref = weakref.ref(cset)
             self._problem_version = cset.version
         return self._problem
@@ -1135,8 +1145,14 @@ class Solver:
         pull = _on_figure_of(cset, first)
         if pull is cset:
             pull = cset.copy()
-        for name, target in zip(self.ch.names, mean, strict=True):
-            pull.add(Point3D(point=name, target=target, sigma=self.options.consensus_sigma_m))
+        sigma = self.options.consensus_sigma_m
+        pull.extend(
+            (
+                Point3D(point=name, target=tuple(map(float, target)), sigma=sigma)
+                for name, target in zip(self.ch.names, mean, strict=True)
+            ),
+            derived=True,
+        )
         r = self._run(pull, first.x, 1, None)
         energy, terms = self.energy(cset, r.x, r.proportions)
         c = replace(
