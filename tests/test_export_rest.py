@@ -9,6 +9,7 @@ rotations onto a T-pose rig gets from each rest.
 
 from __future__ import annotations
 
+import inspect
 import json
 from dataclasses import replace
 
@@ -191,7 +192,7 @@ def test_the_window_exports_a_tpose_rest(ch, tmp_path):
     assert m.skeleton.offsets[0][1] == pytest.approx(100 * standard_tpose(ch)[1], abs=1e-4)
     p.export_bvh(tmp_path / "cmu.bvh", rest="cmu")
     assert read_bvh(tmp_path / "cmu.bvh").skeleton.offsets[0].tolist() == [0.0, 0.0, 0.0]
-    assert Session.export_bvhs.__defaults__[-1] == "tpose"
+    assert inspect.signature(Session.export_bvhs).parameters["rest"].default == "tpose"
     np.testing.assert_allclose(
         local_rotations_batch(ch, bvh_to_poses(m, ch)[0]),
         local_rotations_batch(ch, p.x[None]),

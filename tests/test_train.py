@@ -15,13 +15,14 @@ import pytest
 
 import core.cli.train as train_cmd
 from core.body import kinematics as K
+from core.body.placement import FOOT_POINTS
 from core.cli.main import main
 from core.data.dataset import PoseDatabase
 from core.mocap.bvh import read_bvh
 from core.prior import load_prior
 from core.prior.features import layout_for, pose_features
 from core.prior.mfa import MFA
-from core.prior.sample import FOOT_POINTS, sample_poses, upright_rotation
+from core.prior.sample import sample_poses, upright_rotation
 from core.resources import DEFAULT_PRIOR, resource_path
 from core.training.train import portable_path, sidecar_path
 

@@ -1263,11 +1263,13 @@ class Posing:
         unit: str = "cm",
         rest: str = "tpose",
         proportions: str = "figure",
+        placement: str = "floor",
     ) -> None:
         """The pose as a one-frame BVH; ``rest``: the skeleton's rest pose, the standard
         T-pose by default (what retargeting tools expect, docs/mocap.md) or ``"cmu"``;
         on the figure's own skeleton (scaled OFFSETs) or, with
-        ``proportions="standard"``, on the standard adult's."""
+        ``proportions="standard"``, on the standard adult's; standing on the floor over
+        the origin, or with ``placement="camera"`` where the photo's camera sees it."""
         from core.retarget.export import write_character_bvh
 
         write_character_bvh(
@@ -1278,6 +1280,7 @@ class Posing:
             unit=unit,
             rest=rest,
             proportions=proportions,
+            placement=placement,
         )
 
     def save_constraints(self, path: str | os.PathLike) -> None:

@@ -409,13 +409,15 @@ class Session:
         progress: Callable[[], Any] | None = None,
         proportions: str = "figure",
         rest: str = "tpose",
+        placement: str = "floor",
     ) -> list[Path]:
         """One BVH per posed photo, named after the image (clashes get ``-2``, ``-3``);
         returns the files written (each atomically).  Headless batch export: the
         window's File menu and ``posetrace session export`` both call this. ``rest``: the
         BVH skeleton's rest pose (:func:`core.retarget.export.write_character_bvh`); each on its
         photo's figure (its scaled OFFSETs), or the standard character with
-        ``proportions="standard"``."""
+        ``proportions="standard"``; each pose on the floor over the origin, or where its
+        photo's camera sees it with ``placement="camera"``."""
         import numpy as np
 
         from core.retarget.export import write_character_bvh
@@ -437,6 +439,7 @@ class Session:
                         unit=unit,
                         rest=rest,
                         proportions=proportions,
+                        placement=placement,
                     )
                 )
             )

@@ -78,6 +78,18 @@ def add_rest_option(p) -> None:
     )
 
 
+def add_placement_option(p) -> None:
+    """``--placement``: where the BVH files of photo poses stand (core.retarget.export)."""
+    p.add_argument(
+        "--placement",
+        choices=["floor", "camera"],
+        default="floor",
+        help="floor (default): each pose stands on the floor (its lowest point at height 0) "
+        "over the origin, as Blender and retargeting tools expect; camera: where the "
+        "photo's camera sees it",
+    )
+
+
 def fraction(text: str) -> float:
     """argparse type: a number in [0, 1] (a confidence)."""
     v = _number(text)

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from core.cli.args import (
+    add_placement_option,
     add_rest_option,
     fraction,
     load_prior_file,
@@ -120,6 +121,7 @@ def register(commands, bench) -> None:
         help="each photo's own figure (default) or the standard adult's skeleton",
     )
     add_rest_option(p)
+    add_placement_option(p)
     p.set_defaults(func=cmd_export)
 
 
@@ -303,6 +305,7 @@ def cmd_export(args: argparse.Namespace) -> int:
             progress=lambda: bar.update(1),
             rest=args.rest,
             proportions=args.proportions,
+            placement=args.placement,
         )
     print(f"{out}: {len(written)} BVH files ({len(s) - len(written)} photos not posed)")
     return 0

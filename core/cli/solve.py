@@ -9,6 +9,7 @@ from pathlib import Path
 
 from core.cli.args import (
     add_foreign_options,
+    add_placement_option,
     add_rest_option,
     joint_map_of,
     load_prior_file,
@@ -52,6 +53,7 @@ def register(commands, bench) -> None:
         "adult's, for retargeting",
     )
     add_rest_option(p)
+    add_placement_option(p)
     p.add_argument(
         "--preset",
         choices=["adult", "child", "heroic", "chibi"],
@@ -299,6 +301,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             unit=args.unit,
             rest=args.rest,
             proportions=args.proportions,
+            placement=args.placement,
         )
     if args.photo and not args.png:
         raise ConstraintError("--photo draws under the --png picture: give --png too")

@@ -15,14 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from core.body import kinematics as K
+from core.body.placement import place_on_floor
 from core.body.skeleton import Character
 from core.geometry.rotations import matrix_to_rotvec, rotation_between
 from core.prior.base import PosePrior
 from core.prior.features import UP, layout_for, pose_features
-
-#: Points whose lowest one is put on the floor (ankles, balls of the feet, toe tips).
-FOOT_POINTS = ("lfoot", "ltoes", "ltoes.end", "rfoot", "rtoes", "rtoes.end")
 
 
 @dataclass
@@ -38,17 +35,6 @@ def upright_rotation(u: np.ndarray) -> np.ndarray:
     root orientations whose pelvis sees the world's up direction as ``u`` (heading 0)."""
     u = np.atleast_2d(np.asarray(u, dtype=float))
     return matrix_to_rotvec(rotation_between(u, np.broadcast_to(UP, u.shape)))
-
-
-def place_on_floor(ch: Character, X: np.ndarray) -> np.ndarray:
-    """Shift every pose vertically so its lowest foot point is at y = 0 (x = z = 0)."""
-    X = np.array(X, dtype=float, copy=True)
-    pts = K.compile_points(ch, list(FOOT_POINTS))
-    for x in X:
-        x[0] = x[2] = 0.0
-        x[1] = ch.rest_height()
-        x[1] -= float(K.point_positions(ch, x, pts)[:, 1].min())
-    return X
 
 
 def sample_poses(

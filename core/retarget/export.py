@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from core.body.kinematics import local_rotations_batch
+from core.body.placement import place_on_floor
 from core.body.skeleton import Character
 
 UNITS = {"cm": 100.0, "m": 1.0}
@@ -38,6 +39,10 @@ RESTS = ("cmu", "tpose")
 #: scaled OFFSETs: Blender shows a figurine as a figurine) or the standard adult's
 #: (the same joint rotations, for retargeting onto other characters).
 PROPORTIONS = ("figure", "standard")
+#: ``placement`` of :func:`write_character_bvh`: each pose stood on the floor over the
+#: origin (its lowest point at y = 0: what Blender and retargeting tools expect), or
+#: ``"camera"``: where it was solved, in the photo camera's world.
+PLACEMENTS = ("floor", "camera")
 
 
 def write_character_bvh(
@@ -48,9 +53,13 @@ def write_character_bvh(
     unit: str = "cm",
     rest: str = "cmu",
     proportions: str = "figure",
+    placement: str = "camera",
 ) -> Path:
     """Write poses X (F, 6+D) or one pose (6+D,) as a BVH of the character (atomic);
-    ``rest``: ``"cmu"`` or ``"tpose"`` (see the module docstring).
+    ``rest``: ``"cmu"`` or ``"tpose"`` (see the module docstring). ``placement``
+    (:data:`PLACEMENTS`): ``"floor"`` stands each frame on the floor on its own (for
+    photo poses: one photo's pose, or its alternatives), ``"camera"`` (the default, for
+    clips) writes the root positions as they are.
 
     ``ch`` may be a scaled character (:func:`core.body.proportions.scaled_character`): its
     OFFSETs are written. ``proportions="standard"`` writes the standard character with
@@ -75,6 +84,10 @@ def write_character_bvh(
         ch = std
     if rest not in RESTS:
         raise ValueError(f"rest must be one of {', '.join(RESTS)}, got {rest!r}")
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
+    if placement == "floor":
+        X = place_on_floor(ch, X, whole_body=True)
     offsets = np.array([jt.offset for jt in ch.joints])
     bones = [jt.bone.copy() if not ch.children(j) else None for j, jt in enumerate(ch.joints)]
     if rest == "cmu":
