@@ -463,9 +463,9 @@ def test_a_joint_map_maps_any_names(ch, tmp_path):
 @pytest.mark.parametrize(
     "change,message",
     [
-        (lambda d: d.update(format="other"), r"format: must be 'posetrace-joint-map'"),
-        (lambda d: d.update(version=2), r"version: must be 1"),
-        (lambda d: d.update(version=True), r"version: must be 1"),
+        (lambda d: d.update(format="other"), r"field 'format': expected 'posetrace-joint-map', got 'other'"),
+        (lambda d: d.update(version=2), r"field 'version': unsupported 2 \(this posetrace reads 1\)"),
+        (lambda d: d.update(version=True), r"field 'version': unsupported True"),
         (lambda d: d.update(extra=1), r"unknown field 'extra'"),
         (lambda d: d.update(scheme="maya"), r"scheme: must be 'auto', 'none' or one of"),
         (lambda d: d.update(up="x"), r"up: must be 'y' or 'z'"),
@@ -496,7 +496,7 @@ def test_joint_map_file_problems(ch, tmp_path):
     with pytest.raises(MocapFormatError, match=r"m.json:2: not valid JSON"):
         load_joint_map(path)
     path.write_text("[1, 2]")
-    with pytest.raises(MocapFormatError, match="a joint mapping is a JSON object, not list"):
+    with pytest.raises(MocapFormatError, match="a joint mapping is a JSON object, got list"):
         load_joint_map(path)
     with pytest.raises(MocapFormatError, match="cannot read"):
         load_joint_map(tmp_path / "missing.json")

@@ -104,6 +104,8 @@ def test_sidecar_errors_name_the_file_and_field(tmp_path):
         (lambda d: d.update(split=[1]), r"field 'split': expected dict, got list"),
         (lambda d: d["recon"]["v2-n5-s0"].update(MFA=None), r"'recon.v2-n5-s0.MFA': expected"),
         (lambda d: d["recon"]["v2-n5-s0"].update(MFA_per_pose=["x"]), r"_per_pose\[\]"),
+        (lambda d: d.update(sidecar_version=2), r"field 'sidecar_version': unsupported 2"),
+        (lambda d: d.pop("sidecar_version"), r"field 'sidecar_version' is missing"),
     ]:
         d = json.loads(json.dumps(SIDECAR))
         edit(d)

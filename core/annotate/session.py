@@ -48,7 +48,9 @@ from core.limits import (
     MAX_POSE_VALUE,
     MAX_SESSION_ITEMS,
 )
+from core.util.checks import short
 from core.util.events import Signal
+from core.util.fileio import check_format
 
 FORMAT = "posetrace-session"
 FORMAT_VERSION = 2
@@ -472,17 +474,17 @@ class Session:
         out = []
         for k, v in enumerate(vals):
             if isinstance(v, bool) or not isinstance(v, (int, float)) and not _is_np_number(v):
-                raise SessionError(f"{where}[{k}]: expected a number, got {_short(v)}")
+                raise SessionError(f"{where}[{k}]: expected a number, got {short(v)}")
             try:
                 f = float(v)
             except OverflowError:
                 f = math.inf
             if not math.isfinite(f):
-                raise SessionError(f"{where}[{k}]: must be finite, got {_short(v)}")
+                raise SessionError(f"{where}[{k}]: must be finite, got {short(v)}")
             if abs(f) > MAX_POSE_VALUE:
                 raise SessionError(
                     f"{where}[{k}]: must be within +-{MAX_POSE_VALUE:g} (metres or radians), "
-                    f"got {_short(v)}"
+                    f"got {short(v)}"
                 )
             out.append(f)
         return out
@@ -601,15 +603,7 @@ class Session:
         return s
 
     def _read(self, d: Any) -> None:
-        if not isinstance(d, Mapping):
-            raise SessionError(f"expected a JSON object, got {type(d).__name__}")
-        if d.get("format") != FORMAT:
-            raise SessionError(f"field 'format': expected {FORMAT!r}, got {d.get('format')!r}")
-        if d.get("version") not in READ_VERSIONS or isinstance(d.get("version"), bool):
-            raise SessionError(
-                f"field 'version': unsupported {d.get('version')!r}"
-                f" (this posetrace reads {', '.join(map(str, READ_VERSIONS))})"
-            )
+        check_format(d, SessionError, None, format=FORMAT, versions=READ_VERSIONS, kind="a session")
         unknown = set(d) - _TOP_FIELDS
         if unknown:
             raise SessionError(f"unknown field(s) {', '.join(sorted(unknown))}")
@@ -669,7 +663,7 @@ def checked_image_path(image: Any, where: str) -> str:
     most :data:`~core.limits.MAX_PATH_CHARS` long, each part at most
     :data:`~core.limits.MAX_NAME_BYTES` bytes (what file systems take)."""
     if not isinstance(image, str) or not image:
-        raise SessionError(f"{where}: expected a file path, got {_short(image)}")
+        raise SessionError(f"{where}: expected a file path, got {short(image)}")
     if "\0" in image:
         raise SessionError(f"{where}: a file path cannot hold a NUL character")
     if len(image) > MAX_PATH_CHARS:
@@ -677,7 +671,7 @@ def checked_image_path(image: Any, where: str) -> str:
     for part in image.replace("\\", "/").split("/"):
         if len(part.encode("utf-8", "surrogateescape")) > MAX_NAME_BYTES:
             raise SessionError(
-                f"{where}: file name {_short(part, 40)} is longer than {MAX_NAME_BYTES} bytes"
+                f"{where}: file name {short(part, 40)} is longer than {MAX_NAME_BYTES} bytes"
             )
     return image
 
@@ -708,11 +702,6 @@ def unique_names(stems: list[str]) -> list[str]:
     return out
 
 
-def _short(value: Any, n: int = 60) -> str:
-    r = repr(value)
-    return r if len(r) <= n else r[: n - 3] + "..."
-
-
 def _is_np_number(v: Any) -> bool:
     import numpy as np
 
@@ -721,11 +710,11 @@ def _is_np_number(v: Any) -> bool:
 
 def _checked_status(v: Any, where: str) -> str:
     if not isinstance(v, str) or v not in STATUSES:
-        raise SessionError(f"{where}: expected one of {', '.join(STATUSES)}, got {_short(v)}")
+        raise SessionError(f"{where}: expected one of {', '.join(STATUSES)}, got {short(v)}")
     return str(v)
 
 
 def _checked_note(v: Any, where: str) -> str:
     if not isinstance(v, str):
-        raise SessionError(f"{where}: expected a string, got {_short(v)}")
+        raise SessionError(f"{where}: expected a string, got {short(v)}")
     return v

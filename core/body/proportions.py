@@ -473,13 +473,13 @@ def adult_spread() -> dict[str, float]:
 
 
 def read_spread(path: str | os.PathLike) -> dict[str, float]:
-    from core.util.fileio import read_json
+    from core.util.fileio import check_format, read_json
 
     d = read_json(path, DatasetError, "a proportion spread file")
-    if not isinstance(d, dict) or d.get("format") != SPREAD_FORMAT:
-        raise DatasetError(f"{path}: field 'format' must be {SPREAD_FORMAT!r}")
-    if d.get("version") != SPREAD_VERSION:
-        raise DatasetError(f"{path}: field 'version': unsupported {d.get('version')!r}")
+    check_format(
+        d, DatasetError, str(path), format=SPREAD_FORMAT, versions=SPREAD_VERSION,
+        kind="a proportion spread file",
+    )  # fmt: skip
     sd = d.get("log_sd")
     if not isinstance(sd, dict):
         raise DatasetError(f"{path}: field 'log_sd' must be an object")

@@ -438,10 +438,11 @@ class Character:
         def fail(msg: str) -> DatasetError:
             return DatasetError(f"{source}: {msg}")
 
-        if not isinstance(d, dict) or d.get("format") != FORMAT:
-            raise fail(f"not a character file (field 'format' must be {FORMAT!r})")
-        if d.get("version") != FORMAT_VERSION:
-            raise fail(f"unsupported version {d.get('version')!r} (expected {FORMAT_VERSION})")
+        from core.util.fileio import check_format
+
+        check_format(
+            d, DatasetError, source, format=FORMAT, versions=FORMAT_VERSION, kind="a character"
+        )
         joints = []
         joints_in = d.get("joints", [])
         if not isinstance(joints_in, list):

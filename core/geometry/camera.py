@@ -32,6 +32,8 @@ from scipy.spatial.transform import Rotation
 
 from core.errors import CameraError
 from core.limits import MAX_IMAGE_PIXELS
+from core.util import checks
+from core.util.fileio import check_format
 
 MIN_DEPTH = 1e-6
 """Depth (m) at or below which a point counts as behind the camera."""
@@ -49,32 +51,28 @@ _ORBIT_SCHEMA = 1
 _CV_TO_GL = np.diag([1.0, -1.0, -1.0])
 
 
-def _short(value: Any, n: int = 40) -> str:
-    r = repr(value)
-    return r if len(r) <= n else r[: n - 3] + "..."
+def _field(name: str) -> str:
+    return f"camera field {name!r}"
 
 
 def _float(name: str, value: Any, what: str = "a number") -> float:
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise CameraError(f"camera field {name!r}: expected {what}, got {_short(value)}")
-    try:
-        return float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise CameraError(f"camera field {name!r}: expected {what}, got {_short(value)}") from None
+    return checks.number(value, _field(name), CameraError, strings=False, what=what)
 
 
 def _positive(name: str, value: Any) -> float:
-    v = _float(name, value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise CameraError(f"camera field {name!r}: must be a positive finite number, got {v!r}")
-    return v
+    return checks.positive(value, _field(name), CameraError, strings=False)
 
 
 def _finite(name: str, value: Any) -> float:
-    v = _float(name, value)
-    if not math.isfinite(v):
-        raise CameraError(f"camera field {name!r}: must be finite, got {v!r}")
-    return v
+    return checks.finite(value, _field(name), CameraError, strings=False)
+
+
+def _check_schema(d: Any, kind: str, version: int) -> None:
+    """The ``type`` and ``version`` fields of a camera (both may be left out)."""
+    check_format(
+        d, CameraError, "camera", format=kind, versions=version, kind=f"a {kind} camera",
+        format_field="type", implied=True,
+    )  # fmt: skip
 
 
 def _size(name: str, value: Any) -> int:
@@ -419,15 +417,7 @@ class PinholeCamera:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PinholeCamera:
         """Inverse of :meth:`to_dict`; raises :class:`CameraError` naming the bad field."""
-        if not isinstance(d, Mapping):
-            raise CameraError(f"camera: expected a JSON object, got {type(d).__name__}")
-        if d.get("type", "pinhole") != "pinhole":
-            raise CameraError(f"camera field 'type': expected 'pinhole', got {d.get('type')!r}")
-        if d.get("version", _CAMERA_SCHEMA) != _CAMERA_SCHEMA:
-            raise CameraError(
-                f"camera field 'version': unsupported {d.get('version')!r} "
-                f"(this build reads {_CAMERA_SCHEMA})"
-            )
+        _check_schema(d, "pinhole", _CAMERA_SCHEMA)
         known = {f for f in cls.__dataclass_fields__} | {"type", "version"}
         unknown = sorted(set(d) - known)
         if unknown:
@@ -582,12 +572,7 @@ class OrbitCamera:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> OrbitCamera:
-        if not isinstance(d, Mapping):
-            raise CameraError(f"orbit camera: expected a JSON object, got {type(d).__name__}")
-        if d.get("type", "orbit") != "orbit":
-            raise CameraError(f"camera field 'type': expected 'orbit', got {d.get('type')!r}")
-        if d.get("version", _ORBIT_SCHEMA) != _ORBIT_SCHEMA:
-            raise CameraError(f"camera field 'version': unsupported {d.get('version')!r}")
+        _check_schema(d, "orbit", _ORBIT_SCHEMA)
         known = set(cls.__dataclass_fields__) | {"type", "version"}
         unknown = sorted(set(d) - known)
         if unknown:

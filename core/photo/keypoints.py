@@ -65,6 +65,7 @@ import numpy as np
 
 from core.errors import SessionError
 from core.limits import MAX_COORDINATE
+from core.util.checks import short
 
 SOURCE = "keypoints"
 DEFAULT_MIN_CONFIDENCE = 0.3
@@ -203,9 +204,9 @@ def _numbers(v: Any, where: str, counts: tuple[int, ...]) -> np.ndarray:
         raise SessionError(f"{where}: expected {want} numbers, got {len(v)}")
     for k, x in enumerate(v):
         if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise SessionError(f"{where}[{k}]: expected a number, got {_short(x)}")
+            raise SessionError(f"{where}[{k}]: expected a number, got {short(x)}")
         if not _finite(x):
-            raise SessionError(f"{where}[{k}]: must be finite, got {_short(x)}")
+            raise SessionError(f"{where}[{k}]: must be finite, got {short(x)}")
     return np.array(v, dtype=float).reshape(-1, 3)
 
 
@@ -217,16 +218,11 @@ def _finite(x: int | float) -> bool:
         return False
 
 
-def _short(value: Any, n: int = 60) -> str:
-    r = repr(value)
-    return r if len(r) <= n else r[: n - 3] + "..."
-
-
 def _score(v: Any, where: str) -> float:
     if v is None:
         return math.nan
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
-        raise SessionError(f"{where}: expected a finite number, got {_short(v)}")
+        raise SessionError(f"{where}: expected a finite number, got {short(v)}")
     return float(v)
 
 
@@ -287,7 +283,7 @@ def _coco_person(a: Any, where: str) -> tuple[Any, Person]:
         raise SessionError(f"{where}.image_id: missing")
     iid = a["image_id"]
     if isinstance(iid, bool) or not isinstance(iid, (int, str)):
-        raise SessionError(f"{where}.image_id: expected an integer or a string, got {_short(iid)}")
+        raise SessionError(f"{where}.image_id: expected an integer or a string, got {short(iid)}")
     if "keypoints" not in a:
         raise SessionError(f"{where}.keypoints: missing")
     kp = _numbers(a["keypoints"], f"{where}.keypoints", (51,))
@@ -313,12 +309,10 @@ def _coco_dataset(d: Mapping, src: str) -> list[KeypointImage]:
             raise SessionError(f"images[{i}].id: missing")
         iid = im["id"]
         if isinstance(iid, bool) or not isinstance(iid, (int, str)):
-            raise SessionError(
-                f"images[{i}].id: expected an integer or a string, got {_short(iid)}"
-            )
+            raise SessionError(f"images[{i}].id: expected an integer or a string, got {short(iid)}")
         fn = im.get("file_name")
         if not isinstance(fn, str) or not fn:
-            raise SessionError(f"images[{i}].file_name: expected a file name, got {_short(fn)}")
+            raise SessionError(f"images[{i}].file_name: expected a file name, got {short(fn)}")
         w, h = im.get("width"), im.get("height")
         ok = all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (w, h))
         files[im["id"]] = (fn, (w, h) if ok else None)

@@ -538,7 +538,7 @@ def load_joint_map(path: str | os.PathLike) -> JointMap:
          "straight_limbs": false}               # optional: the rest's elbows and knees
                                                 # count as straight (Daz/Poser figures)
     """
-    from core.util.fileio import read_json
+    from core.util.fileio import check_format, read_json
 
     p = Path(path)
 
@@ -546,8 +546,7 @@ def load_joint_map(path: str | os.PathLike) -> JointMap:
         return MocapFormatError(msg, source=str(p))
 
     d = read_json(p, lambda m: MocapFormatError(m), kind="a joint mapping")
-    if not isinstance(d, dict):
-        raise err(f"a joint mapping is a JSON object, not {type(d).__name__}")
+    check_format(d, err, None, format=MAP_FORMAT, versions=MAP_VERSION, kind="a joint mapping")
     fields = ("format", "version", "scheme", "joints", "ignore", "up", "straight_limbs", "note")
     unknown = sorted(set(d) - set(fields))
     if unknown:
@@ -558,10 +557,6 @@ def load_joint_map(path: str | os.PathLike) -> JointMap:
     straight = d.get("straight_limbs", False)
     if not isinstance(straight, bool):
         raise err(f"straight_limbs: must be true or false, found {straight!r}")
-    if d.get("format") != MAP_FORMAT:
-        raise err(f"format: must be {MAP_FORMAT!r}, found {d.get('format')!r}")
-    if d.get("version") != MAP_VERSION or isinstance(d.get("version"), bool):
-        raise err(f"version: must be {MAP_VERSION}, found {d.get('version')!r}")
     scheme = d.get("scheme", "auto")
     if not isinstance(scheme, str) or (
         scheme not in ("auto", "none") and scheme not in SCHEME_BY_NAME

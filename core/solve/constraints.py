@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 import os
 import uuid
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -39,7 +38,9 @@ from core.body.proportions import Proportions
 from core.body.skeleton import BodyPoint, Character
 from core.errors import CameraError, ConstraintError
 from core.geometry.camera import PinholeCamera
+from core.util.checks import is_number, nonnegative, positive, short
 from core.util.events import Signal
+from core.util.fileio import check_format
 
 FORMAT = "posetrace-constraints"
 FORMAT_VERSION = 2
@@ -95,7 +96,7 @@ def resolve_point(ch: Character, p: str | Mapping | tuple, where: str) -> BodyPo
     try:
         if isinstance(p, Mapping):
             if set(p) - {"joint", "offset"} or "joint" not in p:
-                raise KeyError(f"expected {{'joint': ..., 'offset': [x, y, z]}}, got {_short(p)}")
+                raise KeyError(f"expected {{'joint': ..., 'offset': [x, y, z]}}, got {short(p)}")
             joint, offset = p["joint"], p.get("offset", (0.0, 0.0, 0.0))
         elif isinstance(p, tuple) and len(p) == 2 and not isinstance(p[1], str):
             joint, offset = p
@@ -104,25 +105,15 @@ def resolve_point(ch: Character, p: str | Mapping | tuple, where: str) -> BodyPo
         else:
             raise KeyError(
                 "expected a body point name or {'joint': ..., 'offset': [x, y, z]}, "
-                f"got {_short(p)}"
+                f"got {short(p)}"
             )
         if not isinstance(joint, str):
-            raise KeyError(f"'joint': expected a joint name, got {_short(joint)}")
+            raise KeyError(f"'joint': expected a joint name, got {short(joint)}")
         off = _vec(offset, 3, "'offset'", limits.MAX_OFFSET, "metres")
         return ch.body_point((joint, off))
     except (KeyError, TypeError, ValueError, ConstraintError) as exc:
         msg = exc.args[0] if exc.args else str(exc)
         raise ConstraintError(f"{where}: {msg}") from None
-
-
-def _short(value: Any, n: int = 60) -> str:
-    """``repr`` cut to ``n`` characters: a message must stay one readable line."""
-    r = repr(value)
-    return r if len(r) <= n else r[: n - 3] + "..."
-
-
-def _is_number(v: Any) -> bool:
-    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, float, np.number))
 
 
 def _vec(
@@ -133,47 +124,20 @@ def _vec(
     if isinstance(value, (list, tuple)):
         if len(value) != n:
             raise ConstraintError(f"{where}: expected {n} numbers, got {len(value)}")
-        bad = next((v for v in value if not _is_number(v)), None)
+        bad = next((v for v in value if not is_number(v)), None)
         if bad is not None or not value and n:
-            raise ConstraintError(f"{where}: expected {n} numbers, got {_short(value)}")
+            raise ConstraintError(f"{where}: expected {n} numbers, got {short(value)}")
     try:
         v = np.array(value, dtype=float).reshape(-1)  # a copy: never the caller's array
     except (TypeError, ValueError, OverflowError):
-        raise ConstraintError(f"{where}: expected {n} numbers, got {_short(value)}") from None
+        raise ConstraintError(f"{where}: expected {n} numbers, got {short(value)}") from None
     if v.shape != (n,):
         raise ConstraintError(f"{where}: expected {n} numbers, got {v.size}")
     if not np.all(np.isfinite(v)):
-        raise ConstraintError(f"{where}: must be finite, got {_short(v.tolist())}")
+        raise ConstraintError(f"{where}: must be finite, got {short(v.tolist())}")
     if np.abs(v).max(initial=0.0) > bound:
         unit = f" {unit}" if unit else ""
-        raise ConstraintError(
-            f"{where}: must be within +-{bound:g}{unit}, got {_short(v.tolist())}"
-        )
-    return v
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, (bool, np.bool_)):  # a numeric string ("0.5") is fine
-        raise ConstraintError(f"{where}: expected a number, got {_short(value)}")
-    try:
-        return float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ConstraintError(f"{where}: expected a number, got {_short(value)}") from None
-
-
-def _positive(value: Any, where: str) -> float:
-    v = _number(value, where)
-    if not math.isfinite(v) or v <= 0:
-        raise ConstraintError(f"{where}: must be positive and finite, got {_short(value)}")
-    return v
-
-
-def _nonneg(value: Any, where: str, bound: float = math.inf) -> float:
-    v = _number(value, where)
-    if not math.isfinite(v) or v < 0:
-        raise ConstraintError(f"{where}: must be >= 0 and finite, got {_short(value)}")
-    if v > bound:
-        raise ConstraintError(f"{where}: must be at most {bound:g}, got {_short(value)}")
+        raise ConstraintError(f"{where}: must be within +-{bound:g}{unit}, got {short(v.tolist())}")
     return v
 
 
@@ -224,7 +188,7 @@ class Constraint:
             )
         if self.source is not None and not isinstance(self.source, str):
             raise ConstraintError(f"{where}: field 'source': expected a sketch id or null")
-        sigma = _positive(self.sigma, f"{where}: field 'sigma'")
+        sigma = positive(self.sigma, f"{where}: field 'sigma'", ConstraintError)
         if sigma < min_sigma(self.kind):
             raise ConstraintError(
                 f"{where}: field 'sigma': {sigma:g} is below the minimum {min_sigma(self.kind):g} "
@@ -236,7 +200,7 @@ class Constraint:
         if self.screen:
             if not isinstance(self.camera, str):
                 raise ConstraintError(
-                    f"{where}: field 'camera': expected a camera name, got {_short(self.camera)}"
+                    f"{where}: field 'camera': expected a camera name, got {short(self.camera)}"
                 )
             if self.camera not in cameras:
                 raise ConstraintError(
@@ -293,7 +257,9 @@ class Point2D(Constraint):
             )
         if isinstance(self.loss_scale, bool):
             raise ConstraintError(f"{self.label}: field 'loss_scale': expected a number")
-        self.loss_scale = _positive(self.loss_scale, f"{self.label}: field 'loss_scale'")
+        self.loss_scale = positive(
+            self.loss_scale, f"{self.label}: field 'loss_scale'", ConstraintError
+        )
 
     def _fields_to_dict(self) -> dict:
         d: dict = {"target": [float(v) for v in self.target]}
@@ -336,8 +302,8 @@ class Distance3D(Constraint):
 
     def validate(self, ch, cameras) -> None:
         super().validate(ch, cameras)
-        self.distance = _nonneg(
-            self.distance, f"{self.label}: field 'distance'", limits.MAX_COORDINATE
+        self.distance = nonnegative(
+            self.distance, f"{self.label}: field 'distance'", ConstraintError, limits.MAX_COORDINATE
         )
 
     def _fields_to_dict(self) -> dict:
@@ -477,7 +443,7 @@ def constraint_from_dict(d: Mapping, where: str = "constraint") -> Constraint:
     cls = TYPES.get(kind) if isinstance(kind, str) else None
     if cls is None:
         raise ConstraintError(
-            f"{where}: field 'type': unknown constraint type {_short(kind)}"
+            f"{where}: field 'type': unknown constraint type {short(kind)}"
             f" (known: {', '.join(sorted(TYPES))})"
         )
     args = dict(d)
@@ -671,7 +637,7 @@ class ConstraintSet:
         self._bump("camera", name)
 
     def set_prior_weight(self, w: float) -> None:
-        self.prior_weight = _nonneg(w, "field 'prior_weight'")
+        self.prior_weight = nonnegative(w, "field 'prior_weight'", ConstraintError)
         self._bump("weight", None)
 
     @property
@@ -730,15 +696,10 @@ class ConstraintSet:
 
     @classmethod
     def from_dict(cls, d: Any, ch: Character, source: str = "constraints") -> ConstraintSet:
-        if not isinstance(d, Mapping):
-            raise ConstraintError(f"{source}: expected a JSON object")
-        if d.get("format") != FORMAT:
-            raise ConstraintError(f"{source}: field 'format' must be {FORMAT!r}")
-        if d.get("version") not in READ_VERSIONS or isinstance(d.get("version"), bool):
-            raise ConstraintError(
-                f"{source}: field 'version': unsupported {d.get('version')!r}"
-                f" (this posetrace reads {', '.join(map(str, READ_VERSIONS))})"
-            )
+        check_format(
+            d, ConstraintError, source, format=FORMAT, versions=READ_VERSIONS,
+            kind="a constraint set",
+        )  # fmt: skip
         unknown = set(d) - {
             "format",
             "version",
@@ -759,7 +720,13 @@ class ConstraintSet:
                 cams[str(name)] = PinholeCamera.from_dict(cd)
             except CameraError as exc:
                 raise ConstraintError(f"{source}: cameras.{name}: {exc}") from None
-        cs = cls(ch, cams, _nonneg(d.get("prior_weight", 1.0), f"{source}: field 'prior_weight'"))
+        cs = cls(
+            ch,
+            cams,
+            nonnegative(
+                d.get("prior_weight", 1.0), f"{source}: field 'prior_weight'", ConstraintError
+            ),
+        )
         if d.get("proportions") is not None:
             cs.proportions = Proportions.from_dict(d["proportions"], f"{source}: proportions")
         raw = d.get("constraints", [])

@@ -41,7 +41,7 @@ from core.data.dataset import TEST_SUBJECTS, PoseDatabase, load_or_build, train_
 from core.errors import DatasetError, ModelFormatError
 from core.prior.features import pose_features
 from core.prior.mfa import MFA
-from core.util.fileio import atomic_write_text, read_json
+from core.util.fileio import atomic_write_text, check_format, read_json
 
 LAYOUTS = ("q", "q+up")
 PSI_MODES = ("shared", "per-component")
@@ -419,8 +419,10 @@ def read_sidecar(path: str | os.PathLike) -> dict:
                 where, " or ".join("null" if t is type(None) else t.__name__ for t in types), v
             )
 
-    if not isinstance(d, dict):
-        raise ModelFormatError(f"{path}: a model sidecar is a JSON object, got {type(d).__name__}")
+    check_format(
+        d, ModelFormatError, str(path), format=None, versions=SIDECAR_VERSION,
+        kind="a model sidecar", version_field="sidecar_version",
+    )  # fmt: skip
     for key, types in _SIDECAR_FIELDS.items():
         if key not in d:
             raise ModelFormatError(f"{path}: field {key!r} is missing")

@@ -9,6 +9,7 @@ the next save of the same file.
 :func:`read_json` / :func:`loads_json` are the one way JSON is read (constraint sets,
 sessions, keypoints, model metadata): bounded size, nesting depth and numbers (see
 :mod:`core.limits`), one set of error messages naming the file and the line.
+:func:`check_format` is the one check of a file's ``format`` and ``version`` fields.
 """
 
 from __future__ import annotations
@@ -20,11 +21,12 @@ import re
 import stat
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Collection, Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
 from core import limits
+from core.util.checks import short
 
 #: Temporary files of saves running in this process (never cleaned up under them).
 _ACTIVE_TMP: set[str] = set()
@@ -252,7 +254,7 @@ def _too_deep(text: str, limit: int) -> int | None:
     return len(text)
 
 
-def _short(v: float) -> str:
+def _e_notation(v: float) -> str:
     return f"{v:.0e}".replace("e+", "e")
 
 
@@ -287,9 +289,53 @@ def loads_json(text: str, error: type[Exception], source: str = "JSON") -> Any:
         m = re.search(r"(?<![\w.+-])" + re.escape(exc.token) + r"(?![\w.])", text)
         tok = exc.token if len(exc.token) <= 24 else f"{exc.token[:20]}... ({len(exc.token)} chars)"
         where = f"{source}:{_line_of(text, m.start() if m else 0)}"
-        rule = f"JSON numbers must be finite and within +/-{_short(limits.MAX_JSON_NUMBER)}"
+        rule = f"JSON numbers must be finite and within +/-{_e_notation(limits.MAX_JSON_NUMBER)}"
         if exc.why == "not a number":
             raise error(f"{where}: {tok} is not a JSON number ({rule})") from None
         raise error(f"{where}: number out of range: {tok} ({rule})") from None
     except RecursionError:  # pragma: no cover - the depth check comes first
         raise error(f"{source}: nested too deeply") from None
+
+
+def check_format(
+    d: Any,
+    error: Callable[[str], Exception],
+    source: str | None,
+    *,
+    format: str | None,
+    versions: int | Collection[int],
+    kind: str = "a posetrace file",
+    format_field: str = "format",
+    version_field: str = "version",
+    implied: bool = False,
+) -> Mapping[str, Any]:
+    """``d`` (a parsed JSON file, or an object in one) as a mapping whose ``format``
+    field is ``format`` and whose ``version`` field is one of ``versions`` (an integer,
+    not ``true``); else ``error`` naming ``source`` (the file; None: the caller adds it)
+    and the field, e.g. ``s.json: field 'version': unsupported 3 (this posetrace reads
+    1, 2)``. ``format`` None: only the version is checked (a model sidecar has no
+    format field); ``implied``: a missing field means the expected value (a camera
+    written without ``type`` and ``version``). ``kind`` ("a session") says what the
+    file should have been."""
+    pre = f"{source}: " if source else ""
+    if not isinstance(d, Mapping):
+        raise error(f"{pre}{kind} is a JSON object, got {type(d).__name__}")
+    if format is not None and (format_field in d or not implied):
+        if format_field not in d:
+            raise error(
+                f"{pre}field {format_field!r} is missing (expected {format!r}: not {kind}?)"
+            )
+        if d[format_field] != format:
+            raise error(
+                f"{pre}field {format_field!r}: expected {format!r}, "
+                f"got {short(d[format_field])} (not {kind}?)"
+            )
+    ok = (versions,) if isinstance(versions, int) else tuple(versions)
+    reads = f"this posetrace reads {', '.join(map(str, ok))}"
+    if version_field in d or not implied:
+        if version_field not in d:
+            raise error(f"{pre}field {version_field!r} is missing ({reads})")
+        v = d[version_field]
+        if isinstance(v, bool) or v not in ok:
+            raise error(f"{pre}field {version_field!r}: unsupported {short(v)} ({reads})")
+    return d
