@@ -423,3 +423,64 @@ def test_killed_saves_temporaries_are_removed_by_the_next_save(tmp_path):
     fileio.atomic_write_text(target, "{}")
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left == sorted([".s.json.autosave.1-x.tmp", fresh_legacy.name, live.name, "s.json"])
+
+
+def _schema_readers():
+    """(name, a valid file's dict, the reader, its error type, format field, version
+    field) for every reader of a posetrace JSON file with a format and a version."""
+    from core.body.proportions import read_spread
+    from core.body.skeleton import Character
+    from core.errors import DatasetError, MocapFormatError, ModelFormatError
+    from core.resources import DEFAULT_PRIOR, resource_path
+    from core.retarget.schemes import load_joint_map
+    from core.training.train import read_sidecar, sidecar_path
+
+    def shipped(name):
+        return json.loads(resource_path(name).read_text())
+
+    joint_map = {"format": "posetrace-joint-map", "version": 1, "scheme": "none",
+                 "joints": {"hips": "pelvis_jnt"}}  # fmt: skip
+    session = {"format": "posetrace-session", "version": 2, "items": []}
+    return [
+        ("constraint set", _cset().to_dict(), lambda p: ConstraintSet.load(p, CH),
+         ConstraintError, "format", "version"),
+        ("session", session, Session.load, SessionError, "format", "version"),
+        ("character", shipped("character.json"), Character.load, DatasetError, "format",
+         "version"),
+        ("spread", shipped("proportions.json"), read_spread, DatasetError, "format", "version"),
+        ("joint map", joint_map, load_joint_map, MocapFormatError, "format", "version"),
+        ("sidecar", json.loads(sidecar_path(resource_path(DEFAULT_PRIOR)).read_text()),
+         read_sidecar, ModelFormatError, None, "sidecar_version"),
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("case", _schema_readers(), ids=lambda c: c[0])
+def test_every_reader_checks_format_and_version_the_same_way(tmp_path, case):
+    """One check (core.util.fileio.check_format) behind every schema-versioned file: a
+    wrong or missing format or version, or not an object, is one error of the area's
+    type that names the file and the field."""
+    _name, good, read, error, fmt, ver = case
+    p = tmp_path / "f.json"
+    p.write_text(json.dumps(good))
+    read(p)  # the valid file loads
+    edits = [
+        (lambda d: d.update({ver: 99}), rf"field '{ver}': unsupported 99 \(this posetrace reads"),
+        (lambda d: d.update({ver: True}), rf"field '{ver}': unsupported True"),
+        (lambda d: d.pop(ver), rf"field '{ver}' is missing"),
+    ]
+    if fmt is not None:
+        edits += [
+            (lambda d: d.update({fmt: "other"}), rf"field '{fmt}': expected '{good[fmt]}', got 'other'"),
+            (lambda d: d.pop(fmt), rf"field '{fmt}' is missing \(expected '{good[fmt]}'"),
+        ]  # fmt: skip
+    for edit, message in edits:
+        d = json.loads(json.dumps(good))
+        edit(d)
+        p.write_text(json.dumps(d))
+        with pytest.raises(error, match=message) as info:
+            read(p)
+        assert str(info.value).startswith(str(p)), str(info.value)
+    p.write_text("[1, 2]")
+    with pytest.raises(error, match=r"is a JSON object, got list") as info:
+        read(p)
+    assert str(info.value).startswith(str(p))
