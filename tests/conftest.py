@@ -13,15 +13,19 @@ from pathlib import Path
 
 import pytest
 
+from core.resources import data_dir
+
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 REPO = Path(__file__).resolve().parents[1]
-DATA_DIR = Path(os.environ.get("POSETRACE_DATA", REPO.parent / "shared" / "data" / "cmu"))
+#: The raw CMU motion capture (core.resources.data_dir: $POSETRACE_DATA/cmu, else
+#: ../shared/data/cmu next to the repository).
+DATA_DIR = data_dir("cmu")
 
 needs_data = pytest.mark.skipif(
     not DATA_DIR.is_dir(),
-    reason=f"raw CMU motion-capture data not found at {DATA_DIR} (set POSETRACE_DATA)",
+    reason=f"raw CMU motion-capture data not found at {DATA_DIR} (set POSETRACE_DATA to the folder holding cmu/)",
 )
 
 
@@ -43,7 +47,9 @@ def prior():
 @pytest.fixture(scope="session")
 def cmu_data() -> Path:
     if not DATA_DIR.is_dir():
-        pytest.skip(f"raw CMU motion-capture data not found at {DATA_DIR} (set POSETRACE_DATA)")
+        pytest.skip(
+            f"raw CMU motion-capture data not found at {DATA_DIR} (set POSETRACE_DATA to the folder holding cmu/)"
+        )
     return DATA_DIR
 
 

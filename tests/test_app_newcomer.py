@@ -25,8 +25,9 @@ from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
 from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.resources import data_dir  # noqa: E402
 
-PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
+PHOTOS = data_dir("photos")
 #: a man standing by a truck, a man seated on a dark stage (MPII labels: head_top,
 #: upper_neck, thorax, pelvis and the limbs)
 CHOSEN = ("mpii/060754485.jpg", "mpii/052475643.jpg")

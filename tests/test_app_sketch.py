@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -17,8 +16,9 @@ import pytest  # noqa: E402
 
 from core.annotate.posing import Posing  # noqa: E402
 from core.errors import SketchError  # noqa: E402
+from core.resources import data_dir  # noqa: E402
 
-PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
+PHOTOS = data_dir("photos")
 LIMB_JOINTS = {
     "left_leg": ("left_hip", "left_knee", "left_ankle"),
     "right_leg": ("right_hip", "right_knee", "right_ankle"),

@@ -153,3 +153,30 @@ def test_failed_conversion_keeps_the_existing_output(capsys, folder, tmp_path, m
     assert_one_line_error(code, err, "No space left")
     assert out.read_text() == "the user's old export"
     assert [p.name for p in tmp_path.iterdir() if p.suffix == ".tmp"] == []
+
+
+def test_the_raw_data_is_found_one_way(tmp_path, monkeypatch):
+    """core.resources.data_dir is where every part of posetrace looks for the raw data:
+    $POSETRACE_DATA, else ../shared/data next to the repository; the ASF skeletons come
+    from the pose database's recorded source first (relative to the working directory
+    or to the repository, where ``posetrace data build`` recorded it from)."""
+    from pathlib import Path
+
+    from core.data.subjects import default_asf_source
+    from core.resources import data_dir
+
+    repo = Path(__file__).resolve().parents[1]
+    monkeypatch.delenv("POSETRACE_DATA", raising=False)
+    assert data_dir() == repo.parent / "shared" / "data"
+    assert data_dir("photos") == repo.parent / "shared" / "data" / "photos"
+    monkeypatch.setenv("POSETRACE_DATA", str(tmp_path))
+    assert data_dir("cmu") == tmp_path / "cmu"
+    assert default_asf_source({}) is None  # nothing there yet
+    (tmp_path / "cmu").mkdir()
+    assert default_asf_source({}) == tmp_path / "cmu"
+    assert default_asf_source({"source": str(tmp_path / "missing")}) == tmp_path / "cmu"
+    # a recorded source relative to the repository is found from any working directory
+    own = repo / "tests" / "data"
+    assert own.is_dir()
+    monkeypatch.chdir(tmp_path)
+    assert default_asf_source({"source": "tests/data"}) == own

@@ -7,7 +7,6 @@ MediaPipe is absent."""
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +15,12 @@ import pytest
 from core.body.skeleton import default_character
 from core.errors import ConstraintError
 from core.photo import detect as D
+from core.resources import data_dir
 from core.solve.constraints import ConstraintSet, Direction3D, Point2D, constraint_from_dict
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "resources" / "photos" / "mannequin_kick.jpg"
-PHOTOS = Path(os.environ.get("POSETRACE_PHOTOS", REPO.parent / "shared" / "data" / "photos"))
+PHOTOS = data_dir("photos")
 
 needs_detector = pytest.mark.skipif(not D.available(), reason=D.install_hint())
 needs_photos = pytest.mark.skipif(

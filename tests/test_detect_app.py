@@ -18,6 +18,7 @@ from PySide6.QtTest import QTest  # noqa: E402
 
 from app.window.main_window import MainWindow  # noqa: E402
 from core.photo import detect as D  # noqa: E402
+from core.resources import data_dir  # noqa: E402
 from core.solve.constraints import Point2D  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "resources" / "photos" / "mannequin_kick.jpg"
@@ -142,7 +143,7 @@ def test_photos_opened_with_the_preference_on_are_detected(win, tmp_path):
         win.detect.set_on_open(False)
 
 
-PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
+PHOTOS = data_dir("photos")
 
 
 @needs_detector

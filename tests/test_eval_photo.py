@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +16,9 @@ from core.data.subjects import load_subject_characters, subject_character
 from core.errors import MocapFormatError
 from core.evaluation import photo as EP
 from core.mocap.asf import parse_asf
+from core.resources import data_dir
 
-PHOTOS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "photos"
+PHOTOS = data_dir("photos")
 
 
 def scaled(ch, legs: float = 0.9, arms: float = 1.1):

@@ -156,8 +156,9 @@ def cmd_eval_detect(args: argparse.Namespace, ch, db, prior) -> int:
     from core.data.dataset import train_test_split
     from core.errors import DatasetError
     from core.evaluation.detect import run
+    from core.resources import data_dir
 
-    photos = Path(args.photos) if args.photos else Path("..") / "shared" / "data" / "photos"
+    photos = Path(args.photos) if args.photos else data_dir("photos")
     if not (photos / "annotations.json").is_file():
         raise DatasetError(f"{photos}: no annotations.json (give --photos)")
     _, test = train_test_split(db)

@@ -94,7 +94,11 @@ def register(commands, bench) -> None:
         description="Reconstruction errors of IK, PCA, PPCA, GMM, LPCA and MFA on poses of "
         "subjects the priors were not trained on (see core.evaluation.evaluate).",
     )
-    p.add_argument("--data", help="pose database .npz or mocap path (default: ../shared/data/cmu)")
+    p.add_argument(
+        "--data",
+        help="pose database .npz or mocap path (default: $POSETRACE_DATA/cmu, else "
+        "../shared/data/cmu next to the repository)",
+    )
     p.add_argument(
         "--test-data",
         metavar="PATH",
@@ -110,7 +114,11 @@ def register(commands, bench) -> None:
         action="store_true",
         help="automatic keypoints (BlazePose): real photos and mannequins (--photos, --n-test)",
     )
-    p.add_argument("--photos", help="labelled photos folder (default: ../shared/data/photos)")
+    p.add_argument(
+        "--photos",
+        help="labelled photos folder (default: $POSETRACE_DATA/photos, else "
+        "../shared/data/photos next to the repository)",
+    )
     p.add_argument(
         "--proportions",
         action="store_true",
@@ -155,7 +163,7 @@ def register(commands, bench) -> None:
     p.add_argument(
         "--asf",
         help="CMU ASF skeletons for the honest photo case (file, folder or archive; default: "
-        "POSETRACE_DATA, the database's source, or ../shared/data/cmu)",
+        "the database's source, else $POSETRACE_DATA/cmu or ../shared/data/cmu)",
     )
     g = p.add_argument_group(
         "honest photo case variants (the per-fix rows of docs/evaluation.md; defaults: what "
@@ -682,8 +690,9 @@ def _eval_database(path: str | None):
     from core.errors import DatasetError
 
     if path is None:
-        here = Path(__file__).resolve().parents[2]
-        cand = here.parent / "shared" / "data" / "cmu"
+        from core.resources import data_dir
+
+        cand = data_dir("cmu")
         if not cand.exists():
             raise DatasetError(
                 f"no --data given and {cand} does not exist: pass a pose database or mocap path"

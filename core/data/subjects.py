@@ -110,15 +110,17 @@ def load_subject_characters(
 
 
 def default_asf_source(db_provenance: dict | None = None) -> Path | None:
-    """Where the CMU ASF skeletons are: ``POSETRACE_DATA``, else the pose database's
-    recorded source if it exists, else ``../shared/data/cmu`` next to the repository."""
-    env = os.environ.get("POSETRACE_DATA")
-    cands = [Path(env)] if env else []
+    """Where the CMU ASF skeletons are: the pose database's recorded source if it
+    exists (relative to the working directory or to the repository, where
+    ``posetrace data build`` records it from), else :func:`core.resources.data_dir`'s
+    ``cmu``."""
+    from core.resources import data_dir
+
+    cands = []
     src = (db_provenance or {}).get("source")
-    here = Path(__file__).resolve().parents[1]
     if src:
-        cands += [Path(src), here / src]
-    cands.append(here.parent / "shared" / "data" / "cmu")
+        cands += [Path(src), Path(__file__).resolve().parents[2] / src]
+    cands.append(data_dir("cmu"))
     return next((c for c in cands if c.exists()), None)
 
 
