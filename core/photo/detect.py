@@ -628,15 +628,18 @@ def depth_constraints(person: DetectedPerson, camera: str = "photo", min_confide
 
 
 def apply_to_set(cset, constraints: list) -> int:
-    """Replace the set's earlier detector constraints with ``constraints``; a body point
-    the user clicked keeps the user's click (the user's clicks always win, also over a
-    detector point that stands for it). Returns the number of constraints added."""
-    added = cset.replace_source(
-        (SOURCE, DEPTH_SOURCE),
+    """:func:`core.photo.keypoints.apply_to_set` for the detector's constraints (its 2D
+    points and depth directions): the user's clicks win, also over a BlazePose point
+    that stands for the landmark clicked (its nose for ``head``). Returns how many
+    constraints were added."""
+    from core.photo.keypoints import apply_to_set as apply
+
+    return apply(
+        cset,
         constraints,
+        (SOURCE, DEPTH_SOURCE),
         stands_for=lambda c: _landmark_of(c.id.removeprefix("det-")),
     )
-    return len(added)
 
 
 def _landmark_of(name: str) -> str | None:

@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -385,11 +385,19 @@ def to_constraints(
     return out
 
 
-def apply_to_set(cset, constraints: list) -> None:
-    """Replace the set's earlier keypoint constraints with ``constraints``.  A body
-    point the user clicked keeps the user's click: the detector's is not added (two
-    clicks on one point would pull it two ways)."""
-    cset.replace_source((SOURCE,), constraints)
+def apply_to_set(
+    cset,
+    constraints: list,
+    sources: Sequence[str] = (SOURCE,),
+    stands_for: Callable[[Any], str | None] | None = None,
+) -> int:
+    """Replace the set's earlier machine-made constraints (of ``sources``: imported
+    keypoints unless told otherwise; :func:`core.photo.detect.apply_to_set` passes the
+    detector's) with ``constraints``; returns how many were added. A body point the
+    user clicked keeps the user's click: the machine's is not added (two clicks on one
+    point would pull it two ways), nor one that ``stands_for`` (a constraint -> the
+    landmark it stands for) maps to a landmark the user clicked."""
+    return len(cset.replace_source(tuple(sources), constraints, stands_for))
 
 
 # --- into a session ---------------------------------------------------------------------
