@@ -508,7 +508,7 @@ def test_load_or_build_caches_and_rebuilds_when_a_file_changes(
 @pytest.mark.slow
 def test_real_data_stats(cmu_data):
     s = stats(cmu_data)
-    assert (s["clips"], s["frames"], s["subjects"]) == (384, 488486, 30)  # README: 488,486
+    assert (s["clips"], s["frames"], s["subjects"]) == (384, 488486, 30)  # docs/mocap.md: 488,486
     assert s["by_format"]["amc"]["clips"] == 323 and s["by_format"]["amc"]["frames"] == 395406
     assert s["by_format"]["bvh-motionbuilder"] == {
         "clips": 15,

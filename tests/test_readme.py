@@ -1,4 +1,5 @@
-"""The README's examples are real: its constraint-set JSON loads and solves."""
+"""The README is what a newcomer needs and its commands are CI's; the constraint-set
+example of docs/files.md (the README points there) loads and solves."""
 
 from __future__ import annotations
 
@@ -10,17 +11,18 @@ from core.body.skeleton import default_character
 from core.solve.constraints import ConstraintSet
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+FILES_DOC = README.parent / "docs" / "files.md"
 
 
-def test_readme_constraint_example_loads_and_solves():
+def test_the_constraint_set_example_loads_and_solves():
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
     from core.solve.solver import Solver
 
-    blocks = re.findall(r"```json\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks, "README has no JSON example"
+    blocks = re.findall(r"```json\n(.*?)```", FILES_DOC.read_text(), flags=re.S)
+    assert blocks, "docs/files.md has no JSON example"
     ch = default_character()
-    cs = ConstraintSet.from_dict(json.loads(blocks[0]), ch, "README.md")
+    cs = ConstraintSet.from_dict(json.loads(blocks[0]), ch, "docs/files.md")
     assert {c.kind for c in cs} == {
         "point2d",
         "point3d",
