@@ -82,3 +82,66 @@ def test_repository_holds_no_machine_paths_or_work_reports():
     for link in re.findall(r"\]\((docs/[^)]+)\)|`(docs/[^`\s]+)`", readme):
         target = next(x for x in link if x)
         assert (top / target).exists(), f"README links a missing file: {target}"
+
+
+def test_the_readme_is_a_short_guide():
+    """A user's guide: at most 250 lines, with the walk-through; measurements live in
+    docs/ (each with its command and date), not in the README."""
+    text = README.read_text()
+    assert len(text.splitlines()) <= 250
+    assert "## Five minutes with posetrace" in text
+    assert "```json" not in text, "the constraint-set example lives in docs/files.md"
+
+
+def _doc_names(path: Path) -> list[tuple[int, str, str]]:
+    """(line, kind, name) for every module path, dotted core/app name and ``python -m``
+    module a document names."""
+    out = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        for m in re.finditer(r"(?<![\w/.])((?:core|app|docs|tests|resources)/[\w/.\-]+\.py)", line):
+            out.append((n, "path", m.group(1)))
+        for m in re.finditer(r"`((?:core|app)(?:\.\w+)+)", line):
+            out.append((n, "name", m.group(1)))
+        for m in re.finditer(r"python -m ((?:core|app|docs)(?:\.\w+)+)", line):
+            out.append((n, "module", m.group(1)))
+    return out
+
+
+def _resolves(name: str) -> bool:
+    import importlib
+
+    parts = name.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[i:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_the_docs_name_only_files_and_modules_that_exist():
+    """Every source path, ``core.x.y`` name and ``python -m`` command in the README and
+    docs/ exists, run from the top of the repository (the layout change moved many)."""
+    import importlib.util
+
+    top = README.parent
+    bad = []
+    for doc in [README, *sorted((top / "docs").glob("*.md"))]:
+        for n, kind, name in _doc_names(doc):
+            where = f"{doc.relative_to(top)}:{n}: {name}"
+            if kind == "path" and not (top / name).exists():
+                bad.append(where)
+            elif kind == "name" and not _resolves(name):
+                bad.append(where)
+            elif kind == "module" and importlib.util.find_spec(name) is None:
+                bad.append(where)
+        for link in re.findall(r"\]\(([^)#:]+\.(?:md|png))", doc.read_text()):
+            if not (doc.parent / link).exists():
+                bad.append(f"{doc.relative_to(top)}: link {link}")
+    assert not bad, "the docs name what does not exist:\n" + "\n".join(bad)

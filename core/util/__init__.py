@@ -1,1 +1,2 @@
-"""Plumbing every area shares: atomic file writes, checked .npz reading, a minimal signal."""
+"""Plumbing every area shares: atomic file writes and checked JSON (format, version), checked
+.npz reading, checked values with messages that name where, a minimal signal."""
