@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core.annotate.changes import Change
 from core.annotate.posing import Posing
 from core.body import kinematics as K
 from core.body import mirror
@@ -46,7 +47,7 @@ def test_select_joint_by_landmark_or_joint(ch, prior):
     assert p.select_joint("rfemur") == "rfemur"
     assert p.select_joint("head") == "head"
     assert p.select_joint(None) is None and p.selected is None
-    assert seen.count("selection") == 4
+    assert seen.count(Change.SELECTION) == 4
     with pytest.raises(ConstraintError, match="nosuch"):
         p.select_joint("nosuch")
 
@@ -261,7 +262,7 @@ def test_a_detectors_offset_clicks_change_side_with_their_names(ch, prior):
 
 
 def test_choose_hypothesis(ch, prior):
-    from core.annotate.posing import search
+    from core.annotate.background import search
 
     p, _ = clicked(ch, prior, seed=11)
     res = search(ch, prior, p.search_request())
@@ -277,7 +278,7 @@ def test_choose_hypothesis(ch, prior):
 
 def test_every_joint_is_named_in_words(ch):
     """The 3D view says which joint is selected: a word, never CMU's ``lhipjoint``."""
-    from core.annotate.posing import joint_label
+    from core.annotate.joints import joint_label
 
     labels = {j.name: joint_label(ch, j.name) for j in ch.joints}
     assert all(lab == "head" or lab != name for name, lab in labels.items()), labels

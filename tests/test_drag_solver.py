@@ -15,7 +15,8 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from core.annotate.posing import Posing, drag_solve  # noqa: E402
+from core.annotate.background import drag_solve  # noqa: E402
+from core.annotate.posing import Posing  # noqa: E402
 from core.body import kinematics as K  # noqa: E402
 from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
 from core.geometry.camera import PinholeCamera  # noqa: E402

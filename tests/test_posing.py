@@ -7,18 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from core.annotate.posing import (
-    ADOPT_RELATIVE_GAIN,
-    ANCHOR_FADE_PX,
-    PHOTO,
-    SHOWN_MINIMUM_M,
-    Posing,
-    _below,
-    default_camera,
-    drag_solve,
-    pose_distance,
-    search,
-)
+from core.annotate.anchor import ANCHOR_FADE_PX
+from core.annotate.background import drag_solve, search
+from core.annotate.changes import Change
+from core.annotate.hypotheses import ADOPT_RELATIVE_GAIN, SHOWN_MINIMUM_M
+from core.annotate.joints import below
+from core.annotate.posing import PHOTO, Posing, default_camera, pose_distance
 from core.body.skeleton import PHOTO_JOINTS
 from core.errors import ConstraintError
 from core.prior.sample import sample_poses
@@ -55,7 +49,7 @@ def test_drag_moves_the_point_and_is_one_undo_step(posing):
         posing.drag_to(start + [0, -20.0 * k])
     posing.end_drag()
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - (start + [0, -140])) < 1.0
-    assert len(posing.cset) == 1 and "pose" in events and "constraints" in events
+    assert len(posing.cset) == 1 and Change.POSE in events and Change.CONSTRAINTS in events
     assert posing.undo_label() == "drag left_wrist"
     assert posing.undo() and len(posing.cset) == 0
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - start) < 1e-6
@@ -105,7 +99,7 @@ def test_a_refused_edit_changes_nothing(posing):
     cid = posing.set_point2d("head", (480.0, 200.0))
     before = json.dumps(posing.cset.to_dict())
     x = posing.x.copy()
-    n_undo = len(posing._undo)
+    n_undo = len(posing.history)
     with pytest.raises(ConstraintError, match="sigma"):
         posing.set_sigma(cid, -1.0)
     with pytest.raises(ConstraintError):
@@ -115,7 +109,7 @@ def test_a_refused_edit_changes_nothing(posing):
     with pytest.raises(ConstraintError):
         posing.set_prior_weight(-2)
     assert json.dumps(posing.cset.to_dict()) == before
-    assert np.array_equal(posing.x, x) and len(posing._undo) == n_undo
+    assert np.array_equal(posing.x, x) and len(posing.history) == n_undo
 
 
 def test_sigma_enable_weight_focal(posing):
@@ -239,7 +233,7 @@ def _limb_moved(ch, x, y, limb_root: str) -> float:
     from core.body import kinematics as K
 
     j = ch.joint_index(limb_root)
-    ks = [k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)]
+    ks = [k for k in range(len(ch.joints)) if k == j or below(ch, k, j)]
     P, Q = K.joint_positions(ch, x)[ks], K.joint_positions(ch, y)[ks]
     return float(np.mean(np.linalg.norm(P - Q, axis=1)))
 
@@ -495,7 +489,7 @@ def test_solver_failures_roll_the_edit_back(posing, monkeypatch):
     cid = posing.set_point2d("head", (480.0, 300.0))
     posing.set_point2d("left_wrist", (560.0, 500.0))
     before, x = json.dumps(posing.cset.to_dict()), posing.x.copy()
-    n_undo = len(posing._undo)
+    n_undo = len(posing.history)
 
     def singular(*a, **k):  # a numerical failure inside the solver (numpy, not ours)
         raise np.linalg.LinAlgError("Singular matrix")
@@ -504,7 +498,7 @@ def test_solver_failures_roll_the_edit_back(posing, monkeypatch):
     with pytest.raises(ConstraintError, match="solver failed.*Singular"):
         posing.set_sigma(cid, 1.0)
     assert json.dumps(posing.cset.to_dict()) == before and np.array_equal(posing.x, x)
-    assert len(posing._undo) == n_undo
+    assert len(posing.history) == n_undo
 
 
 def test_a_detector_keypoint_is_corrected_by_dragging_it(posing):

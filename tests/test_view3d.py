@@ -16,6 +16,7 @@ import pytest  # noqa: E402
 pytest.importorskip("pytestqt")
 
 from app.render.render3d import BACKGROUND  # noqa: E402
+from core.annotate.changes import Change  # noqa: E402
 from core.body import kinematics as K  # noqa: E402
 from core.body.skeleton import Character  # noqa: E402
 from core.errors import CameraError  # noqa: E402
@@ -142,7 +143,7 @@ def test_the_figure_stays_framed_whole_as_the_pose_changes(window, ch, prior):
     lying[3:6] = [np.pi / 2, 0.0, 0.0]  # rotated onto its back
     for what, x in (("kick", X[kick]), ("arms up", X[arms_up]), ("lying", lying)):
         posing.x = x.copy()
-        posing.changed.emit("pose")
+        posing.changed.emit(Change.POSE)
         _check_framed(view, what)
     view.orbit = view.orbit.orbit(70.0, 25.0)  # another direction: framed again
     view.frame()
@@ -435,7 +436,7 @@ def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sa
     from PySide6.QtCore import QPointF, Qt
     from PySide6.QtTest import QTest
 
-    from core.annotate.posing import _below
+    from core.annotate.joints import below
 
     win, p = sample, sample.posing
     assert p.hypotheses and p.hypotheses[0].start == "consensus"
@@ -449,7 +450,7 @@ def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sa
 
     def moved(joint: str) -> float:
         j = ch.joint_index(joint)
-        ks = [k for k in range(len(ch.joints)) if k == j or _below(ch, k, j)]
+        ks = [k for k in range(len(ch.joints)) if k == j or below(ch, k, j)]
         return float(
             np.mean(
                 np.linalg.norm(

@@ -25,6 +25,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.workers.render_service import render_service
+from core.annotate.changes import Change
 from core.annotate.posing import Posing
 from core.geometry.camera import OrbitCamera
 from core.util.events import switch_model
@@ -82,10 +83,10 @@ class AlternativesStrip(QWidget):
         self.posing = posing
         self.refresh()
 
-    def _changed(self, kind: str) -> None:
-        if kind in ("hypotheses", "constraints"):
+    def _changed(self, kind: Change) -> None:
+        if kind in (Change.HYPOTHESES, Change.CONSTRAINTS):
             self.refresh()
-        elif kind == "pose":
+        elif kind == Change.POSE:
             self._mark()
 
     def view_turned(self) -> None:

@@ -24,6 +24,7 @@ from PySide6.QtGui import QImage, QPixmap, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPixmapItem
 
 from app.workers.render_service import render_service
+from core.annotate.changes import Change
 from core.annotate.posing import Posing
 from core.util.events import switch_model
 
@@ -78,10 +79,10 @@ class CameraView(QObject):
         self.item.setVisible(self.enabled)
         self.refresh()
 
-    def _changed(self, kind: str) -> None:
-        # once per change of what it shows: a drag step emits "drag" (the target moved)
-        # and then "pose" (the solve): one frame, not two
-        if kind in ("pose", "camera", "selection"):
+    def _changed(self, kind: Change) -> None:
+        # once per change of what it shows: a drag step emits DRAG (the target moved)
+        # and then POSE (the solve): one frame, not two
+        if kind in (Change.POSE, Change.CAMERA, Change.SELECTION):
             self.refresh()
         elif self._small and self.posing.dragging is None:  # the drag ended: full size
             self.refresh()

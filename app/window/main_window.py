@@ -50,7 +50,7 @@ from app.window.solver_panel import TERM_WORDS, SolverPanel
 from app.window.view3d import View3D
 from app.workers.drag_solver import DragSolver
 from app.workers.search_worker import SearchWorker
-from core.annotate.posing import Posing, SearchRequest, determined
+from core.annotate.posing import Change, Posing, SearchRequest, determined
 from core.annotate.session import Session
 from core.body.skeleton import Character
 from core.errors import ConstraintError, PosetraceError
@@ -451,26 +451,26 @@ class MainWindow(QMainWindow):
         self.actions["undo"].setEnabled(self.posing.can_undo())
         self.actions["redo"].setEnabled(self.posing.can_redo())
 
-    def _posing_changed(self, kind: str) -> None:
+    def _posing_changed(self, kind: Change) -> None:
         if self._feedback_timer.isActive() and self.posing.dragging is None:
             self._feedback_timer.stop()  # the drag ended: the numbers of its final pose now
             self.update_feedback()
-        if kind == "constraints":
+        if kind == Change.CONSTRAINTS:
             self._refresh_table()
-        elif kind == "pose" and self.posing.dragging is not None:
+        elif kind == Change.POSE and self.posing.dragging is not None:
             if not self._feedback_timer.isActive():
                 self._feedback_timer.start()
-        elif kind in ("pose", "hypotheses", "camera"):
+        elif kind in (Change.POSE, Change.HYPOTHESES, Change.CAMERA):
             self._feedback_timer.stop()
             self.update_feedback()
-        if kind in ("constraints", "pose") and self.posing.dragging is None:
+        if kind in (Change.CONSTRAINTS, Change.POSE) and self.posing.dragging is None:
             self._store_timer.start()
-        if kind == "pose":  # a drag's last solve is said when the drag has ended
+        if kind == Change.POSE:  # a drag's last solve is said when the drag has ended
             self._solved = self.posing.result
         if self.posing.dragging is None and self._solved is not None:
             res, self._solved = self._solved, None
             self._say_warnings(res, "the solver")
-        if kind != "drag":  # while dragging only the residuals move (update_feedback)
+        if kind != Change.DRAG:  # while dragging only the residuals move (update_feedback)
             self._refresh_status()
             self.actions["undo"].setEnabled(self.posing.can_undo())
             self.actions["redo"].setEnabled(self.posing.can_redo())

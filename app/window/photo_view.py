@@ -16,6 +16,7 @@ from PySide6.QtCore import QLineF, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QImage, QPainter, QPainterPath, QPen, QPixmap
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPixmapItem, QGraphicsScene, QGraphicsView
 
+from core.annotate.changes import Change
 from core.annotate.posing import NEXT_LANDMARK, Posing
 from core.body.skeleton import LANDMARKS
 from core.errors import ConstraintError
@@ -127,7 +128,7 @@ class PhotoView(QGraphicsView):
     def fit(self) -> None:
         self.fitInView(self.scene().sceneRect(), Qt.KeepAspectRatio)
 
-    def _model_changed(self, kind: str) -> None:
+    def _model_changed(self, kind: Change) -> None:
         self.viewport().update()
 
     def set_tool(self, tool: str) -> None:

@@ -27,7 +27,7 @@ from PySide6.QtWidgets import QSplitter, QVBoxLayout, QWidget
 
 from app.window.alternatives import AlternativesStrip
 from app.window.camera_view import CameraView
-from core.annotate.posing import joint_label
+from core.annotate.joints import joint_label
 from core.body import kinematics as K
 from core.errors import PosetraceError
 

@@ -19,7 +19,9 @@ from PySide6.QtWidgets import QWidget
 
 from app.render.mannequin import Mannequin
 from app.workers.render_service import render_service
-from core.annotate.posing import Posing, joint_label
+from core.annotate.changes import Change
+from core.annotate.joints import joint_label
+from core.annotate.posing import Posing
 from core.body import kinematics as K
 from core.errors import PosetraceError
 from core.geometry.camera import OrbitCamera
@@ -112,19 +114,26 @@ class View3D(QWidget):
         else:
             self._invalidate()
 
-    def _model_changed(self, kind: str) -> None:
-        if (self.posing.dragging is not None or self._mode == "turn") and kind in ("pose", "drag"):
+    def _model_changed(self, kind: Change) -> None:
+        moving = self.posing.dragging is not None or self._mode == "turn"
+        if moving and kind in (Change.POSE, Change.DRAG):
             # while dragging, at most one render per THROTTLE_MS: a software-GL frame
             # takes 10-30 ms and the photo view must keep up with the mouse
             if not self._throttle.isActive():
                 pace = min(max(THROTTLE_MS, PACE * self._last_ms), MAX_WAIT_MS)
                 self._throttle.start(int(pace))
             return
-        if kind == "pose" and self.follow:
+        if kind == Change.POSE and self.follow:
             self.frame()  # the figure stays framed while the user poses it
-        elif kind in ("hypotheses", "constraints", "pose", "selection", "proportions"):
+        elif kind in (
+            Change.HYPOTHESES,
+            Change.CONSTRAINTS,
+            Change.POSE,
+            Change.SELECTION,
+            Change.PROPORTIONS,
+        ):
             self._throttle.stop()
-            if self.follow and kind != "selection":
+            if self.follow and kind != Change.SELECTION:
                 self.frame()
             else:
                 self._invalidate()

@@ -3,8 +3,8 @@
 thorough searches and one for the solves of a drag.
 
 Reads, on stdin, the character and the prior once, then says ``("ready", None)``
-once its solver is compiled; then reads requests (:class:`core.annotate.posing.SearchRequest`:
-a search; :class:`core.annotate.posing.DragRequest`: one mouse move's warm solve) and writes
+once its solver is compiled; then reads requests (:class:`core.annotate.background.SearchRequest`:
+a search; :class:`core.annotate.background.DragRequest`: one mouse move's warm solve) and writes
 one reply per request on stdout: ``("ok", SolveResult)`` or ``("error", message)``.
 Messages are pickles between two posetrace processes of the same install (never
 files), each preceded by its length (8 bytes, little endian).
@@ -36,7 +36,7 @@ def write_message(f: BinaryIO, obj: Any) -> None:
 
 
 def main() -> int:
-    from core.annotate.posing import DragRequest, drag_solve, search
+    from core.annotate.background import DragRequest, drag_solve, search
     from core.solve.solver import Solver
 
     inp, out = sys.stdin.buffer, sys.stdout.buffer

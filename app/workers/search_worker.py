@@ -6,7 +6,7 @@ median (review measurement, 14 clicks held).  A separate process runs on the oth
 core instead.  It is a plain ``python -m app.workers.search_process`` (not multiprocessing,
 whose spawn re-runs the caller's main script), started once with the character and
 the prior (1.3-2.9 s to ready with numba's cached kernels, measured on a busy machine) and then fed one
-:class:`core.annotate.posing.SearchRequest` at a time.  The queue stays here, so queued
+:class:`core.annotate.background.SearchRequest` at a time.  The queue stays here, so queued
 requests can be dropped (a newer edit supersedes them) before they cost anything.
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 from PySide6.QtCore import QCoreApplication, QObject, Signal
 
 from app.workers.search_process import read_message, write_message
-from core.annotate.posing import SearchRequest
+from core.annotate.background import SearchRequest
 
 
 class SearchError(RuntimeError):

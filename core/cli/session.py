@@ -253,7 +253,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    from core.annotate.posing import determined
+    from core.annotate.clicks import solved_status
     from core.errors import PosetraceError
     from core.solve.sketch import rederive_sketches
     from core.solve.solver import SolveOptions, Solver
@@ -278,7 +278,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
                 res = solver.solve(cset, hypotheses=3)
                 # posed: solved with the figure pinned down (the window's rule too); the
                 # pose is stored with its figure's (fitted) proportions
-                s.set_result(i, res, status="posed" if determined(cset) else "todo")
+                s.set_result(i, res, status=solved_status(cset))
                 for w in res.warnings:
                     bar.write(
                         f"posetrace: warning: items[{i}] {s.items[i].image}: {w}", file=sys.stderr

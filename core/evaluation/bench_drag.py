@@ -83,11 +83,12 @@ def bench_drag(moves: int = 60) -> dict:
 def _bench_anchored(ch, prior, moves: int) -> dict:
     """The 14-click drag from the search's consensus answer, as the window puts it on
     screen: each move keeps the consensus's anchor outside the dragged arm
-    (``Posing._anchored``); the baseline is the same drag without it, in the same
+    (:meth:`core.annotate.anchor.Anchor.applied`); the baseline is the same drag without it, in the same
     process. ``"settle_cm"``: how far the first move (the mouse not yet moved) takes the
     figure from the consensus (mean over the joints)."""
 
-    from core.annotate.posing import Posing, pose_distance, search
+    from core.annotate.background import search
+    from core.annotate.posing import Posing, pose_distance
     from core.body.skeleton import PHOTO_JOINTS
     from core.prior.sample import sample_poses
 
