@@ -146,22 +146,27 @@ def swap_sides(ch: Character, cset: ConstraintSet, x: np.ndarray) -> int:
             cset.update(c.id, **fields)
             n += 1
     for rec in [r for r in cset.sketches if r.get("kind") == "limb"]:
-        other = mirror.mirror_limb_name(rec["limb"])
-        sk.remove_sketch(cset, rec["id"])
-        sk.add_limb_sketch(
-            cset,
-            rec["stroke"],
-            rec.get("camera", PHOTO),
-            other,
-            x=x,
-            sigma_px=rec.get("sigma_px"),
-            sigma_dir=rec.get("sigma_dir"),
-            end_sigma_px=rec.get("end_sigma_px"),
-            sketch_id=rec["id"],
-        )
+        sketch_as_limb(cset, rec, mirror.mirror_limb_name(rec["limb"]), x)
         n += 1
     mirror_detector_ids(cset)
     return n
+
+
+def sketch_as_limb(cset: ConstraintSet, rec: dict, limb: str, x: np.ndarray) -> str:
+    """A limb sketch (its record ``rec``) drawn again as ``limb``, with its stroke,
+    camera, sigmas and id, its constraints derived on pose ``x``. Returns its id."""
+    sk.remove_sketch(cset, rec["id"])
+    return sk.add_limb_sketch(
+        cset,
+        rec["stroke"],
+        rec.get("camera", PHOTO),
+        limb,
+        x=x,
+        sigma_px=rec.get("sigma_px"),
+        sigma_dir=rec.get("sigma_dir"),
+        end_sigma_px=rec.get("end_sigma_px"),
+        sketch_id=rec["id"],
+    )
 
 
 def mirror_detector_ids(cset: ConstraintSet) -> None:

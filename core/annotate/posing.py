@@ -579,18 +579,7 @@ class Posing:
             rec = sk.get_sketch(self.cset, sketch_id)
             if rec.get("kind") != "limb":
                 raise ConstraintError(f"sketch {sketch_id!r} is not a limb sketch")
-            sk.remove_sketch(self.cset, sketch_id)
-            return sk.add_limb_sketch(
-                self.cset,
-                rec["stroke"],
-                rec.get("camera", PHOTO),
-                limb,
-                x=self.x,
-                sigma_px=rec.get("sigma_px"),
-                sigma_dir=rec.get("sigma_dir"),
-                end_sigma_px=rec.get("end_sigma_px"),
-                sketch_id=sketch_id,
-            )
+            return mirroring.sketch_as_limb(self.cset, rec, limb, self.x)
 
         return self._edit(f"limb of {sketch_id}", do)
 
