@@ -29,7 +29,7 @@ from core.errors import ConstraintError
 
 class DragSolver(QObject):
     """``move(posing, pixel)`` for each mouse move of a drag; the answers land on the
-    posing (its ``changed`` says "pose").  ``failed(message)``: a move could not be
+    posing (its ``changed`` says ``Change.POSE``).  ``failed(message)``: a move could not be
     solved (the window says why)."""
 
     failed = Signal(str)
