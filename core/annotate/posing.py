@@ -17,10 +17,15 @@ runs :func:`core.annotate.background.search` in a separate process after an edit
 hands the result back through :meth:`Posing.offer`, which adopts it only if the
 constraints did not change meanwhile and it is clearly better.
 
-Its parts, each in its own module: the undo history (:mod:`core.annotate.undo`), the
+Its parts, each a module of its own: the undo history (:mod:`core.annotate.undo`), the
 consensus's anchor during drags and turns (:mod:`core.annotate.anchor`), what mirroring
-does to the constraints (:mod:`core.annotate.mirroring`), the background solves' requests
-(:mod:`core.annotate.background`).
+does to the constraints (:mod:`core.annotate.mirroring`), turning a joint
+(:mod:`core.annotate.turning`), the search's alternatives (:mod:`core.annotate.hypotheses`),
+the background solves and their requests (:mod:`core.annotate.background`), the clicks
+and when they pin the figure down (:mod:`core.annotate.clicks`), joints' names
+(:mod:`core.annotate.joints`), a new photo's camera and pose (:mod:`core.annotate.standing`)
+and the events (:mod:`core.annotate.changes`). This module keeps the state and the
+actions; it re-exports the names the window and the commands import from it.
 """
 
 from __future__ import annotations
