@@ -67,7 +67,6 @@ MAX_LINES = 1200
 #: Modules allowed over MAX_LINES, with their length when the rule was written: they
 #: may only shrink (lower the number when they do).
 LONG_MODULES: dict[str, int] = {
-    "core.solve.solver": 1851,
     "core.annotate.posing": 1495,
     "app.window.main_window": 1576,
 }

@@ -305,13 +305,13 @@ def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior
     # 2 px clicks: the thorough search finds its minima with the clicks at 4 px
     # (SolveOptions.search_sigma_px), then each is refined on the user's own set
     from core.body.proportions import Proportions
-    from core.solve.solver import _loosened
+    from core.solve.search import loosened
 
     cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
     before = cs.to_dict()
-    loose = _loosened(cs, 4.0)
+    loose = loosened(cs, 4.0)
     assert [c.sigma for c in loose] == [4.0] * len(cs)
-    assert _loosened(cs, 2.0) is None and _loosened(cs, None) is None
+    assert loosened(cs, 2.0) is None and loosened(cs, None) is None
     for fit in (False, True):
         if fit:
             cs.set_proportions(Proportions.from_preset("adult", fit=True))
@@ -387,24 +387,25 @@ def test_a_search_answers_first_with_the_consensus_of_its_minima(ch, prior, pose
 
 
 def _refit(cs, p):
-    from core.solve.solver import _with_proportions
+    from core.solve.figure import with_proportions
 
-    return _with_proportions(cs, p.with_fit(True))
+    return with_proportions(cs, p.with_fit(True))
 
 
 def test_a_detectors_points_keep_their_own_sigma_in_the_search(ch, poses):
     from core.photo.detect import SOURCE
-    from core.solve.solver import DETECT_SOURCE, _loosened
+    from core.solve.constraints import DETECT_SOURCE
+    from core.solve.search import loosened
 
     assert DETECT_SOURCE == SOURCE
     cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
     for c in list(cs)[:5]:
         cs.update(c.id, source=DETECT_SOURCE)
-    loose = _loosened(cs, 4.0)
+    loose = loosened(cs, 4.0)
     assert [c.sigma for c in loose] == [2.0] * 5 + [4.0] * (len(cs) - 5)
     for c in list(cs)[5:]:
         cs.update(c.id, source=DETECT_SOURCE)
-    assert _loosened(cs, 4.0) is None
+    assert loosened(cs, 4.0) is None
 
 
 def test_proportions_within_rounding_of_the_standard_solve_on_the_standard_figure(ch, prior, poses):
@@ -419,7 +420,7 @@ def test_proportions_within_rounding_of_the_standard_solve_on_the_standard_figur
     cs.set_proportions(near)
     for p in (prior, None):
         solver = Solver(ch, p)
-        assert solver._solver_for(near) is solver
+        assert solver.figure(near) is solver.figure()
         e, terms = solver.energy(cs, poses[3], near)
         assert np.isfinite(e) and "point2d" in terms
         assert np.isfinite(solver.solve(cs, x0=poses[3]).energy)

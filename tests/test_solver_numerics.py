@@ -12,12 +12,15 @@ import types
 import numpy as np
 import pytest
 
-import core.solve.solver as solver_module
+import core.solve.run as run_module
+import core.solve.terms as terms_module
 from core.cli.main import main
 from core.errors import ConstraintError
 from core.geometry.camera import PinholeCamera
 from core.solve.constraints import ConstraintSet, Point2D, Point3D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.energy import PriorEnergy
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 FIVE = ("head", "neck", "pelvis", "left_wrist", "right_wrist")
 
@@ -94,7 +97,7 @@ def test_non_finite_energy_everywhere_is_a_constraint_error_naming_it(ch, prior,
     cs.add(Point3D(point="head", target=(0, 1.7, 0), id="the-head"))
     cs.add(Point3D(point="left_wrist", target=(0.5, 1, 0), id="the-wrist"))
     # a term whose residual overflows (as a far-out-of-range number would)
-    real = solver_module._Points3D.evaluate
+    real = terms_module.Points3DTerm.evaluate
 
     def overflowing(self, P, J, jac):
         r, Jr = real(self, P, J, jac)
@@ -102,7 +105,7 @@ def test_non_finite_energy_everywhere_is_a_constraint_error_naming_it(ch, prior,
         r[:3] = np.inf  # the first constraint's three rows
         return r, Jr
 
-    monkeypatch.setattr(solver_module._Points3D, "evaluate", overflowing)
+    monkeypatch.setattr(terms_module.Points3DTerm, "evaluate", overflowing)
     with pytest.raises(ConstraintError, match="no finite energy.*point3d the-head") as info:
         Solver(ch, prior).solve(cs)
     assert "the-wrist" not in str(info.value)
@@ -113,7 +116,7 @@ def test_non_finite_energy_everywhere_is_a_constraint_error_naming_it(ch, prior,
 def test_derivatives_failing_midway_keep_the_best_finite_pose(ch, prior, monkeypatch):
     cs = clicks(ch, [(640, 200), (640, 260), (640, 420), (560, 400), (720, 400)])
     calls = {"n": 0}
-    real = Solver._prior_grad_hess
+    real = PriorEnergy.grad_hess
 
     def failing(self, x):
         calls["n"] += 1
@@ -121,7 +124,7 @@ def test_derivatives_failing_midway_keep_the_best_finite_pose(ch, prior, monkeyp
             raise np.linalg.LinAlgError("Matrix is not positive definite")
         return real(self, x)
 
-    monkeypatch.setattr(Solver, "_prior_grad_hess", failing)
+    monkeypatch.setattr(PriorEnergy, "grad_hess", failing)
     r = Solver(ch, prior).solve(cs)
     assert finite_result(r)
     assert any("derivatives failed (LinAlgError" in w for w in r.warnings), r.warnings
@@ -143,9 +146,7 @@ def test_the_time_cap_holds_for_the_whole_search(ch, prior, monkeypatch, hypothe
     # before: each start's refine had its own cap and the depth-flip search three
     # times the cap (34 of 102 random solves past --max-seconds, worst 2.2x)
     clock = FakeClock()
-    monkeypatch.setattr(
-        solver_module, "time", types.SimpleNamespace(perf_counter=clock.perf_counter)
-    )
+    monkeypatch.setattr(run_module, "time", types.SimpleNamespace(perf_counter=clock.perf_counter))
     cs = clicks(ch, [(640, 200), (640, 260), (640, 420), (560, 400), (720, 400)])
     cap = 0.08  # 80 clock ticks: less than the search takes
     t0 = clock.t
@@ -199,12 +200,12 @@ def test_compiled_2d_points_match_the_numpy_path(monkeypatch):
     P = rng.normal(size=(6, 3)) * 0.5
     P[5] = [0.0, 0.9, 4.5]  # behind the camera (its centre is at z = 3.75, looking at -z)
     J = rng.normal(size=(6, 3, 50))
-    term = solver_module._Points2D(
+    term = terms_module.Points2DTerm(
         list("abcd"), cam, [0, 2, 3, 5], rng.normal(size=(4, 2)) * 100 + 600, [0.5, 1, 2, 0.25]
     )
     r, Jr = term.evaluate(P, J, True)
     r0, _ = term.evaluate(P, J, False)
-    monkeypatch.setattr(solver_module, "PinholeCamera", type("Other", (), {}))
+    monkeypatch.setattr(terms_module, "PinholeCamera", type("Other", (), {}))
     r_np, J_np = term.evaluate(P, J, True)
     assert np.allclose(r, r_np, rtol=1e-12, atol=1e-9) and np.allclose(r0, r_np, atol=1e-9)
     assert np.allclose(Jr, J_np, rtol=1e-12, atol=1e-6)
