@@ -31,7 +31,7 @@ from core.solve.constraints import (
     Point2D,
     Point3D,
 )
-from core.solve.solver import Problem
+from core.solve.problem import Problem
 from core.util.fileio import loads_json, read_json
 
 CH = default_character()

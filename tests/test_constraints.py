@@ -22,7 +22,7 @@ from core.solve.constraints import (
     Point3D,
     constraint_from_dict,
 )
-from core.solve.solver import Problem
+from core.solve.problem import Problem
 
 
 @pytest.fixture()

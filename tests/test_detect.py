@@ -227,7 +227,7 @@ def _camera():
 
 
 def test_direction3d_residual_and_jacobian_match_finite_differences(ch):
-    from core.solve.solver import Problem
+    from core.solve.problem import Problem
 
     cam = _camera()
     c = Direction3D(a="left_shoulder", b="left_elbow", direction=(0.2, 0.9, -0.4), camera="photo")

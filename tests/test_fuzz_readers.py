@@ -27,7 +27,8 @@ from core.resources import DEFAULT_PRIOR, resource_path
 from core.retarget.figures import FIGURES, figure_bvh
 from core.retarget.retarget import bvh_to_poses
 from core.retarget.schemes import load_joint_map
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 from core.training.train import TrainConfig, read_sidecar, sidecar_path
 
 CH = default_character()

@@ -13,7 +13,8 @@ from core.body import kinematics as K
 from core.errors import ConstraintError
 from core.geometry.rotations import rotvec_to_matrix
 from core.solve.constraints import ConstraintSet, Orientation3D, Point3D, constraint_from_dict
-from core.solve.solver import Problem, Solver
+from core.solve.problem import Problem
+from core.solve.solver import Solver
 
 #: a ball joint, a hinge, a saddle, the root, the spine, the head, and a landmark
 JOINTS = ("lhumerus", "rtibia", "lfoot", "root", "thorax", "head", "left_elbow")

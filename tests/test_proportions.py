@@ -39,7 +39,8 @@ from core.geometry.camera import PinholeCamera
 from core.geometry.metrics import pa_mpjpe
 from core.resources import resource_path
 from core.solve.constraints import ConstraintSet, Point2D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 #: the segments 14 photo clicks measure (hands, feet: no click; the neck and head share
 #: the head-neck distance)

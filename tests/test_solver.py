@@ -16,7 +16,8 @@ from core.evaluation.evaluate import TABLE1_POINTS
 from core.geometry.camera import PinholeCamera
 from core.geometry.metrics import mpjpe
 from core.solve.constraints import ConstraintSet, Point2D, Point3D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 
 @pytest.fixture(scope="module")

@@ -255,8 +255,9 @@ def cmd_import(args: argparse.Namespace) -> int:
 def cmd_solve(args: argparse.Namespace) -> int:
     from core.annotate.posing import determined
     from core.errors import PosetraceError
+    from core.solve.options import SolveOptions
     from core.solve.sketch import rederive_sketches
-    from core.solve.solver import SolveOptions, Solver
+    from core.solve.solver import Solver
 
     s = open_session(args.session, writing=True)
     todo = s.solvable(only_todo=args.only_todo)

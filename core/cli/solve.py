@@ -242,8 +242,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from core.body.skeleton import default_character
     from core.errors import ConstraintError, SketchError
     from core.retarget.export import write_character_bvh
+    from core.solve.options import SolveOptions
     from core.solve.sketch import rederive_sketches
-    from core.solve.solver import SolveOptions, Solver
+    from core.solve.solver import Solver
 
     ch = default_character()
     cset = _load_constraints(args.constraints, ch)
@@ -605,7 +606,7 @@ def _honest_variant(cfg, args: argparse.Namespace):
     from dataclasses import replace
 
     from core.errors import DatasetError
-    from core.solve.solver import GroundPrior, UprightPrior
+    from core.solve.options import GroundPrior, UprightPrior
 
     if getattr(args, "photo_hypotheses", 3) < 1:
         raise DatasetError(f"--photo-hypotheses must be >= 1, got {args.photo_hypotheses}")

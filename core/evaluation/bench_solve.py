@@ -20,7 +20,8 @@ from core.body.skeleton import PHOTO_JOINTS, default_character
 from core.evaluation.evaluate import TABLE1_POINTS
 from core.geometry.camera import PinholeCamera
 from core.solve.constraints import ConstraintSet, Point2D, Point3D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 
 def _cases(ch, prior, n: int, rng):

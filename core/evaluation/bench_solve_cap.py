@@ -34,7 +34,8 @@ from core.solve.constraints import (
     Point3D,
     min_sigma,
 )
-from core.solve.solver import SolveOptions, Solver, SolveResult
+from core.solve.options import SolveOptions, SolveResult
+from core.solve.solver import Solver
 
 KINDS = ("point2d", "point3d", "fixed", "distance2d", "distance3d", "orientation2d", "direction3d")
 

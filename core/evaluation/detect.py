@@ -299,7 +299,8 @@ def run(
     max_seconds: float = 10.0,
     progress=None,
 ) -> dict:
-    from core.solve.solver import SolveOptions, Solver
+    from core.solve.options import SolveOptions
+    from core.solve.solver import Solver
 
     solver = Solver(ch, prior, SolveOptions(max_seconds=max_seconds, candidates=10))
     out: dict = {}

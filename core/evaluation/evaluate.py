@@ -51,7 +51,8 @@ from core.evaluation.photo import HonestConfig
 from core.geometry.camera import PinholeCamera, look_at
 from core.geometry.metrics import mpjpe, pa_mpjpe
 from core.solve.constraints import ConstraintSet, Point2D, Point3D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 METHODS = ("IK", "PCA", "PPCA", "GMM", "LPCA", "MFA")
 #: Validation subjects carved out of the training subjects (docs/prior.md): fixes and
@@ -91,7 +92,7 @@ class EvalConfig:
     max_iterations: int = 1000
     starts: int = 3  # cold starts refined (SolveOptions.candidates; the interactive default)
     honest: HonestConfig = field(default_factory=HonestConfig)
-    #: the honest case's scene priors (core.solve.solver.UprightPrior / GroundPrior; off by
+    #: the honest case's scene priors (core.solve.options.UprightPrior / GroundPrior; off by
     #: default: they did not help on the validation subjects, docs/evaluation.md)
     upright: object | None = None
     ground: object | None = None

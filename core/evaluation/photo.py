@@ -45,7 +45,8 @@ from core.body.skeleton import LABELLED_JOINTS, MOCAP_PHOTO_POINTS, Character
 from core.geometry.alignment import similarity_aligned
 from core.geometry.camera import PinholeCamera, look_at
 from core.solve.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D, Point3D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 #: Left/right partners among the clicked points (index pairs into LABELLED_JOINTS).
 LR_PAIRS: tuple[tuple[int, int], ...] = tuple(

@@ -44,7 +44,8 @@ from core.data.dataset import PoseDatabase, train_test_split
 from core.geometry.camera import PinholeCamera, look_at
 from core.geometry.metrics import pa_mpjpe
 from core.solve.constraints import ConstraintSet, Point2D
-from core.solve.solver import SolveOptions, Solver
+from core.solve.options import SolveOptions
+from core.solve.solver import Solver
 
 #: The presets evaluated, in report order.
 EVAL_PRESETS: tuple[str, ...] = ("adult", "child", "heroic", "chibi")

@@ -42,6 +42,7 @@ from core.errors import SketchError
 from core.evaluation.evaluate import random_camera
 from core.geometry.metrics import pa_mpjpe
 from core.solve.constraints import ConstraintSet
+from core.solve.options import SolveOptions
 from core.solve.sketch import (
     DEFAULT_END_SIGMA_PX,
     DEFAULT_SIGMA_DIR,
@@ -52,7 +53,7 @@ from core.solve.sketch import (
     get_sketch,
     infer_limb,
 )
-from core.solve.solver import SolveOptions, Solver
+from core.solve.solver import Solver
 
 # --- synthetic strokes ----------------------------------------------------------------------
 

@@ -4,7 +4,7 @@
 the chain rule through the body points' Jacobians and the per-point weights, fused
 into one loop (the numpy version spends its time in a dozen tiny array operations per
 call, twice or more per Levenberg-Marquardt iteration). The numpy path in
-:class:`core.solve.solver._Points2D` is the reference the tests compare it against.
+:class:`core.solve.terms.Points2DTerm` is the reference the tests compare it against.
 """
 
 from __future__ import annotations

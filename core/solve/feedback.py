@@ -41,6 +41,7 @@ from core.solve.constraints import (
     Point3D,
     resolve_point,
 )
+from core.solve.problem import Problem
 
 #: |residual| / sigma up to which a constraint counts as met, and as nearly met
 OK_RATIO = 1.0
@@ -379,8 +380,6 @@ def _measure(c: Constraint, P: np.ndarray, uv, idx) -> tuple[float | None, float
 
 
 def _solver_ratio(ch: Character, c: Constraint, cset: ConstraintSet, x: np.ndarray) -> float:
-    from core.solve.solver import Problem
-
     pb = Problem.compile(ch, [c], cset.cameras)
     r, _ = pb.residuals(np.asarray(x, float), jac=False)
     return float(np.linalg.norm(r))
@@ -394,8 +393,6 @@ def residuals(ch: Character, cset: ConstraintSet, x: np.ndarray) -> list[Residua
 def check_against_solver(ch: Character, cset: ConstraintSet, x: np.ndarray) -> float:
     """The largest difference between :func:`residuals`' ratios and the solver's own
     weighted residual norms, constraint by constraint (a consistency check)."""
-    from core.solve.solver import Problem
-
     worst = 0.0
     for r in residuals(ch, cset, x):
         if not r.enabled:
