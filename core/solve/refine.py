@@ -11,7 +11,7 @@ import numpy as np
 
 from core.solve.constraints import ConstraintSet
 from core.solve.energy import Objective, Variables
-from core.solve.lm import minimise
+from core.solve.lm import Outcome, minimise
 from core.solve.options import SolveResult
 from core.solve.problem import Problem
 from core.solve.run import NUMERICAL_ERRORS, RunContext, now
@@ -46,28 +46,35 @@ def refine(
         limit=min(t0 + opt.max_seconds, ctx.deadline),  # this refine's cap, within the solve's
         warn=ctx.warn,
     )
-    return result(
-        fig, cset, variables, out.y, out.iterations, t0, out.converged, out.reason, start, ctx
-    )
+    return result(fig, cset, variables, out, start, t0, ctx)
 
 
-def result(fig, cset, variables, y, iterations, t0, converged, reason, start, ctx) -> SolveResult:
-    """The pose at variables ``y`` as a result, with ``cset``'s energy on its figure
-    (the fitted one when ``variables`` fit the proportions)."""
-    x = variables.to_full(y)
+def result(
+    fig: Figure,
+    cset: ConstraintSet,
+    variables: Variables,
+    out: Outcome,
+    start: str,
+    t0: float,
+    ctx: RunContext,
+) -> SolveResult:
+    """Where a refine from ``start`` (begun at ``t0``) stopped, as a result with
+    ``cset``'s energy on its figure (the fitted one when ``variables`` fit the
+    proportions)."""
+    x = variables.to_full(out.y)
     p = fig.proportions_for(cset)
     if variables.fit is not None:  # the pose on the fitted figure
-        p = variables.fit.proportions_at(y[fig.ch.n_pose :])
+        p = variables.fit.proportions_at(out.y[fig.ch.n_pose :])
     E, terms = fig.energy(cset, x, ctx.options, p)
     return SolveResult(
         proportions=p,
         x=x,
         energy=E,
         energies=terms,
-        iterations=iterations,
+        iterations=out.iterations,
         seconds=now() - t0,
-        converged=converged,
-        reason=reason,
+        converged=out.converged,
+        reason=out.reason,
         start=start,
     )
 
@@ -121,7 +128,7 @@ def _least_squares(fig, pb, cset, param: Variables, x0, start, ctx: RunContext) 
         )
     except (ValueError, *NUMERICAL_ERRORS) as exc:  # non-finite residuals, singular
         ctx.warn(f"scipy's least_squares failed ({exc}); the start pose is returned")
-        return result(fig, cset, param, y0, 0, t0, False, "numerical failure", start, ctx)
-    return result(
-        fig, cset, param, sol.x, int(sol.nfev), t0, sol.status > 0, sol.message, start, ctx
-    )
+        failed = Outcome(y0, 0, False, "numerical failure")
+        return result(fig, cset, param, failed, start, t0, ctx)
+    out = Outcome(sol.x, int(sol.nfev), sol.status > 0, sol.message)
+    return result(fig, cset, param, out, start, t0, ctx)

@@ -11,7 +11,6 @@ camera and calls them.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -127,10 +126,7 @@ class Points2DTerm(Term):
     def without_robust(self) -> Term:
         if not self.robust:
             return self
-        t = copy.copy(self)
-        t.code = np.zeros_like(self.code)
-        t.robust = False
-        return t
+        return Points2DTerm(self.ids, self.cam, self.idx, self.targets, self.w)
 
     def evaluate(self, P, J, jac):
         if not self.robust and type(self.cam) is PinholeCamera:  # the compiled kernel
