@@ -31,7 +31,7 @@ _GRADIENT_TOL = 1e-10  # a free gradient this small is a minimum
 _MAX_DAMPING = 1e12  # damping beyond this: no step lowers the energy
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Outcome:
     """Where a run stopped: the variables, iterations done, and why."""
 
@@ -41,7 +41,7 @@ class Outcome:
     reason: str
 
 
-@dataclass
+@dataclass(slots=True)
 class Damping:
     """The damping ``lam`` and its growth factor ``nu`` (Nielsen 1999), kept across the
     iterations of one run."""
@@ -66,7 +66,7 @@ class Damping:
         return self.lam > _MAX_DAMPING
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class _Step:
     """An accepted step (``y`` the new point, ``dy`` the step taken), or a failure
     (``y`` None) with its reason."""
