@@ -293,3 +293,194 @@ def test_no_context_is_a_clear_runtime_error(ch, monkeypatch):
     with pytest.raises(RuntimeError, match="could not create an offscreen OpenGL context.*egl"):
         r.render(ch.rest_pose(), FRONT)
     r.close()
+
+
+# ---------------------------------------------------------------- pyrender's internals
+# app.render.pyrender_adapter is the one place that reaches into pyrender's private
+# state. Each of its functions is exercised here on a scene of pyrender's own (not
+# through SkeletonRenderer), against the installed pyrender: an upgrade that moves what
+# they touch fails here, by name, instead of somewhere in the window.
+
+
+def _quad(pyrender, x0: float, colour=(1.0, 1.0, 1.0, 1.0), poses=None):
+    """A square 0.5 wide at x0..x0+0.5, facing the camera, as a pyrender Primitive
+    with positions, normals and vertex colours (the figure's layout)."""
+    v = np.array([[0, -0.25, 0], [0.5, -0.25, 0], [0.5, 0.25, 0], [0, 0.25, 0]], float)
+    v[:, 0] += x0
+    return pyrender.Primitive(
+        positions=v,
+        normals=np.tile([0.0, 0.0, 1.0], (4, 1)),
+        color_0=np.tile(colour, (4, 1)),
+        indices=np.array([[0, 1, 2], [0, 2, 3]]),
+        poses=poses,
+    )
+
+
+def _scene(pyrender, prim):
+    scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0), ambient_light=(1.0, 1.0, 1.0))
+    scene.add(pyrender.Mesh([prim]))
+    cam = pyrender.OrthographicCamera(xmag=1.0, ymag=0.75)
+    scene.add(cam, pose=np.r_[np.c_[np.eye(3), [0.0, 0.0, 2.0]], [[0, 0, 0, 1]]])
+    return scene
+
+
+def _lit_centre_x(img: np.ndarray) -> float:
+    """Mean column of the lit pixels, as a fraction of the width."""
+    lit = img[:, :, :3].max(axis=2) > 60
+    assert lit.sum() > 50, "nothing drawn"
+    return float(np.nonzero(lit)[1].mean()) / img.shape[1]
+
+
+@pytest.fixture
+def gl():
+    pyrender = pytest.importorskip("pyrender")
+    try:
+        r = pyrender.OffscreenRenderer(W // 4, H // 4)
+        r.render(_scene(pyrender, _quad(pyrender, 0.0)))
+    except Exception as e:
+        pytest.skip(f"no OpenGL context for pyrender: {e}")
+    yield pyrender, r
+    if getattr(r, "_platform", None) is not None:
+        r.delete()
+
+
+def test_the_pyrender_adapter_was_read_from_the_installed_pyrender():
+    from importlib.metadata import version
+
+    from app.render.pyrender_adapter import PYRENDER_VERSION
+
+    pytest.importorskip("pyrender")
+    assert version("pyrender") == PYRENDER_VERSION, (
+        f"pyrender {version('pyrender')} is installed; app/render/pyrender_adapter.py was "
+        f"read from {PYRENDER_VERSION}: check each of its functions against the new "
+        "release (these tests), then update PYRENDER_VERSION"
+    )
+
+
+def test_upload_vertices_moves_an_uploaded_mesh_in_place(gl):
+    from app.render.pyrender_adapter import upload_vertices
+
+    pyrender, r = gl
+    prim = _quad(pyrender, -0.75)
+    scene = _scene(pyrender, prim)
+    left = _lit_centre_x(r.render(scene)[0])
+    assert left < 0.4
+    moved = np.hstack([prim.positions + [1.0, 0.0, 0.0], prim.normals, prim.color_0])
+    prim.positions = moved[:, 0:3]  # control: pyrender does not re-upload by itself
+    assert _lit_centre_x(r.render(scene)[0]) == pytest.approx(left)
+    upload_vertices(r, prim, moved.astype(np.float32))
+    assert _lit_centre_x(r.render(scene)[0]) > 0.6
+    # a primitive not yet in a context takes the data with it on its first render
+    fresh = _quad(pyrender, -0.75)
+    upload_vertices(None, fresh, moved.astype(np.float32))
+    assert _lit_centre_x(r.render(_scene(pyrender, fresh))[0]) > 0.6
+
+
+def test_upload_instances_rewrites_the_instance_matrices(gl):
+    from app.render.pyrender_adapter import upload_instances
+
+    pyrender, r = gl
+    at = np.eye(4)[None].repeat(1, 0)
+    prim = _quad(pyrender, -0.75, poses=at)
+    scene = _scene(pyrender, prim)
+    left = _lit_centre_x(r.render(scene)[0])
+    two = np.eye(4)[None].repeat(2, 0)
+    two[0, 0, 3], two[1, 0, 3] = 1.0, 0.5  # two instances, both right of the first place
+    prim.poses = two
+    assert _lit_centre_x(r.render(scene)[0]) == pytest.approx(left)  # control, as above
+    upload_instances(r, prim)
+    img = r.render(scene)[0]
+    assert _lit_centre_x(img) > 0.55
+    assert (img[:, :, :3].max(axis=2) > 60).sum() > 1.4 * (
+        r.render(_scene(pyrender, _quad(pyrender, -0.75)))[0][:, :, :3].max(axis=2) > 60
+    ).sum()  # two quads drawn, not one
+
+
+def test_render_with_samples_and_reset_framebuffers_switch_multisampling(gl):
+    from app.render.pyrender_adapter import render_with_samples, reset_framebuffers
+
+    pyrender, r = gl
+    prim = _quad(pyrender, -0.25)
+    scene = _scene(pyrender, prim)
+    turn = np.eye(4)
+    turn[:2, :2] = [[np.cos(0.4), -np.sin(0.4)], [np.sin(0.4), np.cos(0.4)]]
+    scene.set_pose(next(iter(scene.mesh_nodes)), turn)  # slanted edges: smoothed or not
+    flags = pyrender.RenderFlags.NONE
+
+    def partial(img):  # edge pixels between the background and the quad
+        g = img[:, :, :3].max(axis=2)
+        return int(((g > 20) & (g < 235)).sum())
+
+    smooth = render_with_samples(r, scene, 4, flags)[0]
+    kept = render_with_samples(r, scene, 0, flags)[0]  # the 4x framebuffers stay
+    assert np.array_equal(kept, smooth)
+    reset_framebuffers(r)
+    jagged = render_with_samples(r, scene, 0, flags)[0]
+    assert partial(smooth) > 10 and partial(jagged) < partial(smooth) / 4
+    reset_framebuffers(r)
+    assert np.array_equal(render_with_samples(r, scene, 4, flags)[0], smooth)
+    # the swap lasts one call: pyrender's own renders ask for 4x again
+    import pyrender.renderer as pr
+    from OpenGL.GL import glRenderbufferStorageMultisample
+
+    assert pr.glRenderbufferStorageMultisample is glRenderbufferStorageMultisample
+
+
+def _egl(r) -> bool:
+    return type(getattr(r, "_platform", None)).__name__ == "EGLPlatform"
+
+
+def _current_context() -> int:
+    """This thread's current EGL context as an address (0: none)."""
+    import ctypes
+
+    from OpenGL.EGL import eglGetCurrentContext
+
+    return ctypes.cast(eglGetCurrentContext(), ctypes.c_void_p).value or 0
+
+
+def test_release_current_lets_another_thread_render(gl):
+    import threading
+
+    from app.render.pyrender_adapter import release_current
+
+    pyrender, r = gl
+    if not _egl(r):
+        pytest.skip("release_current acts on EGL contexts only")
+    scene = _scene(pyrender, _quad(pyrender, -0.25))
+    here = r.render(scene)[0]
+    assert _current_context() != 0
+    release_current(r)
+    assert _current_context() == 0
+    got = []
+
+    def other():
+        try:
+            got.append(r.render(scene)[0])
+        except Exception as e:  # EGL_BAD_ACCESS when the context is still ours
+            got.append(e)
+        finally:
+            release_current(r)
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join(60)
+    assert got and isinstance(got[0], np.ndarray), got
+    assert np.array_equal(got[0], here)
+
+
+def test_delete_offscreen_leaves_the_other_renderers_working(gl):
+    from app.render.pyrender_adapter import delete_offscreen
+
+    pyrender, r = gl
+    scene = _scene(pyrender, _quad(pyrender, -0.25))
+    before = r.render(scene)[0]
+    other = pyrender.OffscreenRenderer(32, 24)
+    other.render(_scene(pyrender, _quad(pyrender, -0.25)))
+    delete_offscreen(other)
+    assert np.array_equal(r.render(scene)[0], before)
+    if _egl(r):  # r's context is current again, not the deleted one's
+        import ctypes
+
+        assert _current_context() == ctypes.cast(r._platform._egl_context, ctypes.c_void_p).value
+    delete_offscreen(r)  # the last one too, with the fixture's teardown a no-op

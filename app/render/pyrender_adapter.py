@@ -4,7 +4,8 @@ still work, so an upgrade that breaks them fails there, not in the window):
 
 * rewrite an uploaded primitive's vertex or instance buffer in place (a pose change
   without re-uploading the mesh);
-* rebuild the framebuffers when multisampling is switched;
+* render with a multisample count of one's own (pyrender always asks for 4x) and
+  rebuild the framebuffers when it is switched;
 * release an EGL context from a thread, and free one renderer without
   ``eglTerminate`` killing every other renderer of the process.
 """
@@ -23,6 +24,30 @@ def reset_framebuffers(renderer: Any) -> None:
     """Make an OffscreenRenderer rebuild its framebuffers on the next frame (pyrender
     rebuilds them when their recorded size mismatches): after multisampling changes."""
     renderer._renderer._main_fb_dims = (None, None)
+
+
+def render_with_samples(renderer: Any, scene: Any, samples: int, flags: Any) -> tuple:
+    """``renderer.render(scene, flags)`` with framebuffers of ``samples`` samples (0:
+    no multisampling) when this render makes them (the first, or after
+    :func:`reset_framebuffers`).
+
+    pyrender 0.1.45 always makes 4x multisampled framebuffers; the sample count is
+    swapped into the call it makes them with (``pyrender.renderer``'s
+    ``glRenderbufferStorageMultisample``) only for the duration of this render, so no
+    other pyrender renderer of the process is affected.
+    """
+    import pyrender.renderer as pr
+
+    original = pr.glRenderbufferStorageMultisample
+
+    def storage(target, _samples, fmt, width, height):
+        return original(target, samples, fmt, width, height)
+
+    pr.glRenderbufferStorageMultisample = storage
+    try:
+        return renderer.render(scene, flags=flags)
+    finally:
+        pr.glRenderbufferStorageMultisample = original
 
 
 def upload_vertices(renderer: Any, prim: Any, data: np.ndarray) -> None:

@@ -42,6 +42,7 @@ from app.render.mannequin import HEAD_RADIUS as _HEAD_MANNEQUIN
 from app.render.pyrender_adapter import (
     delete_offscreen,
     release_current,
+    render_with_samples,
     reset_framebuffers,
     upload_instances,
     upload_vertices,
@@ -299,27 +300,12 @@ class SkeletonRenderer:
         self._scene.set_pose(self._camera_node, cam.camera_to_world_gl())
 
     def _draw(self, rgba: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """pyrender's render, with the multisample count this renderer wants.
-
-        pyrender 0.1.45 (its last release) always makes 4x multisampled framebuffers;
-        the sample count is swapped in only for the duration of this call, when the
-        framebuffers are (re)made, so no other pyrender renderer is affected.
-        """
+        """pyrender's render, with the multisample count this renderer wants (4x, or
+        none while :attr:`antialias` is off): :func:`render_with_samples`."""
         import pyrender
-        import pyrender.renderer as pr
-
-        original = pr.glRenderbufferStorageMultisample
-        samples = 4 if self._antialias else 0
-
-        def storage(target, _samples, fmt, width, height):
-            return original(target, samples, fmt, width, height)
 
         flags = pyrender.RenderFlags.RGBA if rgba else pyrender.RenderFlags.NONE
-        pr.glRenderbufferStorageMultisample = storage
-        try:
-            return self._renderer.render(self._scene, flags=flags)
-        finally:
-            pr.glRenderbufferStorageMultisample = original
+        return render_with_samples(self._renderer, self._scene, 4 if self._antialias else 0, flags)
 
     def close(self) -> None:
         """Release the GL context (safe to call twice; a later render makes a new one)."""
