@@ -36,9 +36,9 @@ def build_window(args: argparse.Namespace | None = None):
     sessions = [f for f in files if f.lower().endswith(".json")]
     images = [f for f in files if not f.lower().endswith(".json")]
     if sessions:
-        win.open_session(sessions[0])
+        win.sessions.open_session(sessions[0])
     if images:
-        win.open_photos(images)
+        win.sessions.open_photos(images)
     win.show()
     return win
 

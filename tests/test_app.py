@@ -42,7 +42,7 @@ def win(qtbot, ch, prior, photo, dialogs):
     dialogs.answer("open_files", [str(photo)])
     w.actions["open"].trigger()
     yield w
-    w.wait_for_search()
+    w.searches.wait()
 
 
 def _truth_pixels(posing, ch, prior, seed: int) -> dict:
@@ -173,9 +173,9 @@ def test_background_search_offers_alternatives(qtbot, win, ch, prior):
     px = _truth_pixels(win.posing, ch, prior, seed=11)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
-    win.start_search()
-    assert win.wait_for_search()
-    qtbot.waitUntil(lambda: win.searches_done >= 1, timeout=20_000)
+    win.searches.start()
+    assert win.searches.wait()
+    qtbot.waitUntil(lambda: win.sessions.searches_done >= 1, timeout=20_000)
     assert win.posing.hypotheses
     if len(win.posing.hypotheses) > 1:
         i = win.posing.hypothesis_index
@@ -242,9 +242,9 @@ def test_tab_cycles_alternatives_from_the_keyboard(qtbot, win, ch, prior):
     px = _truth_pixels(win.posing, ch, prior, seed=11)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
-    win.start_search()
-    win.wait_for_search()
-    qtbot.waitUntil(lambda: win.searches_done >= 1, timeout=20_000)
+    win.searches.start()
+    win.searches.wait()
+    qtbot.waitUntil(lambda: win.sessions.searches_done >= 1, timeout=20_000)
     if len(win.posing.hypotheses) < 2:
         pytest.skip("this pose has a single minimum")
     i = win.posing.hypothesis_index
@@ -262,7 +262,7 @@ def test_browsing_photos_does_not_dirty_the_session(tmp_path, win, photo, dialog
     assert not win.session.dirty
     _click_photo(win, 0)
     _click_photo(win, 1)
-    win.autosave()
+    win.sessions.autosave()
     assert not win.session.dirty
     win.posing.set_point2d("head", (320.0, 100.0))
     _click_photo(win, 0)
@@ -307,11 +307,11 @@ def test_keypoints_import_and_export_all_from_the_menu(
     win.actions["keypoints"].trigger()
     assert sum(1 for c in win.posing.cset if c.source == "keypoints") >= 12
     assert win.posing.undo_label() == "import keypoints"  # one undoable edit
-    win.wait_for_search(60_000)  # the imported photos are solved on the worker
-    qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
+    win.searches.wait(60_000)  # the imported photos are solved on the worker
+    qtbot.waitUntil(lambda: not win.searches.batch_running(), timeout=60_000)
     got = win.posing.landmark_pixels()
     assert np.median([np.linalg.norm(got[n] - px[n]) for n in ("left_knee", "right_wrist")]) < 5
-    win.wait_for_search()
+    win.searches.wait()
     dialogs.answer("open_folder", str(tmp_path / "bvh"))
     win.actions["export_all"].trigger()
     out = sorted((tmp_path / "bvh").iterdir())
@@ -323,12 +323,12 @@ def test_recovery_is_offered_for_a_newer_autosave(tmp_path, qtbot, win, ch, prio
     s = tmp_path / "s.json"
     win.session.save(s)
     win.posing.set_point2d("head", (480.0, 300.0))
-    win.autosave()  # the app "crashes" here: the autosave holds the click
+    win.sessions.autosave()  # the app "crashes" here: the autosave holds the click
     assert Session.autosave_path(s).exists()
     dialogs.answer("question", "yes", title="Recover")
     w2 = MainWindow(ch, prior)
     qtbot.addWidget(w2)
-    w2.open_session(str(s))
+    w2.sessions.open_session(str(s))
     assert [c.point for c in w2.posing.cset] == ["head"]
     assert w2.session.dirty  # recovered work is not yet saved
 
@@ -367,8 +367,8 @@ def test_solve_all_photos_in_the_background(tmp_path, qtbot, win, ch, prior, dia
         win.posing.set_point2d(n, px[n] + 2)
     win.actions["solve_all"].trigger()
     assert "solving 2 photo(s)" in win.statusBar().currentMessage()
-    win.wait_for_search(60_000)
-    qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
+    win.searches.wait(60_000)
+    qtbot.waitUntil(lambda: not win.searches.batch_running(), timeout=60_000)
     assert [it.status for it in win.session.items] == ["posed", "posed"]
     got = win.posing.landmark_pixels(np.asarray(win.session.items[1].pose))
     assert max(np.linalg.norm(got[n] - px[n]) for n in PHOTO_JOINTS) < 5
@@ -436,18 +436,18 @@ def test_solve_all_reaches_a_photo_opened_earlier(tmp_path, qtbot, win, ch, prio
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     win.worker.cancel()
-    win.wait_for_search(60_000)
+    win.searches.wait(60_000)
     win.posing.reset_pose()  # the cached Posing holds the standing pose
     standing = win.posing.x.copy()
     _click_photo(win, 0)  # photo 1 is left with a cached Posing
     win.actions["solve_all"].trigger()
-    win.wait_for_search(60_000)
-    qtbot.waitUntil(lambda: not win.batch_running(), timeout=60_000)
+    win.searches.wait(60_000)
+    qtbot.waitUntil(lambda: not win.searches.batch_running(), timeout=60_000)
     stored = np.asarray(win.session.items[1].pose)
     assert not np.allclose(stored, standing)
     _click_photo(win, 1)
     assert np.allclose(win.posing.x, stored)  # the Solve-all pose, not the cached one
-    win.wait_for_search(60_000)  # opening a solved photo searches its alternatives
+    win.searches.wait(60_000)  # opening a solved photo searches its alternatives
     assert win.posing.hypotheses
 
 
@@ -459,19 +459,19 @@ def test_a_new_session_takes_no_results_from_the_old_ones_solve_all(
         win.posing.set_point2d(n, px[n])
     s = tmp_path / "s.json"
     win.session.path = s
-    assert win.save_session()
+    assert win.sessions.save_session()
     other = tmp_path / "other.png"
     cv2.imwrite(str(other), np.full((1280, 960, 3), 150, np.uint8))
     _open(win, dialogs, other)
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n] + 1)
-    assert win.save_session()
+    assert win.sessions.save_session()
     _click_photo(win, 0)
     win.actions["solve_all"].trigger()
     dialogs.answer("open_file", str(s))
     win.actions["open_session"].trigger()  # the same file, reopened while the batch runs
     assert not win.session.dirty
-    win.wait_for_search(60_000)
+    win.searches.wait(60_000)
     assert not win.session.dirty  # the old batch's results did not land here
 
 
@@ -486,8 +486,8 @@ def test_closing_the_window_frees_gl_and_stops_reader_threads(qtbot, win, ch, pr
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(n, px[n])
     win.posing_tools.set_camera_view(True)
-    win.start_search()
-    assert win.wait_for_search()
+    win.searches.start()
+    assert win.searches.wait()
     qtbot.waitUntil(lambda: win.posing_tools.strip._renderer is not None, timeout=20_000)
     qtbot.waitUntil(lambda: win.posing_tools.camera_view._renderer is not None, timeout=20_000)
     assert win.view3d._renderer is not None

@@ -217,16 +217,16 @@ def set_state(win: MainWindow, state: str, files: Files) -> None:
     more edit and its undo (so Undo and Redo both have something to do)."""
     win.worker.cancel()
     if state == "none":
-        win.set_session(Session.new(win.character))
+        win.sessions.set_session(Session.new(win.character))
     else:
         shutil.copy(files.pristine, files.session)  # an action may have saved over it
-        win.set_session(Session.load(files.session, win.character))
+        win.sessions.set_session(Session.load(files.session, win.character))
         p = win.posing
         uv = p.landmark_pixels()["head"]
         p.set_point2d("head", uv + [3.0, 0.0])
         p.set_point2d("head", uv + [6.0, 0.0])
         p.undo()
-        win.store_current()
+        win.sessions.store_current()
     win.set_tool("drag")
     win.limb_choice = None
     win.worker.cancel()  # the opened photo's search for alternatives: not waited for

@@ -74,12 +74,16 @@ def test_the_list_names_residuals_and_groups_a_sketch(win):
     assert "right forearm direction" in kids and "right shoulder → stroke end" in kids
     assert len(kids) == len([c for c in win.posing.cset if c.source])
     worst = max(
-        (r for r in win.feedback.residuals(win.posing.cset, win.posing.x) if r.sketch),
+        (
+            r
+            for r in win.pose_feedback.feedback.residuals(win.posing.cset, win.posing.x)
+            if r.sketch
+        ),
         key=lambda r: r.ratio,
     )
     assert sketch.text(RESIDUAL) == worst.text  # a sketch shows its worst constraint
     row = tree.topLevelItem(0)
-    res = {r.name: r for r in win.feedback.residuals(win.posing.cset, win.posing.x)}
+    res = {r.name: r for r in win.pose_feedback.feedback.residuals(win.posing.cset, win.posing.x)}
     r = res["left wrist → photo point"]
     assert row.text(RESIDUAL) == r.text and r.text.endswith(" px")
     assert row.foreground(RESIDUAL).color() == LEVEL_COLOURS[r.level]
@@ -99,7 +103,9 @@ def test_a_click_far_off_turns_red_and_a_tick_disables_it(win):
     for n in ("left_ankle", "right_ankle", "left_shoulder"):  # the figure held in place
         win.posing.set_point2d(n, px[n])
     win.posing.add_distance3d("left_wrist", "right_wrist", 5.0)  # arms span 1.7 m
-    levels = {r.name: r.level for r in win.feedback.residuals(win.posing.cset, win.posing.x)}
+    levels = {
+        r.name: r.level for r in win.pose_feedback.feedback.residuals(win.posing.cset, win.posing.x)
+    }
     assert levels["3D distance: left wrist – right wrist"] == "bad"
     row = win.constraints.topLevelItem(4)
     assert row.foreground(RESIDUAL).color() == LEVEL_COLOURS["bad"]

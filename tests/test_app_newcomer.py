@@ -144,14 +144,14 @@ def test_a_newcomer_poses_two_real_photos_and_exports_them(qtbot, tmp_path, dial
     assert "redone" in win.statusBar().currentMessage()
     # Pose > Solve all photos
     win.actions["solve_all"].trigger()
-    qtbot.waitUntil(lambda: not win.batch_running(), timeout=120_000)
+    qtbot.waitUntil(lambda: not win.searches.batch_running(), timeout=120_000)
     assert [it.status for it in win.session.items] == ["posed", "posed"]
     # File > Save session (Ctrl+S), then quit
     session = tmp_path / "newcomer.json"
     dialogs.answer("save_file", str(session))
     press_keys(qtbot, win, "save")
     assert session.is_file() and not win.session.dirty
-    win.wait_for_search()
+    win.searches.wait()
     win.actions["quit"].trigger()
     assert not win.isVisible()
     # start again, File > Open session…
@@ -179,4 +179,4 @@ def test_a_newcomer_poses_two_real_photos_and_exports_them(qtbot, tmp_path, dial
     # the session file says the same
     s = Session.load(session)
     assert [it.status for it in s.items] == ["posed", "posed"]
-    win2.wait_for_search()
+    win2.searches.wait()

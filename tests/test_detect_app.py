@@ -44,10 +44,10 @@ def win(qtbot, ch, prior, tmp_path):
     w.resize(1400, 900)
     w.show()
     qtbot.waitExposed(w)
-    w.open_photos([str(photo)])
+    w.sessions.open_photos([str(photo)])
     yield w
     w.detect.close()
-    w.wait_for_search()
+    w.searches.wait()
 
 
 def _menu_action(win, text):
@@ -80,7 +80,7 @@ def test_detect_from_the_file_menu_in_the_background(win):
 def test_dragging_a_detected_point_makes_it_the_users_click(win, qtbot):
     _menu_action(win, "Detect keypoints").trigger()
     assert win.detect.wait(120_000)
-    win.wait_for_search()
+    win.searches.wait()
     on = {c.id: c for c in win.detect.detected_points() if c.enabled}
     c = next(on[k] for k in ("det-left_elbow", "det-right_elbow", "det-left_knee") if k in on)
     start = QPointF(*c.target)
@@ -101,7 +101,7 @@ def test_dragging_a_detected_point_makes_it_the_users_click(win, qtbot):
 def test_stop_cancels_and_all_photos_queue(win, tmp_path):
     other = tmp_path / "kick2.jpg"
     shutil.copy(SAMPLE, other)
-    win.open_photos([str(other)])
+    win.sessions.open_photos([str(other)])
     _menu_action(win, "Detect keypoints on all photos").trigger()
     assert win.detect.running()
     _menu_action(win, "Stop detecting").trigger()
@@ -133,7 +133,7 @@ def test_photos_opened_with_the_preference_on_are_detected(win, tmp_path):
         assert win.detect.on_open()
         other = tmp_path / "opened.jpg"
         shutil.copy(SAMPLE, other)
-        win.open_photos([str(other)])
+        win.sessions.open_photos([str(other)])
         assert win.detect.running()
         assert win.detect.wait(120_000)
         assert win.session.items[win.index].image.endswith("opened.jpg")
@@ -160,7 +160,7 @@ def test_pick_the_detected_person_by_clicking_on_them(qtbot, ch, prior, tmp_path
     w.show()
     qtbot.waitExposed(w)
     try:
-        w.open_photos([str(photo)])
+        w.sessions.open_photos([str(photo)])
         _menu_action(w, "Detect keypoints").trigger()
         assert w.detect.wait(180_000)
         people = w.detect.people[str(photo)]
@@ -177,7 +177,7 @@ def test_pick_the_detected_person_by_clicking_on_them(qtbot, ch, prior, tmp_path
         assert other.box[0] - 20 <= sum(xs) / len(xs) <= other.box[0] + other.box[2] + 20
     finally:
         w.detect.close()
-        w.wait_for_search()
+        w.searches.wait()
 
 
 @needs_detector

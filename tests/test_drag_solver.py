@@ -83,13 +83,13 @@ def _window_clicked(qtbot, ch, prior):
     win.resize(1300, 850)
     win.show()
     side = json.loads(resource_path("photos/mannequin_kick.json").read_text())
-    win.open_photos([str(resource_path("photos/mannequin_kick.jpg"))])
+    win.sessions.open_photos([str(resource_path("photos/mannequin_kick.jpg"))])
     truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(
             n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
         )
-    assert win.wait_for_search(60_000)
+    assert win.searches.wait(60_000)
     return win
 
 

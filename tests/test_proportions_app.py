@@ -36,9 +36,9 @@ def win(qtbot, ch, prior, tmp_path):
     w.resize(1400, 900)
     w.show()
     qtbot.waitExposed(w)
-    w.open_photos([str(_photo(tmp_path))])
+    w.sessions.open_photos([str(_photo(tmp_path))])
     yield w
-    w.wait_for_search()
+    w.searches.wait()
 
 
 def _menu_action(win, menu_title: str, text: str):
@@ -102,7 +102,7 @@ def test_preset_menu_changes_the_photos_figure_and_the_views_draw_it(qtbot, win,
     if win.view3d._renderer is not None:
         assert win.view3d._renderer.ch is win.posing.character
     # the session keeps the figure with the photo
-    win.store_current()
+    win.sessions.store_current()
     assert win.session.item_proportions(0).key() == win.posing.proportions.key()
 
 
@@ -130,7 +130,7 @@ def test_new_photos_get_the_sessions_default_figure(qtbot, win, tmp_path):
     default = [a for a in win.proportions_menu.default_actions.values() if a.text() == "Heroic"][0]
     default.trigger()
     assert win.session.proportions == Proportions.from_preset("heroic")
-    win.open_photos([str(_photo(tmp_path, "second.png"))])
+    win.sessions.open_photos([str(_photo(tmp_path, "second.png"))])
     assert win.index == 1 and win.posing.proportions.preset == "heroic"
-    win.select_photo(0)
+    win.sessions.select_photo(0)
     assert win.posing.proportions.preset == "chibi"

@@ -99,6 +99,6 @@ def test_while_dragging_no_frame_is_rendered_on_the_gui_thread(qtbot, monkeypatc
     assert gui.name not in {name for name, _ in during}
     assert len(win.view3d.frame_ms) > frames3d and len(overlay.frame_ms) > frames_cam
     qtbot.waitUntil(lambda: not win.view3d._small and not overlay._small, timeout=10_000)
-    win.wait_for_search(60_000)
+    win.searches.wait(60_000)
     win.session.path = None
     win.stop_processes()

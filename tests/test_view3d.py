@@ -241,15 +241,15 @@ def sample(window):
 
     photo = resource_path("photos/mannequin_kick.jpg")
     side = json.loads(photo.with_suffix(".json").read_text())
-    window.open_photos([str(photo)])
+    window.sessions.open_photos([str(photo)])
     ch = window.character
     truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
     for n in PHOTO_JOINTS:
         window.posing.set_point2d(
             n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
         )
-    window.start_search()
-    window.wait_for_search()
+    window.searches.start()
+    window.searches.wait()
     return window
 
 
@@ -342,7 +342,7 @@ def test_click_a_joint_in_the_3d_view_and_turn_it_with_the_keys(qtbot, window):
     from PySide6.QtTest import QTest
 
     win = window
-    win.open_sample()
+    win.sessions.open_sample()
     view, p = win.view3d, win.posing
     turns = win.posing_tools.actions
     turns["turn_left"].trigger()  # nothing selected yet: said, nothing done
@@ -393,7 +393,7 @@ def test_ctrl_click_on_the_photo_selects_without_a_click(qtbot, window):
     from PySide6.QtTest import QTest
 
     win = window
-    win.open_sample()
+    win.sessions.open_sample()
     p = win.posing
     pos = win.photo.mapFromScene(QPointF(*p.landmark_pixels()["right_knee"]))
     QTest.mouseClick(win.photo.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)

@@ -33,13 +33,13 @@ def sample_window_clicked():
     win.show()
     photo = resource_path("photos/mannequin_kick.jpg")
     side = json.loads(photo.with_suffix(".json").read_text())
-    win.open_photos([str(photo)])
+    win.sessions.open_photos([str(photo)])
     truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
     for n in PHOTO_JOINTS:
         win.posing.set_point2d(
             n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
         )
-    win.wait_for_search(60_000)
+    win.searches.wait(60_000)
     return app, win
 
 
@@ -82,7 +82,7 @@ def bench_window(moves: int = 60) -> dict:
         drags.enabled = case != "idle_solved_on_gui_thread"
         start = win.photo.mapFromScene(QPointF(*win.posing.landmark_pixels()["left_wrist"]))
         if case == "search_running":
-            win.start_search()
+            win.searches.start()
         QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, start)
         ms, off = [], []
         n0, taken0 = len(overlay.frame_ms), drags.taken
@@ -110,7 +110,7 @@ def bench_window(moves: int = 60) -> dict:
             out["overlay_size_dragging"] = [pm.width(), pm.height()]
         QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, start)
         out[case] = timing_stats(ms, worst=True)
-        win.wait_for_search(60_000)
+        win.searches.wait(60_000)
     out["camera_view_cost_median"] = round(
         out["idle"]["median_ms"] / max(out["camera_view_off"]["median_ms"], 1e-9), 2
     )
@@ -150,7 +150,7 @@ def bench_panel(moves: int = 100) -> dict:
         with p.changed.blocked():
             p.drag_to(q)
         t = time.perf_counter()
-        win.update_feedback()
+        win.pose_feedback.update()
         update.append(1e3 * (time.perf_counter() - t))
         t = time.perf_counter()
         win.solver_panel.repaint()

@@ -337,15 +337,15 @@ class DetectController(QObject):
             cset = w.posing.cset.copy()
             D.apply_to_set(cset, cons)
             w.posing.replace_constraints(cset, "detect keypoints")
-            w.start_search()
+            w.searches.start()
         else:
-            w.store_current()
+            w.sessions.store_current()
             cset = w.session.constraint_set(i)
             D.apply_to_set(cset, cons)
             w.session.update_item(i, constraints=cset)
-            w.forget_posing(i)  # rebuilt from the session when opened
-            w.solve_all(only=[i])
-        w.refresh_photos()
+            w.sessions.forget_posing(i)  # rebuilt from the session when opened
+            w.sessions.solve_all(only=[i])
+        w.sessions.refresh_photos()
         self.overlay.update()
 
     def detected_points(self) -> list[Point2D]:

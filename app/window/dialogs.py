@@ -38,6 +38,11 @@ KINDS = (
 
 BUTTONS = ("yes", "no", "save", "discard", "cancel", "ok")
 
+#: the file filters of the window's file dialogs
+IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
+SESSION_FILTER = "Sessions (*.json)"
+JSON_FILTER = "JSON (*.json)"
+
 
 @dataclass
 class Ask:

@@ -95,10 +95,10 @@ class PosingTools(QObject):
         self._search = QTimer(self)
         self._search.setSingleShot(True)
         self._search.setInterval(SEARCH_DELAY_MS)
-        self._search.timeout.connect(window.start_search)
+        self._search.timeout.connect(window.searches.start)
         view.model_switched.connect(self._switched)
         view.turned.connect(self.strip.view_turned)
-        view.on_edit_finished = window.start_search
+        view.on_edit_finished = window.searches.start
         self.strip.chosen.connect(self.choose)
         window.photo.viewport().installEventFilter(self)
         self._build_actions()
@@ -277,7 +277,7 @@ class PosingTools(QObject):
             ),
             12000,
         )
-        self.window.start_search()  # the alternatives of the mirrored pose
+        self.window.searches.start()  # the alternatives of the mirrored pose
 
     def mirror_limb(self) -> None:
         p = self.window.posing
@@ -289,7 +289,7 @@ class PosingTools(QObject):
         self._status(
             f"the {dest.replace('_', ' ')} is posed as its mirror image (Undo takes it back)"
         )
-        self.window.start_search()
+        self.window.searches.start()
 
     def swap_sides(self) -> None:
         p = self.window.posing
@@ -302,7 +302,7 @@ class PosingTools(QObject):
             self._status(
                 f"{n} click(s) and lines moved to the other side; solved again (Undo takes it back)"
             )
-            self.window.start_search()
+            self.window.searches.start()
         else:
             self._status("no click with a side to swap (only the head, neck or pelvis are clicked)")
 

@@ -85,7 +85,7 @@ class ProportionsMenu:
         except PosetraceError as exc:
             w.show_error(exc)
         else:
-            w.start_search()  # the thorough search, as after any edit
+            w.searches.start()  # the thorough search, as after any edit
             p = w.posing.proportions
             fit = ", Fit proportions" if p.fit else ""
             w.statusBar().showMessage(

@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             QTest.mouseMove(vp, a + (b - a) * (k / 12))
             QApplication.processEvents()
         QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, b)
-    win.wait_for_search(60_000)
+    win.searches.wait(60_000)
     QTest.keyClick(win.photo, Qt.Key_3)  # Sketch limb: the left leg
     hip, knee, ankle = (targets[n] for n in ("left_hip", "left_knee", "left_ankle"))
     stroke = [hip + (knee - hip) * t / 12 for t in range(12)]
@@ -102,14 +102,14 @@ def main(argv: list[str] | None = None) -> int:
     for q in pts[1:]:
         QTest.mouseMove(vp, q)
     QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, pts[-1])
-    win.wait_for_search(60_000)
+    win.searches.wait(60_000)
     tree = win.constraints
     tree.topLevelItem(tree.topLevelItemCount() - 1).setExpanded(True)
     QTest.keyClick(win.photo, Qt.Key_D)
     QTest.mouseMove(vp, screen(win.posing.landmark_pixels()["right_wrist"]))
     QApplication.processEvents()
     win.grab().save(str(args.output))
-    res = win.feedback.residuals(win.posing.cset, win.posing.x)
+    res = win.pose_feedback.feedback.residuals(win.posing.cset, win.posing.x)
     print(
         json.dumps(
             {

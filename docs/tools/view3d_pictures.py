@@ -71,8 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     written: list[str] = []
 
     def settle() -> None:
-        win.start_search()
-        win.wait_for_search()
+        win.searches.start()
+        win.searches.wait()
         for _ in range(5):
             QApplication.processEvents()
 
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{args.annotations}: no person {args.person} on {name}")
         cases.append((Path(args.photo).stem, Path(args.photo), mine[args.person]))
     for tag, photo, record in cases:
-        win.open_photos([str(photo)])
+        win.sessions.open_photos([str(photo)])
         if record is None:
             truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
             clicks = {
