@@ -66,9 +66,7 @@ GL_LIBS = ("pyrender", "OpenGL", "trimesh")
 MAX_LINES = 1200
 #: Modules allowed over MAX_LINES, with their length when the rule was written: they
 #: may only shrink (lower the number when they do).
-LONG_MODULES: dict[str, int] = {
-    "app.window.main_window": 1576,
-}
+LONG_MODULES: dict[str, int] = {}
 
 
 def _modules(top: str) -> dict[str, Path]:
