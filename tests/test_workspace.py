@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from core.annotate.posing import search
+from core.annotate.background import search
 from core.annotate.workspace import BLANK_SIZE, Workspace
 from core.body.skeleton import PHOTO_JOINTS
 from core.errors import PosetraceError
