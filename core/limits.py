@@ -28,8 +28,11 @@ MAX_COORDINATE = 1e6
 MAX_OFFSET = 10.0
 #: Largest magnitude of an entry of a stored pose vector (metres, radians).
 MAX_POSE_VALUE = 1e4
-#: Most photos in one session.
+#: Most photos in one JSON session (a JSON session is rewritten whole on every save).
 MAX_SESSION_ITEMS = 10_000
+#: Most photos in one session store (SQLite, one row per photo: a photo's update costs
+#: the same at any size, ``posetrace bench session``).
+MAX_STORE_ITEMS = 1_000_000
 #: Longest image path stored in a session (characters), and longest path component
 #: (bytes in UTF-8, what file systems allow).
 MAX_PATH_CHARS = 4096

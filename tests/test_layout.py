@@ -58,6 +58,7 @@ ALLOWED_EDGES = {
     ("core.cli.app", "app.window.bench"),
     ("core.cli.panel", "app.window.bench"),
     ("core.cli.detect", "app.render.sample_photo"),
+    ("core.cli.session_bench", "app.render.sample_photo"),  # bench batch's photos
 }
 
 GUI_LIBS = ("PySide6", "shiboken6", "pyqtgraph")

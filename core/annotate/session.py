@@ -36,10 +36,11 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from core.annotate.items import ITEM_FIELDS, MemoryItems, SessionItem, StoreItems
+from core.annotate.store import is_store, wants_store
 from core.body.proportions import Proportions
 from core.errors import ConstraintError, PosetraceError, SessionError
 from core.limits import (
@@ -47,6 +48,7 @@ from core.limits import (
     MAX_PATH_CHARS,
     MAX_POSE_VALUE,
     MAX_SESSION_ITEMS,
+    MAX_STORE_ITEMS,
 )
 from core.util.events import Signal
 
@@ -56,30 +58,11 @@ FORMAT_VERSION = 2
 READ_VERSIONS = (1, 2)
 STATUSES = ("todo", "posed", "skipped")
 AUTOSAVE_SUFFIX = ".autosave"
+JOURNAL_FORMAT = "posetrace-session-journal"
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
-_ITEM_FIELDS = {"image", "constraints", "pose", "status", "note"}
+_ITEM_FIELDS = set(ITEM_FIELDS)
 _TOP_FIELDS = {"format", "version", "current", "items", "proportions"}
-
-
-@dataclass
-class SessionItem:
-    """One photo of a session (see the module doc for the meaning of each field)."""
-
-    image: str  # as written in the file: relative paths resolve against the session folder
-    constraints: dict  # ConstraintSet.to_dict() form, cameras included
-    pose: list[float] | None = None  # solved pose vector (ch.n_pose numbers)
-    status: str = "todo"  # "todo" | "posed" | "skipped"
-    note: str = ""
-
-    def to_dict(self) -> dict:
-        return {
-            "image": self.image,
-            "status": self.status,
-            "note": self.note,
-            "pose": None if self.pose is None else [float(v) for v in self.pose],
-            "constraints": self.constraints,
-        }
 
 
 def image_size(path: str | os.PathLike) -> tuple[int, int]:
@@ -150,7 +133,9 @@ class Session:
 
             character = default_character()
         self.character = character
-        self.items: list[SessionItem] = []
+        #: the photos: a list (a JSON session) or read lazily from the store
+        self.items: MemoryItems | StoreItems = MemoryItems()
+        self.store = None  # the open SessionStore of a store-backed session
         self.current = 0
         #: the figure new photos get (None: no proportions, the standard character)
         self.proportions: Proportions | None = None
@@ -213,6 +198,7 @@ class Session:
         from core.solve.constraints import ConstraintSet
 
         seen = {_same_file_key(self.resolve_image(i)) for i in range(len(self.items))}
+        limit = self.max_items
         new: list[SessionItem] = []
         for p in image_files(paths):
             key = _same_file_key(p)
@@ -226,6 +212,16 @@ class Session:
                 except PosetraceError as exc:
                     skipped.append((p, _reason(exc, p)))
                     continue
+            if len(self.items) + len(new) >= limit:
+                raise SessionError(
+                    f"{p}: the session would hold more than {limit:,} photos "
+                    + (
+                        "(a store holds at most that)"
+                        if self.store is not None
+                        else "(a JSON session holds at most that: save it as a store, a name "
+                        "not ending in .json)"
+                    )
+                )
             seen.add(key)
             cs = ConstraintSet(
                 self.character, cameras={"photo": default_camera(self.character, w, h)}
@@ -242,7 +238,7 @@ class Session:
     def resolve_image(self, i: int) -> Path:
         """The image file of item ``i``: a relative path resolves against the session
         file's folder (the working folder while the session has never been saved)."""
-        p = Path(self.items[self._check_index(i)].image)
+        p = Path(self.items.image(self._check_index(i)))
         if p.is_absolute():
             return p
         base = self.path.parent if self.path is not None else Path.cwd()
@@ -267,6 +263,7 @@ class Session:
             if k != i and _same_file_key(self.resolve_image(k)) == key:
                 raise SessionError(f"{p}: already in the session as item {k}")
         self.items[i].image = str(Path(os.path.abspath(p)))
+        self.items.touch(i, {"image"})
         self._edit("updated", i)
         return self.items[i]
 
@@ -288,10 +285,14 @@ class Session:
         i, j = self._check_index(i), self._check_index(j)
         if i == j:
             return
-        cur = self.items[self.current] if self.items else None
-        self.items.insert(j, self.items.pop(i))
-        if cur is not None:
-            self.current = next(k for k, it in enumerate(self.items) if it is cur)
+        c = self.current
+        self.items.move(i, j)
+        if c == i:
+            self.current = j
+        elif i < c <= j:
+            self.current = c - 1
+        elif j <= c < i:
+            self.current = c + 1
         self._edit("moved", j)
 
     def select(self, i: int) -> None:
@@ -306,7 +307,7 @@ class Session:
         start = self.current if after is None else after
         for k in range(1, n + 1):
             i = (start + k) % n
-            if self.items[i].status == "todo":
+            if self.items.status(i) == "todo":
                 return i
         return None
 
@@ -336,8 +337,10 @@ class Session:
             new["note"] = _checked_note(fields["note"], f"{where}.note")
         if new["status"] == "posed" and new["pose"] is None:
             raise SessionError(f"{where}.status: 'posed' needs a pose")
+        old = item.to_dict()
         item.constraints, item.pose = new["constraints"], new["pose"]
         item.status, item.note = new["status"], new["note"]
+        self.items.touch(i, {f for f in fields if new[f] != old[f]})
         self._edit("updated", i)
         return item
 
@@ -391,16 +394,14 @@ class Session:
         sketch (hand-written strokes get their constraints when solved); ``only_todo``
         leaves posed items alone.  ``posetrace session solve`` and the window's Solve
         all photos both ask this."""
-        return [
-            i
-            for i, it in enumerate(self.items)
-            if it.status != "skipped"
-            and not (only_todo and it.status == "posed")
-            and (
-                any(c.get("enabled", True) for c in it.constraints.get("constraints", []))
-                or bool(it.constraints.get("sketches"))
-            )
-        ]
+        out = []
+        for i in range(len(self.items)):
+            sm = self.items.summary(i)
+            if sm.status == "skipped" or only_todo and sm.status == "posed":
+                continue
+            if sm.n_enabled or sm.n_sketches:
+                out.append(i)
+        return out
 
     def export_bvhs(
         self,
@@ -421,7 +422,9 @@ class Session:
         from core.retarget.export import write_character_bvh
 
         posed = [
-            i for i, it in enumerate(self.items) if it.status == "posed" and it.pose is not None
+            i
+            for i in range(len(self.items))
+            if self.items.status(i) == "posed" and self.items.summary(i).has_pose
         ]
         out = Path(folder)
         out.mkdir(parents=True, exist_ok=True)
@@ -447,8 +450,8 @@ class Session:
     def progress(self) -> dict[str, int]:
         """How many items have each status (every status present, zeros included)."""
         out = dict.fromkeys(STATUSES, 0)
-        for it in self.items:
-            out[it.status] += 1
+        for i in range(len(self.items)):
+            out[self.items.status(i)] += 1
         return out
 
     # --- validation -------------------------------------------------------------------
@@ -513,19 +516,24 @@ class Session:
             return str(p)
 
     def save(self, path: str | os.PathLike | None = None) -> Path:
-        """Write the session atomically to ``path`` (default: where it was loaded or last
-        saved); image paths are rewritten relative to the new folder. Removes the
-        autosave this session wrote (it is now older than the file)."""
+        """Write the session to ``path`` (default: where it was loaded or last saved);
+        image paths are rewritten relative to the new folder. Removes the autosave this
+        session wrote (it is now older than the file).
+
+        A store-backed session saved where it is writes only what changed since its last
+        save, in one transaction. Another target is written whole and atomically: a
+        store for a name not ending in ``.json`` (or an existing store), else JSON
+        (:func:`core.annotate.store.wants_store`); the session then lives there."""
         if path is None and self.path is None:
             raise SessionError("the session has never been saved: give a file name")
         target = Path(os.path.abspath(path if path is not None else self.path))
-        from core.util.fileio import atomic_write_text
-
-        d = self.to_dict(target.parent)
-        atomic_write_text(target, json.dumps(d, indent=1) + "\n")
         old_autosave = self.autosave_path(self.path) if self.path is not None else None
-        for it, di in zip(self.items, d["items"], strict=True):
-            it.image = di["image"]
+        if self.store is not None and target == self.store.path:
+            self.items.flush(self._meta(), lambda i: self._stored_image(i, target.parent))
+        elif wants_store(target):
+            self._write_store(target)
+        else:
+            self._write_json(target)
         self.path = target
         self._saved_revision = self._revision
         if self._owns_autosave and old_autosave is not None:
@@ -537,6 +545,63 @@ class Session:
         self.changed.emit("saved", None)
         return target
 
+    def _meta(self) -> dict:
+        p = None if self.proportions is None else self.proportions.to_dict()
+        return {"current": self.current, "proportions": p}
+
+    def _write_json(self, target: Path) -> None:
+        from core.util.fileio import atomic_write_text
+
+        if len(self.items) > MAX_SESSION_ITEMS:
+            raise SessionError(
+                f"{target}: {len(self.items):,} photos, more than the {MAX_SESSION_ITEMS:,} a "
+                "JSON session holds: save it as a store (a name not ending in .json)"
+            )
+        d = self.to_dict(target.parent)
+        atomic_write_text(target, json.dumps(d, indent=1) + "\n")
+        items = MemoryItems(self.items)
+        for it, di in zip(items, d["items"], strict=True):
+            it.image = di["image"]
+        self._close_store()
+        self.items = items
+
+    def _write_store(self, target: Path) -> None:
+        """The whole session as a new store at ``target`` (built beside it, then renamed
+        over it: a failure leaves the old file)."""
+        from core.annotate.store import SessionStore
+
+        tmp = target.with_name(f"{target.name}.new-{os.getpid()}")
+        for p in (tmp, Path(f"{tmp}-wal"), Path(f"{tmp}-shm")):
+            p.unlink(missing_ok=True)
+        folder = target.parent
+        images = [self._stored_image(i, folder) for i in range(len(self.items))]
+        try:
+            with SessionStore.create(tmp, self._meta()) as st, st.transaction():
+                st.insert(
+                    (
+                        self.items[i].to_dict() | {"image": images[i]}
+                        for i in range(len(self.items))
+                    ),
+                    (float(i) for i in range(len(self.items))),
+                )
+            for p in (Path(f"{target}-wal"), Path(f"{target}-shm")):
+                p.unlink(missing_ok=True)
+            os.replace(tmp, target)
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._close_store()
+        self.store = SessionStore.open(target)
+        self.items = StoreItems(self.store, self._read_row)
+
+    def _close_store(self) -> None:
+        if self.store is not None:
+            self.store.close()
+            self.store = None
+
+    def close(self) -> None:
+        """Close the store file of a store-backed session (unsaved edits are dropped)."""
+        self._close_store()
+
     @staticmethod
     def autosave_path(path: str | os.PathLike) -> Path:
         """``s.json`` -> ``s.json.autosave`` (same folder: the rename stays atomic)."""
@@ -546,26 +611,56 @@ class Session:
     def autosave(self) -> bool:
         """Write the sibling autosave file (atomic) if there are edits since the last save
         or autosave; returns whether it wrote. A session that was never saved has no
-        file name to put an autosave beside: nothing is written (``False``)."""
+        file name to put an autosave beside: nothing is written (``False``). A
+        store-backed session's autosave holds only what changed since its last save
+        (:meth:`_journal`), so it costs the edits, not the session."""
         if self.path is None or not self.dirty or self._revision == self._autosaved_revision:
             return False
         from core.util.fileio import atomic_write_text
 
-        d = self.to_dict(self.path.parent)
-        atomic_write_text(self.autosave_path(self.path), json.dumps(d, indent=1) + "\n")
+        if self.store is not None:
+            d = self._journal()
+            text = json.dumps(d, separators=(",", ":")) + "\n"
+        else:
+            text = json.dumps(self.to_dict(self.path.parent), indent=1) + "\n"
+        atomic_write_text(self.autosave_path(self.path), text)
         self._autosaved_revision = self._revision
         self._owns_autosave = True
         return True
 
+    def _journal(self) -> dict:
+        """A store-backed session's unsaved edits: changed fields of photos (by row
+        id), new photos, removed ones, new positions, the current photo and figure."""
+        it = self.items
+        rows = []
+        for key in sorted({*it.new, *it.dirty, *it.moved}):
+            i = it.index_of(key)
+            row = it.rows[i]
+            entry: dict[str, Any] = {"key": key, "pos": row.pos}
+            d = row.item.to_dict() if row.item is not None else {}
+            if key in it.new:
+                entry["item"] = d | {"image": str(self.resolve_image(i))}
+            elif it.dirty.get(key):
+                entry["fields"] = {f: d[f] for f in sorted(it.dirty[key])}
+                if "image" in entry["fields"]:
+                    entry["fields"]["image"] = str(self.resolve_image(i))
+            rows.append(entry)
+        return {"format": JOURNAL_FORMAT, "version": 1, "removed": sorted(it.removed),
+                "rows": rows} | self._meta()  # fmt: skip
+
     @classmethod
     def has_recovery(cls, path: str | os.PathLike) -> bool:
         """Whether an autosave newer than the session file exists (the application did
-        not save before it stopped), so :meth:`recover` would return unsaved work."""
+        not save before it stopped), so :meth:`recover` would return unsaved work. A
+        store's autosave holds only unsaved edits (other processes write the store
+        itself): it counts while it exists."""
         a = cls.autosave_path(path)
         try:
             at = a.stat().st_mtime_ns
         except OSError:
             return False
+        if is_store(path):
+            return True
         try:
             return at >= Path(path).stat().st_mtime_ns
         except OSError:
@@ -576,21 +671,70 @@ class Session:
         """Load the autosave of ``path`` as the session ``path`` (dirty: saving writes
         ``path`` and removes the autosave). Errors name the autosave file."""
         a = cls.autosave_path(path)
-        s = cls.load(a, ch)
+        if is_store(path):
+            from core.util.fileio import read_json
+
+            s = cls.load(path, ch)
+            try:
+                s._apply_journal(read_json(a, SessionError, "a session autosave"))
+            except SessionError as exc:
+                s.close()
+                raise SessionError(f"{a}: {exc}") from None
+        else:
+            s = cls.load(a, ch)
         s.path = Path(os.path.abspath(path))
         s._revision = s._saved_revision + 1
         s._autosaved_revision = s._revision
         s._owns_autosave = True
         return s
 
+    def _apply_journal(self, j: Any) -> None:
+        if not isinstance(j, Mapping) or j.get("format") != JOURNAL_FORMAT:
+            raise SessionError(f"field 'format': expected {JOURNAL_FORMAT!r}")
+        it = self.items
+        for key in j.get("removed", []):
+            i = it.index_of(key)
+            if i is not None:
+                it.pop(i)
+        for k, e in enumerate(j.get("rows", [])):
+            where = f"rows[{k}]"
+            if not isinstance(e, Mapping):
+                raise SessionError(f"{where}: expected an object")
+            if "item" in e:
+                it.append(self._read_item(e["item"], f"{where}.item"))
+                i = len(it) - 1
+            else:
+                i = it.index_of(e.get("key"))
+                if i is None:
+                    continue  # removed from the store since: nothing to apply it to
+                f = dict(e.get("fields", {}))
+                image = f.pop("image", None)
+                if image is not None:
+                    it[i].image = checked_image_path(image, f"{where}.fields.image")
+                    it.touch(i, {"image"})
+                if f:
+                    self.update_item(i, **f)
+            pos = e.get("pos")
+            if isinstance(pos, (int, float)) and not isinstance(pos, bool) and math.isfinite(pos):
+                it.set_position(i, float(pos))
+        it.sort_by_position()
+        cur = j.get("current", 0)
+        if isinstance(cur, int) and not isinstance(cur, bool) and 0 <= cur < max(1, len(it)):
+            self.current = cur
+        self.proportions = _checked_proportions(j.get("proportions"))
+
     @classmethod
     def load(cls, path: str | os.PathLike, ch=None) -> Session:
-        """Read and validate a session file. Errors (:class:`SessionError`) name the file
-        and the field (``s.json: items[3].pose: ...``) or, for malformed JSON, the line.
-        Missing images are not errors: see :meth:`missing_images`."""
+        """Read and validate a session file: JSON (validated whole) or a store (each
+        photo validated when it is first read). Errors (:class:`SessionError`) name the
+        file and the field (``s.json: items[3].pose: ...``, ``s.ptsession: photo 17
+        (items[16]).pose: ...``) or, for malformed JSON, the line. Missing images are
+        not errors: see :meth:`missing_images`."""
         from core.util.fileio import read_json
 
         path = Path(path)
+        if is_store(path):
+            return cls._open_store(path, ch)
         d = read_json(path, SessionError, "a session")
         s = cls(ch)
         try:
@@ -599,6 +743,123 @@ class Session:
             raise SessionError(f"{path}: {exc}") from None
         s.path = Path(os.path.abspath(path))
         return s
+
+    @classmethod
+    def _open_store(cls, path: Path, ch=None) -> Session:
+        from core.annotate.store import SessionStore
+
+        st = SessionStore.open(path)
+        s = cls(ch)
+        try:
+            s.store = st
+            s.items = StoreItems(st, s._read_row)
+            n = len(s.items)
+            if n > MAX_STORE_ITEMS:
+                raise SessionError(f"{n:,} photos, more than the {MAX_STORE_ITEMS:,} a store holds")
+            for i, row in enumerate(s.items.rows):
+                where = f"photo {row.key} (items[{i}])"
+                checked_image_path(row.s.image, f"{where}.image")
+                _checked_status(row.s.status, f"{where}.status")
+                _checked_note(row.s.note, f"{where}.note")
+                if row.s.status == "posed" and not row.s.has_pose:
+                    raise SessionError(f"{where}.status: 'posed' needs a pose")
+            meta = st.meta()
+            cur = meta.get("current", 0)
+            if isinstance(cur, bool) or not isinstance(cur, int) or not 0 <= cur < max(1, n):
+                raise SessionError(f"meta 'current': {cur!r} is not a photo (0..{n - 1})")
+            s.current = cur
+            s.proportions = _checked_proportions(meta.get("proportions"))
+        except SessionError as exc:
+            st.close()
+            raise SessionError(f"{st.path}: {exc}") from None
+        s.path = st.path
+        return s
+
+    def _read_row(self, row, i: int) -> SessionItem:
+        """Photo ``i`` of the store, validated (errors name the file, photo and field)."""
+        where = f"photo {row.key} (items[{i}])"
+        try:
+            cons, pose = self.store.data(row.key)
+            if not isinstance(cons, Mapping):
+                raise SessionError(f"{where}.constraints: expected an object")
+            item = SessionItem(
+                image=row.s.image,
+                constraints=self._checked_constraints(cons, f"{where}.constraints"),
+                pose=self._checked_pose(pose, f"{where}.pose"),
+                status=row.s.status,
+                note=row.s.note,
+            )
+        except SessionError as exc:
+            msg = str(exc)
+            if msg.startswith(f"photo {row.key}."):
+                msg = where + msg[len(f"photo {row.key}") :]
+            raise SessionError(f"{self.store.path}: {msg}") from None
+        if item.status == "posed" and item.pose is None:
+            raise SessionError(f"{self.store.path}: {where}.status: 'posed' needs a pose")
+        return item
+
+    # --- batch results ----------------------------------------------------------------
+    @property
+    def max_items(self) -> int:
+        """Most photos this session holds (a store: :data:`~core.limits.MAX_STORE_ITEMS`;
+        JSON: :data:`~core.limits.MAX_SESSION_ITEMS`)."""
+        return MAX_STORE_ITEMS if self.store is not None else MAX_SESSION_ITEMS
+
+    def item_key(self, i: int) -> int:
+        """A name of item ``i`` that stays while others are added or removed (a store's
+        row id; a JSON session's index: its commands hold the file alone)."""
+        return self.items.key(self._check_index(i))
+
+    def item_revision(self, i: int) -> int:
+        """How many times item ``i``'s row was written (a store; 0 for JSON)."""
+        return self.items.revision(self._check_index(i))
+
+    def index_of_key(self, key: int) -> int | None:
+        if self.store is None:
+            return key if 0 <= key < len(self.items) else None
+        return self.items.index_of(key)
+
+    def store_result(
+        self,
+        i: int,
+        rev: int,
+        pose: Any = None,
+        status: str | None = None,
+        proportions: Any = None,
+        constraints: dict | None = None,
+    ) -> bool:
+        """Store a batch job's result on item ``i`` durably (a store: one transaction,
+        now; JSON: the file saved) and return True, or False (nothing written) when the
+        store's row was changed by someone else since revision ``rev``, the revision the
+        job was made from: its result is for constraints the photo no longer has. A
+        solve gives ``pose``, ``status`` and its figure's ``proportions`` (a dict), a
+        detection the new ``constraints``. Validated first, as :meth:`update_item`."""
+        i = self._check_index(i)
+        where = f"items[{i}]"
+        fields: dict[str, Any] = {}
+        if constraints is not None:
+            fields["constraints"] = self._checked_constraints(constraints, f"{where}.constraints")
+        if pose is not None:
+            fields["pose"] = self._checked_pose(pose, f"{where}.pose")
+            mine = self.item_proportions(i)
+            if proportions is not None and mine is not None:
+                p = Proportions.from_dict(proportions, f"{where}.proportions").with_fit(mine.fit)
+                fields["constraints"] = dict(self.items[i].constraints) | {
+                    "proportions": p.to_dict()
+                }
+        if status is not None:
+            fields["status"] = _checked_status(status, f"{where}.status")
+            if status == "posed" and "pose" not in fields and self.items[i].pose is None:
+                raise SessionError(f"{where}.status: 'posed' needs a pose")
+        if self.store is None:
+            self.update_item(i, **fields)
+            self.save()
+            return True
+        if not self.items.store_result(i, fields, rev):
+            self.items.reread(i)
+            return False
+        self.changed.emit("updated", i)
+        return True
 
     def _read(self, d: Any) -> None:
         if not isinstance(d, Mapping):
@@ -627,12 +888,8 @@ class Session:
             raise SessionError(f"field 'current': expected an integer, got {cur!r}")
         if items and not 0 <= cur < len(items) or not items and cur != 0:
             raise SessionError(f"field 'current': {cur} is not an item (0..{len(items) - 1})")
-        prop = d.get("proportions")
-        try:
-            prop = None if prop is None else Proportions.from_dict(prop, "proportions")
-        except ConstraintError as exc:
-            raise SessionError(str(exc)) from None
-        self.items, self.current, self.proportions = items, cur, prop
+        prop = _checked_proportions(d.get("proportions"))
+        self.items, self.current, self.proportions = MemoryItems(items), cur, prop
 
     def _read_item(self, r: Any, where: str) -> SessionItem:
         if not isinstance(r, Mapping):
@@ -653,6 +910,13 @@ class Session:
         if item.status == "posed" and item.pose is None:
             raise SessionError(f"{where}.status: 'posed' needs a pose")
         return item
+
+
+def _checked_proportions(prop: Any) -> Proportions | None:
+    try:
+        return None if prop is None else Proportions.from_dict(prop, "proportions")
+    except ConstraintError as exc:
+        raise SessionError(str(exc)) from None
 
 
 def _reason(exc: Exception, path: Path) -> str:

@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "core.cli.prior_bench",
     "core.cli.train",
     "core.cli.session",
+    "core.cli.session_bench",
     "core.cli.detect",
     "core.cli.app",
     "core.cli.panel",
