@@ -371,16 +371,16 @@ def test_cli_solve_continues_after_a_failure_and_saves_each_item(ch, tmp_path, c
             raise KeyboardInterrupt
         return real(self, cset, *a, **kw)
 
-    monkeypatch.setattr(Solver, "solve", flaky)
-    code, out, err = _run(capsys, "session", "solve", f)
-    assert code == 1 and "items[1]" in err and "cannot be solved" in err
+    monkeypatch.setattr(Solver, "solve", flaky)  # in this process: one worker, this one
+    code, out, err = _run(capsys, "session", "solve", f, "--workers", "1")
+    assert code == 1 and "items[1]" in err and "cannot be solved" in err, (err, calls)
     s = Session.load(f, ch)
     assert [it.status for it in s.items] == ["posed", "todo", "posed"]
     # --only-todo: only the failed one; Ctrl-C there keeps what was saved
-    code, _, err = _run(capsys, "session", "solve", f, "--only-todo")
+    code, _, err = _run(capsys, "session", "solve", f, "--only-todo", "--workers", "1")
     assert code == 130 and len(calls) == 4
     assert [it.status for it in Session.load(f, ch).items] == ["posed", "todo", "posed"]
-    code, _, _ = _run(capsys, "session", "solve", f, "--only-todo")
+    code, _, _ = _run(capsys, "session", "solve", f, "--only-todo", "--workers", "1")
     assert code == 0 and len(calls) == 5
     assert Session.load(f, ch).progress()["posed"] == 3
 

@@ -81,8 +81,8 @@ _DETECTORS: dict[DetectSettings, Any] = {}
 
 
 def warm_solver(settings: SolveSettings):
-    """This process's solver for ``settings`` (built once: the prior loaded, kernels
-    compiled by a first solve)."""
+    """This process's ``(character, solver)`` for ``settings`` (built once: the prior
+    loaded; the kernels load on the first solve)."""
     solver = _SOLVERS.get(settings)
     if solver is None:
         from core.body.skeleton import default_character
@@ -92,7 +92,8 @@ def warm_solver(settings: SolveSettings):
 
         path = settings.model or resource_path(DEFAULT_PRIOR)
         opts = SolveOptions(max_seconds=settings.max_seconds, candidates=settings.starts)
-        solver = Solver(default_character(), load_prior(path), opts)
+        ch = default_character()
+        solver = (ch, Solver(ch, load_prior(path), opts))
         _SOLVERS[settings] = solver
     return solver
 
@@ -105,8 +106,8 @@ def solve_photo(job: PhotoJob, settings: SolveSettings) -> PhotoResult:
 
     t = time.perf_counter()
     try:
-        solver = warm_solver(settings)
-        cset = ConstraintSet.from_dict(job.constraints, solver.character, f"items[{job.index}]")
+        ch, solver = warm_solver(settings)
+        cset = ConstraintSet.from_dict(job.constraints, ch, f"items[{job.index}]")
         rederive_sketches(cset)
         res = solver.solve(cset, hypotheses=settings.hypotheses)
     except PosetraceError as exc:

@@ -508,6 +508,20 @@ class Session:
             d["proportions"] = self.proportions.to_dict()
         return d
 
+    def export_json(self, path: str | os.PathLike) -> Path:
+        """Write the whole session as a JSON session file (atomic), the session staying
+        where it is (``posetrace session export-json``)."""
+        from core.util.fileio import atomic_write_text
+
+        target = Path(os.path.abspath(path))
+        if len(self.items) > MAX_SESSION_ITEMS:
+            raise SessionError(
+                f"{target}: {len(self.items):,} photos, more than the {MAX_SESSION_ITEMS:,} "
+                "a JSON session holds"
+            )
+        atomic_write_text(target, json.dumps(self.to_dict(target.parent), indent=1) + "\n")
+        return target
+
     def _stored_image(self, i: int, folder: Path) -> str:
         p = self.resolve_image(i)
         try:

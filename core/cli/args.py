@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 
@@ -21,6 +22,17 @@ def positive_float(text: str) -> float:
     v = _number(text)
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (a count of workers), else a usage error."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
     return v
 
 
@@ -114,15 +126,52 @@ def load_prior_file(path: str | None):
     return load_prior(Path(path) if path else resource_path(DEFAULT_PRIOR))
 
 
+_LOCKS: dict[str, object] = {}  # JSON sessions this process writes: held until it exits
+
+
 def open_session(path: str, writing: bool):
-    """The session a command names; for a command that writes it, refused while the
-    window's autosave holds newer work (that would be lost)."""
+    """The session a command names. A session store (SQLite) may be written by several
+    commands at once (each writes only the photos and fields it changed). A JSON
+    session is rewritten whole, so a command that writes one holds it alone (a lock
+    file beside it: a second writer is refused instead of one's work being lost), and
+    is refused while the window's autosave holds newer work (that would be lost)."""
     from core.annotate.session import Session
+    from core.annotate.store import is_store
     from core.errors import SessionError
 
-    if writing and Session.has_recovery(path):
-        raise SessionError(
-            f"{path}: {Session.autosave_path(path).name} is newer (unsaved work of the "
-            "application): open the session in posetrace to recover it, or delete the autosave"
-        )
+    if writing and not is_store(path):
+        if Session.has_recovery(path):
+            raise SessionError(
+                f"{path}: {Session.autosave_path(path).name} is newer (unsaved work of the "
+                "application): open the session in posetrace to recover it, or delete the "
+                "autosave"
+            )
+        _lock(Path(path))
     return Session.load(path)
+
+
+def _lock(path: Path) -> None:
+    from core.errors import SessionError
+
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        return
+    lock = path.with_name(path.name + ".lock")
+    key = os.path.realpath(lock)
+    if key in _LOCKS:
+        return
+    try:
+        f = open(lock, "a+")  # noqa: SIM115 (held open until the process exits)
+    except OSError:
+        return  # a read-only folder: nobody else can write the session there either
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise SessionError(
+            f"{path}: another posetrace command is writing this session (it holds "
+            f"{lock.name}): wait for it to finish, or make the session a store "
+            "(posetrace session import-json) that several commands can write at once"
+        ) from None
+    _LOCKS[key] = f

@@ -119,33 +119,40 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_session_detect(args: argparse.Namespace) -> int:
-    from core.photo.detect import BlazePose, DetectError, available, detect_session, install_hint
+    from core.annotate.batch import DetectSettings, detect_photo, warm_detector
+    from core.cli.session import run_on_photos
+    from core.photo.detect import DetectError, available, install_hint
 
-    if not available():
+    if not args.cluster and not available():
         raise DetectError(install_hint())
     s = open_session(args.session, writing=True)
-    det = BlazePose(max_people=1 if args.person == "largest" else None)
-    with _bar(len(s), "detect") as bar:
+    todo = [
+        i
+        for i in range(len(s))
+        if not (args.only_todo and s.items.status(i) in ("posed", "skipped"))
+    ]
+    settings = DetectSettings(args.min_confidence, args.person, not args.no_depth)
+    nobody: list[int] = []
+    added: dict[int, int] = {}
 
-        def saved(i: int) -> None:
-            s.save()  # atomic, after every photo: an interrupt loses at most this one
-            bar.update(1)
+    def store(session, i, res) -> bool:
+        ok = session.store_result(i, res.rev, constraints=res.constraints)
+        if ok:
+            (nobody.append(i) if res.nobody else added.__setitem__(i, res.added))
+        return ok
 
-        rep = detect_session(
-            s, det, args.min_confidence, args.person, not args.no_depth, after_each=saved
-        )
-        bar.update(len(rep.failed))
-    det.close()
-    for i, msg in rep.failed.items():
-        print(f"posetrace: items[{i}] {s.items[i].image}: {msg}", file=sys.stderr)
-    for i in rep.nobody:
-        print(f"  items[{i}] {s.items[i].image}: nobody detected", file=sys.stderr)
-    n = sum(rep.detected.values())
+    # a cluster's workers may not see this machine's files: they get the photos' bytes
+    rep = run_on_photos(
+        args, s, todo, "detect", detect_photo, settings, store, warm_detector,
+        with_bytes=bool(args.cluster),
+    )  # fmt: skip
+    for i in nobody:
+        print(f"  items[{i}] {s.items.image(i)}: nobody detected", file=sys.stderr)
     print(
-        f"{args.session}: {n} detected constraints on {len(rep.detected)} photos, "
-        f"{len(rep.nobody)} with nobody, {len(rep.failed)} failed"
+        f"{args.session}: {sum(added.values())} detected constraints on {len(added)} photos, "
+        f"{len(nobody)} with nobody, {len(rep.failed)} failed"
     )
-    return 1 if rep.failed else 0
+    return 130 if rep.interrupted else 1 if rep.failed or rep.stale else 0
 
 
 def cmd_eval_detect(args: argparse.Namespace, ch, db, prior) -> int:

@@ -43,6 +43,27 @@ def register(commands, bench) -> None:
     p.add_argument("images", nargs="+")
     p.set_defaults(func=cmd_add)
 
+    p = sub.add_parser(
+        "export-json",
+        help="write a session as one JSON file (small sessions stay diffable)",
+        description="Writes the whole session (a store or JSON) as a JSON session file.",
+    )
+    p.add_argument("session")
+    p.add_argument("-o", "--output", required=True, help="JSON file to write")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.set_defaults(func=cmd_export_json)
+
+    p = sub.add_parser(
+        "import-json",
+        help="a session store from a JSON session (one row per photo: for big sessions)",
+        description="Writes a JSON session's photos into a new session store (SQLite), "
+        "whose photo updates cost the same at any size. The JSON file is left as it is.",
+    )
+    p.add_argument("json_session")
+    p.add_argument("-o", "--output", required=True, help="store to write (not .json)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.set_defaults(func=cmd_import_json)
+
     p = sub.add_parser("info", help="items, status counts, missing images")
     p.add_argument("session")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -84,20 +105,25 @@ def register(commands, bench) -> None:
         help="automatic keypoints (BlazePose) on every photo; saves after each one",
         description="Detects on every photo of the session and replaces its earlier "
         "detected constraints (the user's own clicks stay and win over a detected "
-        "point on the same joint). Saves after every photo (Ctrl-C loses nothing).",
+        "point on the same joint), on --workers processes or a Dask --cluster. Each "
+        "photo's result is saved as it comes (Ctrl-C loses nothing done).",
     )
     p.add_argument("session")
     add_detect_options(p)
+    add_worker_options(p)
+    p.add_argument("--only-todo", action="store_true", help="only photos not yet posed or skipped")
     p.set_defaults(func=cmd_session_detect)
 
     p = sub.add_parser(
         "solve",
         help="solve every item with constraints; saves after each one",
         description="Solves each item as `posetrace solve` does (10 cold starts, depth-"
-        "flipped limbs searched, the best pose kept), stores the pose, marks it posed and "
-        "saves the session after every item (Ctrl-C loses nothing). Skipped items are "
+        "flipped limbs searched, the best pose kept) on --workers processes or a Dask "
+        "--cluster, stores the pose and marks it posed as each result comes (Ctrl-C or a "
+        "crash loses only the photos in flight: --only-todo resumes). Skipped items are "
         "left alone. Exit status 1 when some item failed (each failure is reported).",
     )
+    add_worker_options(p)
     p.add_argument("session")
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
     p.add_argument("--only-todo", action="store_true", help="leave posed items as they are")
@@ -106,6 +132,12 @@ def register(commands, bench) -> None:
         type=positive_float,
         default=10.0,
         help="time cap of each item's search (default 10)",
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=10,
+        help="cold starts of each item's search (default 10, as posetrace solve)",
     )
     p.set_defaults(func=cmd_solve)
 
@@ -121,6 +153,23 @@ def register(commands, bench) -> None:
     )
     add_rest_option(p)
     p.set_defaults(func=cmd_export)
+
+
+def add_worker_options(p) -> None:
+    """``--workers N`` and ``--cluster ADDRESS`` (core.annotate.parallel)."""
+    from core.cli.args import positive_int
+
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        help="worker processes on this machine (default: its cores)",
+    )
+    p.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786; "
+        "docs/sessions.md); the session stays here",
+    )
 
 
 def _proportion_args(p) -> None:
@@ -185,32 +234,37 @@ def cmd_add(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    """Reads each photo's summary only (a store: its row, not its constraint set)."""
     from core.annotate.session import Session
 
     s = open_session(args.session, writing=False)
-    missing = set(s.missing_images())
     rows = []
-    for i, it in enumerate(s.items):
-        cons = it.constraints.get("constraints", [])
+    missing = []
+    for i in range(len(s)):
+        sm = s.items.summary(i)
+        gone = not s.resolve_image(i).is_file()
+        if gone:
+            missing.append(sm.image)
         rows.append(
             {
                 "index": i,
-                "image": it.image,
-                "status": it.status,
-                "constraints": len(cons),
-                "enabled": sum(1 for c in cons if c.get("enabled", True)),
-                "keypoints": sum(1 for c in cons if c.get("source") == "keypoints"),
-                "posed": it.pose is not None,
-                "missing": i in missing,
-                "note": it.note,
+                "image": sm.image,
+                "status": sm.status,
+                "constraints": sm.n_constraints,
+                "enabled": sm.n_enabled,
+                "keypoints": sm.n_keypoints,
+                "posed": sm.has_pose,
+                "missing": gone,
+                "note": sm.note,
             }
         )
     info = {
         "session": str(s.path),
+        "store": "sqlite" if s.store is not None else "json",
         "items": len(s),
         "current": s.current,
         "progress": s.progress(),
-        "missing_images": [s.items[i].image for i in sorted(missing)],
+        "missing_images": missing,
         "recovery": Session.has_recovery(args.session),
         "photos": rows,
     }
@@ -218,17 +272,49 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(json.dumps(info))
         return 0
     pr = info["progress"]
-    print(f"{s.path}: {len(s)} photos, " + ", ".join(f"{v} {k}" for k, v in pr.items()))
+    out = [f"{s.path}: {len(s)} photos, " + ", ".join(f"{v} {k}" for k, v in pr.items())]
     for r in rows:
         flag = "  MISSING" if r["missing"] else ""
-        print(
+        out.append(
             f"{r['index']:4d}  {r['status']:7s}  {r['enabled']:3d} constraints  "
             f"{r['image']}{flag}" + (f"  # {r['note']}" if r["note"] else "")
         )
+    print("\n".join(out))
     if missing:
         print(f"{len(missing)} image(s) missing: the annotations are kept; move the photos back")
     if info["recovery"]:
         print(f"{Session.autosave_path(args.session).name} is newer: unsaved work to recover")
+    return 0
+
+
+def cmd_export_json(args: argparse.Namespace) -> int:
+    from core.errors import SessionError
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".json":
+        raise SessionError(f"{out}: a JSON session's name ends in .json")
+    if out.exists() and not args.force:
+        raise SessionError(f"{out}: exists (use --force to overwrite it)")
+    s = open_session(args.session, writing=False)
+    s.export_json(out)
+    print(f"{out}: {len(s)} photos")
+    return 0
+
+
+def cmd_import_json(args: argparse.Namespace) -> int:
+    from core.annotate.session import Session
+    from core.errors import SessionError
+
+    out = Path(args.output)
+    if out.suffix.lower() == ".json":
+        raise SessionError(f"{out}: a session store's name does not end in .json")
+    if out.exists() and not args.force:
+        raise SessionError(f"{out}: exists (use --force to overwrite it)")
+    s = Session.load(args.json_session)
+    if s.store is not None:
+        raise SessionError(f"{args.json_session}: is a session store already")
+    s.save(out)
+    print(f"{out}: {len(s)} photos")
     return 0
 
 
@@ -253,44 +339,72 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    from core.annotate.posing import determined
-    from core.errors import PosetraceError
-    from core.solve.sketch import rederive_sketches
-    from core.solve.solver import SolveOptions, Solver
+    from core.annotate.batch import SolveSettings, solve_photo, warm_solver
+    from core.errors import SessionError
 
     s = open_session(args.session, writing=True)
     todo = s.solvable(only_todo=args.only_todo)
     if not todo:
         print(f"{args.session}: nothing to solve", file=sys.stderr)
         return 0
-    ch = s.character
-    solver = Solver(
-        ch, load_prior_file(args.model), SolveOptions(max_seconds=args.max_seconds, candidates=10)
+    if args.starts < 1:
+        raise SessionError(f"--starts must be >= 1, got {args.starts}")
+    if args.model:
+        load_prior_file(args.model)  # a bad --model is a usage error here, not per photo
+    settings = SolveSettings(
+        model=str(Path(args.model).resolve()) if args.model else None,
+        max_seconds=args.max_seconds,
+        starts=args.starts,
     )
-    failed = 0
-    with _bar(len(todo), "solve") as bar:
-        for i in todo:
-            try:
-                cset = s.constraint_set(i)
-                rederive_sketches(cset)
-                # as `posetrace solve`: search 3 depth-flip hypotheses, keep the first
-                # answer (their consensus)
-                res = solver.solve(cset, hypotheses=3)
-                # posed: solved with the figure pinned down (the window's rule too); the
-                # pose is stored with its figure's (fitted) proportions
-                s.set_result(i, res, status="posed" if determined(cset) else "todo")
-                for w in res.warnings:
-                    bar.write(
-                        f"posetrace: warning: items[{i}] {s.items[i].image}: {w}", file=sys.stderr
-                    )
-            except PosetraceError as exc:
-                failed += 1
-                bar.write(f"posetrace: items[{i}] {s.items[i].image}: {exc}", file=sys.stderr)
-            else:
-                s.save()  # atomic, after every item: an interrupt loses at most this one
-            bar.update(1)
-    print(f"{args.session}: {len(todo) - failed} posed, {failed} failed; {s.progress()}")
-    return 1 if failed else 0
+
+    def store(session, i, res) -> bool:
+        return session.store_result(
+            i, res.rev, pose=res.pose, status=res.status, proportions=res.proportions
+        )
+
+    rep = run_on_photos(args, s, todo, "solve", solve_photo, settings, store, warm_solver)
+    print(f"{args.session}: {rep.done} posed, {len(rep.failed)} failed; {s.progress()}")
+    return 130 if rep.interrupted else 1 if rep.failed or rep.stale else 0
+
+
+def run_on_photos(args, s, todo, desc, work, settings, store, warm, with_bytes=False):
+    """Run a batch job on photos ``todo`` of ``s`` with the command's --workers /
+    --cluster, a progress line, and each failure reported (see core.annotate.parallel)."""
+    from core.annotate.parallel import Progress, run_batch
+
+    bar = Progress(len(todo), desc)
+
+    def heard(res) -> None:
+        if res is not None:
+            for w in res.warnings:
+                bar.write(f"posetrace: warning: items[{res.index}] {s.items.image(res.index)}: {w}")
+        bar.update(1)
+
+    try:
+        rep = run_batch(
+            s, todo, work, settings, store,
+            workers=args.workers, cluster=args.cluster, warm=warm,
+            with_bytes=with_bytes, on_result=heard,
+        )  # fmt: skip
+    finally:
+        bar.close()
+    for i, msg in sorted(rep.failed.items()):
+        print(f"posetrace: items[{i}] {s.items.image(i)}: {msg}", file=sys.stderr)
+    for i in rep.stale:
+        print(
+            f"posetrace: items[{i}] {s.items.image(i)}: changed by another command each time "
+            "it was worked on: left as it is (run again with --only-todo)",
+            file=sys.stderr,
+        )
+    if rep.gone:
+        print(f"posetrace: {len(rep.gone)} photo(s) removed meanwhile", file=sys.stderr)
+    if rep.interrupted:
+        print(
+            f"posetrace: interrupted after {rep.done} photos ({bar.line()}); the rest stay "
+            "to do: run again with --only-todo",
+            file=sys.stderr,
+        )
+    return rep
 
 
 def cmd_export(args: argparse.Namespace) -> int:

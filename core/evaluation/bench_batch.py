@@ -47,8 +47,8 @@ def make_session(
     from core.body import kinematics as K
     from core.body.skeleton import PHOTO_JOINTS, default_character
     from core.prior import load_prior
-    from core.resources import DEFAULT_PRIOR, resource_path
     from core.prior.sample import sample_poses
+    from core.resources import DEFAULT_PRIOR, resource_path
     from core.solve.constraints import Point2D
 
     ch = default_character()

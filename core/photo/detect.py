@@ -717,3 +717,57 @@ def detect_session(
         if after_each is not None:
             after_each(i)
     return rep
+
+
+def decode_rgb(data: bytes, name: str) -> np.ndarray:
+    """An image file's bytes (a cluster worker's copy of the photo) as RGB uint8, as
+    :func:`read_rgb` reads the file (errors name ``name``)."""
+    import cv2
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if img is None:
+        raise DetectError(f"{name}: not an image OpenCV can read")
+    return _checked(img[:, :, ::-1])
+
+
+def detect_constraints(
+    ch,
+    constraints: dict,
+    image: bytes | str | os.PathLike,
+    detector: BlazePose,
+    min_confidence: float = DEFAULT_MIN_CONFIDENCE,
+    person: str | int | tuple[float, float] = "largest",
+    depth: bool = True,
+    where: str = "items[0]",
+    name: str | None = None,
+) -> tuple[dict, DetectedPerson | None, int]:
+    """:func:`detect_item` on a photo given by its constraint set (a dict) and its file
+    or bytes, without a session: what a batch worker runs. Returns the new set as a
+    dict, the person (``None``: nobody, the detected points removed) and how many
+    constraints were added."""
+    from core.errors import ConstraintError
+    from core.solve.constraints import ConstraintSet
+
+    try:
+        cset = ConstraintSet.from_dict(constraints, ch, f"{where}.constraints")
+    except ConstraintError as exc:
+        raise DetectError(str(exc)) from None
+    if "photo" not in cset.cameras:
+        raise DetectError(f"{where}: no 'photo' camera to put the keypoints on")
+    label = name or (str(image) if not isinstance(image, bytes) else where)
+    rgb = decode_rgb(image, label) if isinstance(image, bytes) else read_rgb(image)
+    cam = cset.cameras["photo"]
+    if (rgb.shape[1], rgb.shape[0]) != (cam.width, cam.height):
+        raise DetectError(
+            f"{label}: the photo is {rgb.shape[1]}x{rgb.shape[0]}, its camera in the session "
+            f"is {cam.width}x{cam.height}"
+        )
+    people = detector.detect(rgb)
+    if not people:
+        cset.remove_source(SOURCE)
+        cset.remove_source(DEPTH_SOURCE)
+        return cset.to_dict(), None, 0
+    p = choose(people, person)
+    n = apply_to_set(cset, to_constraints(ch, p, "photo", min_confidence, depth))
+    return cset.to_dict(), p, n

@@ -412,18 +412,38 @@ def keypoint_files(path: str | os.PathLike, exclude: Path | None = None) -> list
     return [p]
 
 
+class PhotoIndex:
+    """The session's photos by file name, stem and numeric stem, built once (each
+    photo's path resolved once: a lookup per keypoint entry is a dict access)."""
+
+    def __init__(self, session) -> None:
+        self.by_name: dict[str, list[int]] = {}
+        self.by_stem: dict[str, list[int]] = {}
+        self.by_number: dict[int, list[int]] = {}
+        for i in range(len(session)):
+            p = session.resolve_image(i)
+            self.by_name.setdefault(p.name, []).append(i)
+            self.by_stem.setdefault(p.stem, []).append(i)
+            if p.stem.isdigit():
+                self.by_number.setdefault(int(p.stem), []).append(i)
+
+    def match(self, key: str | int) -> list[int]:
+        """Photos a keypoint entry names: the same file name, else the same stem, else
+        (an integer COCO id) the stem with that number."""
+        if isinstance(key, int):
+            return list(self.by_number.get(key, []))
+        base = Path(key.replace("\\", "/")).name
+        hits = self.by_name.get(base)
+        if hits:
+            return list(hits)
+        stem = Path(base).stem
+        return sorted(set(self.by_stem.get(base, [])) | set(self.by_stem.get(stem, [])))
+
+
 def match(session, key: str | int) -> list[int]:
-    """Session items a keypoint entry names: the same file name, else the same stem, else
-    (an integer COCO id) the stem with that number."""
-    names = [session.resolve_image(i) for i in range(len(session))]
-    if isinstance(key, int):
-        return [i for i, n in enumerate(names) if n.stem.isdigit() and int(n.stem) == key]
-    base = Path(key.replace("\\", "/")).name
-    hits = [i for i, n in enumerate(names) if n.name == base]
-    if hits:
-        return hits
-    stem = Path(base).stem
-    return [i for i, n in enumerate(names) if n.stem in (base, stem)]
+    """Session items a keypoint entry names (see :class:`PhotoIndex`; build the index
+    once to match many entries)."""
+    return PhotoIndex(session).match(key)
 
 
 @dataclass
@@ -452,9 +472,10 @@ def import_keypoints(
     entries = [e for f in files for e in read_keypoints(f)]
     report = ImportReport({}, [], [], [])
     plans: dict[int, tuple[Any, list]] = {}
+    index = PhotoIndex(session)
     for e in entries:
         label = f"{e.source}: {e.key}"
-        hits = match(session, e.key)
+        hits = index.match(e.key)
         if not hits:
             report.unmatched.append(label)
             continue
