@@ -62,7 +62,15 @@ def _watch_parent(parent: int) -> None:
         time.sleep(1.0)
 
 
+#: Each worker computes on one thread: N workers on N cores, not N x N threads.
+ONE_THREAD = {
+    v: "1"
+    for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+}
+
+
 def _init_worker(parent: int, warm: Callable | None, settings) -> None:
+    os.environ.update(ONE_THREAD)  # before numpy and numba load here
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the writer's to handle
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     if warm is not None:

@@ -93,18 +93,16 @@ def posetrace_command() -> list[str]:
     return [str(script)] if script.is_file() else [sys.executable, "-m", "core.cli.main"]
 
 
-def timed_solve(session: Path, extra: list[str], max_seconds: float) -> dict:
-    """Run ``posetrace session solve`` on ``session``; wall seconds and its summary."""
-    cmd = [
-        *posetrace_command(),
-        "session",
-        "solve",
-        str(session),
-        "--max-seconds",
-        str(max_seconds),
-    ]
+def timed_solve(
+    session: Path, extra: list[str], max_seconds: float, code: str | None = None
+) -> dict:
+    """Run ``posetrace session solve`` on ``session`` (with the posetrace source tree
+    ``code`` when given: an older version as the baseline); wall seconds, summary."""
+    cmd = [*posetrace_command(), "session", "solve", str(session)]
+    cmd += ["--max-seconds", str(max_seconds)]
+    env = dict(os.environ) | ({"PYTHONPATH": code} if code else {})
     t = time.perf_counter()
-    out = subprocess.run([*cmd, *extra], capture_output=True, text=True, check=False)
+    out = subprocess.run([*cmd, *extra], capture_output=True, text=True, check=False, env=env)
     wall = time.perf_counter() - t
     if out.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd + extra)} failed: {out.stderr.strip()[-2000:]}")
