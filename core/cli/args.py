@@ -9,6 +9,10 @@ import math
 import os
 from pathlib import Path
 
+#: The proportions presets' names (core.body.proportions.PRESETS, which loads numpy: the
+#: argument parser every command builds does not need it).
+PRESET_NAMES = ("adult", "child", "heroic", "chibi")
+
 
 def _number(text: str) -> float:
     try:

@@ -7,13 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from core.cli.args import fraction, open_session, person_choice
 
 
 def add_detect_options(p: argparse.ArgumentParser) -> None:
-    from core.photo.detect import DEFAULT_MIN_CONFIDENCE
+    from core.photo.detect_defaults import DEFAULT_MIN_CONFIDENCE
 
     p.add_argument(
         "--min-confidence",
@@ -169,6 +167,8 @@ def cmd_eval_detect(args: argparse.Namespace, ch, db, prior) -> int:
         raise DatasetError(f"{photos}: no annotations.json (give --photos)")
     _, test = train_test_split(db)
     n = 50 if args.n_test is None else args.n_test
+    import numpy as np
+
     rng = np.random.default_rng(args.seed)
     X = db.pose_vectors[np.sort(rng.choice(test, size=min(n, len(test)), replace=False))].copy()
     X[:, [0, 2]] = 0.0
@@ -194,6 +194,8 @@ def cmd_detect_mapping(args: argparse.Namespace) -> int:
     ch = default_character()
     db = PoseDatabase.load(args.data)
     train, test = train_test_split(db)
+    import numpy as np
+
     rng = np.random.default_rng(args.seed)
 
     def poses(idx):

@@ -7,8 +7,6 @@ import json
 import statistics
 import time
 
-import numpy as np
-
 
 def register(commands, bench) -> None:
     p = bench.add_parser("fk", help="FK, FK + Jacobian of 20 points, batched FK throughput")
@@ -20,6 +18,8 @@ def register(commands, bench) -> None:
 
 def bench_fk(batch: int = 1_000_000, repeats: int = 7, seed: int = 0) -> dict:
     """Medians over ``repeats`` runs; poses drawn inside the joint limits."""
+    import numpy as np
+
     from core.body import kinematics as K
     from core.body.skeleton import default_character
 

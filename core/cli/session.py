@@ -173,11 +173,11 @@ def add_worker_options(p) -> None:
 
 
 def _proportion_args(p) -> None:
-    from core.body.proportions import PRESETS
+    from core.cli.args import PRESET_NAMES
 
     p.add_argument(
         "--preset",
-        choices=list(PRESETS),
+        choices=list(PRESET_NAMES),
         help="the photos' figure (default: none, the standard adult as in version 1)",
     )
     p.add_argument(

@@ -55,6 +55,11 @@ def register(commands, bench) -> None:
         "startup", help="posetrace --version and a one-photo solve, less the solve"
     )
     p.add_argument("--repeats", type=int, default=5, help="runs of each (median; default 5)")
+    p.add_argument(
+        "--baseline",
+        metavar="DIR",
+        help="an older posetrace source tree, measured in the same run (interleaved)",
+    )
     p.add_argument("--json", action="store_true", help="one line of JSON (default: indented)")
     p.set_defaults(func=cmd_bench_startup)
 
@@ -102,4 +107,4 @@ def cmd_bench_batch(args: argparse.Namespace) -> int:
 def cmd_bench_startup(args: argparse.Namespace) -> int:
     from core.evaluation.bench_startup import run
 
-    return _print(run(args.repeats), args.json)
+    return _print(run(args.repeats, args.baseline), args.json)

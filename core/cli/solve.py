@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from core.cli.args import (
+    PRESET_NAMES,
     add_foreign_options,
     add_rest_option,
     joint_map_of,
@@ -54,7 +55,7 @@ def register(commands, bench) -> None:
     add_rest_option(p)
     p.add_argument(
         "--preset",
-        choices=["adult", "child", "heroic", "chibi"],
+        choices=list(PRESET_NAMES),
         help="the figure's proportions preset (replaces the set's 'proportions')",
     )
     p.add_argument(
@@ -241,7 +242,6 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     from core.body.skeleton import default_character
     from core.errors import ConstraintError, SketchError
-    from core.retarget.export import write_character_bvh
     from core.solve.sketch import rederive_sketches
     from core.solve.solver import SolveOptions, Solver
 
@@ -291,6 +291,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     # (hypotheses of a fit each have their own; the BVH has one skeleton)
     figure = res.character(ch)
     if args.output:
+        from core.retarget.export import write_character_bvh  # only when writing one
+
         write_character_bvh(
             args.output,
             figure,

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from core.errors import CameraError
 from core.limits import MAX_IMAGE_PIXELS
@@ -270,6 +269,8 @@ class PinholeCamera:
     @property
     def rvec(self) -> np.ndarray:
         """World->camera rotation as a rotation vector (OpenCV ``rvec``)."""
+        from scipy.spatial.transform import Rotation  # lazily: scipy.spatial costs ~0.4 s
+
         return Rotation.from_matrix(self.R).as_rotvec()
 
     @property

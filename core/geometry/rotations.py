@@ -108,12 +108,11 @@ def euler_to_matrix(angles: np.ndarray, axes: str) -> np.ndarray:
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
     """(..., 3, 3) -> (..., 3) rotation vectors with angle in [0, pi].
 
-    One matrix away from pi takes a closed form (the solver calls this per cold-start
-    candidate, where scipy's per-call overhead is 100+ us); batches and angles near pi
-    go through scipy.
+    Matrices away from pi take a closed form (the solver calls this per cold-start
+    candidate, where scipy's per-call overhead is 100+ us; and scipy.spatial costs 0.3 s
+    to import, which a one-photo ``posetrace solve`` would pay); angles near pi go
+    through scipy.
     """
-    from scipy.spatial.transform import Rotation
-
     R = np.asarray(R, dtype=float)
     if R.shape == (3, 3):
         c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
@@ -124,7 +123,19 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
             k = 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
             return k * w
     shape = R.shape[:-2]
-    rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec()
+    M = R.reshape(-1, 3, 3)
+    c = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
+    w = np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], 1)
+    theta = np.arccos(np.clip(c, -1.0, 1.0))
+    sin = np.sin(theta)
+    small = sin < 1e-6
+    k = np.where(small, 0.5 + theta * theta / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
+    rv = k[:, None] * w
+    far = c <= -0.99
+    if far.any():
+        from scipy.spatial.transform import Rotation
+
+        rv[far] = Rotation.from_matrix(M[far]).as_rotvec()
     return rv.reshape(shape + (3,))
 
 

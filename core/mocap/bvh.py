@@ -54,7 +54,6 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from core import limits
 from core.errors import MocapFormatError
@@ -746,6 +745,8 @@ def _euler_degrees(rot: np.ndarray, order: str, names: Sequence[str]) -> np.ndar
     if bad.any():
         f, j = np.unravel_index(int(np.flatnonzero(bad)[0]), (F, J))
         raise ValueError(f"joint {names[j]!r}, frame {f}: not a rotation matrix")
+    from scipy.spatial.transform import Rotation  # lazily: scipy.spatial costs ~0.4 s
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # gimbal lock: result is still exact
         ang = Rotation.from_matrix(flat).as_euler(order, degrees=True).reshape(F, J, 3)

@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 
 from core.errors import SketchError
@@ -344,6 +343,8 @@ def _segments(
     P: np.ndarray, raster_size: int, min_length_frac: float, merge_angle_deg: float
 ) -> list[Segment]:
     """:func:`detect_segments` on an already evenly resampled stroke."""
+    import cv2  # lazily: a solve without strokes does not load OpenCV (0.2 s)
+
     s = cumulative_arc_length(P)
     lo = P.min(axis=0)
     side = float((P.max(axis=0) - lo).max())
