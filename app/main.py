@@ -10,7 +10,8 @@ from pathlib import Path
 
 def build_window(args: argparse.Namespace | None = None):
     """The window ``posetrace`` opens, on the shipped default prior (or ``--model``):
-    image files are added to a new session, a ``.json`` file is opened as a session.
+    image files are added to a new session, a ``.json`` file or a session store is opened
+    as a session.
     Shown; the caller runs the event loop (:func:`run`, or a test)."""
     from PySide6.QtCore import QCoreApplication
 
@@ -33,8 +34,10 @@ def build_window(args: argparse.Namespace | None = None):
     ch = default_character()
     prior = load_prior(Path(model) if model else resource_path(DEFAULT_PRIOR))
     win = MainWindow(ch, prior)
-    sessions = [f for f in files if f.lower().endswith(".json")]
-    images = [f for f in files if not f.lower().endswith(".json")]
+    from core.annotate.store import is_store
+
+    sessions = [f for f in files if f.lower().endswith(".json") or is_store(f)]
+    images = [f for f in files if f not in sessions]
     if sessions:
         win.open_session(sessions[0])
     if images:

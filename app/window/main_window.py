@@ -31,7 +31,6 @@ from PySide6.QtWidgets import (
     QHBoxLayout,
     QLabel,
     QListWidget,
-    QListWidgetItem,
     QMainWindow,
     QMenu,
     QPushButton,
@@ -44,6 +43,7 @@ from PySide6.QtWidgets import (
 
 from app.window import dialogs
 from app.window.constraints_panel import ConstraintsPanel
+from app.window.photo_list import PhotoList
 from app.window.photo_view import TOOL_HINTS, PhotoView
 from app.window.posing_tools import install as install_posing_tools
 from app.window.solver_panel import TERM_WORDS, SolverPanel
@@ -59,7 +59,7 @@ from core.solve.feedback import Feedback
 from core.solve.sketch import rederive_sketches
 
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
-SESSION_FILTER = "Sessions (*.json)"
+SESSION_FILTER = "Sessions (*.json *.ptsession)"
 JSON_FILTER = "JSON (*.json)"
 #: what a tool's key selects (also the Tools menu's order)
 TOOL_KEYS = (
@@ -430,6 +430,7 @@ class MainWindow(QMainWindow):
         self.feedback = Feedback(self.character)
         # photos of the session
         self.photos = QListWidget()
+        self.photo_list = PhotoList(self.photos)
         self.photos.currentRowChanged.connect(self._photo_row_changed)
         self.photos.setContextMenuPolicy(Qt.CustomContextMenu)
         self.photos.customContextMenuRequested.connect(self._photos_menu)
@@ -1197,32 +1198,8 @@ class MainWindow(QMainWindow):
         return "posed" if p.determined() else "todo"
 
     def refresh_photos(self) -> None:
-        """The session's photos: ticked when posed, a dash when skipped, a warning
-        icon and colour when the image is missing (never ticked then)."""
-        self.photos.blockSignals(True)
-        self.photos.clear()
-        warn = self.style().standardIcon(QStyle.StandardPixmap.SP_MessageBoxWarning)
-        for i, it in enumerate(self.session.items):
-            name = Path(it.image).name
-            path = self.session.resolve_image(i)
-            if not _is_file(path):
-                what = "missing" if not _exists(path) else "not a file"
-                row = QListWidgetItem(warn, f"{name} ({what})")
-                row.setForeground(QColor(200, 60, 30))
-                row.setToolTip(
-                    f"{what}: {path}\nits clicks and pose are kept ({it.status}); "
-                    "File > Locate photo… points the session at its new place"
-                )
-                row.setData(Qt.UserRole, "missing")
-            else:
-                mark = {"posed": "✓ ", "skipped": "– "}.get(it.status, "")
-                row = QListWidgetItem(f"{mark}{name}")
-                row.setToolTip(f"{path}\n{it.status}")
-                row.setData(Qt.UserRole, it.status)
-            self.photos.addItem(row)
-        if self.index is not None:
-            self.photos.setCurrentRow(self.index)
-        self.photos.blockSignals(False)
+        """The session's photos in the Photos list (app.window.photo_list)."""
+        self.photo_list.refresh(self.session, self.index)
 
     def _refresh_title(self) -> None:
         name = self.session.path.name if self.session.path else "unsaved session"
@@ -1328,7 +1305,7 @@ class MainWindow(QMainWindow):
         """One BVH per posed photo of the session (File menu; also ``posetrace session
         export``)."""
         self.store_current()
-        if not any(it.status == "posed" for it in self.session.items):
+        if not self.session.progress()["posed"]:
             self.say(
                 "no posed photo to export yet: a photo is posed once 4 or more body "
                 "points are placed (or after Solve all photos)"
@@ -1541,13 +1518,6 @@ class MainWindow(QMainWindow):
         self.detect.close()
         self.worker.shutdown()
         self.drag_solver.shutdown()
-
-
-def _is_file(p: Path) -> bool:
-    try:
-        return p.is_file()
-    except (OSError, ValueError):  # e.g. a name too long for this file system
-        return False
 
 
 def _exists(p: Path) -> bool:

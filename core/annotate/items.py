@@ -114,7 +114,10 @@ class StoreItems:
     def __init__(self, store: SessionStore, read: Callable[[Row, int], SessionItem]) -> None:
         self.store = store
         self._read = read
-        self.rows: list[Row] = [_row(s) for s in store.summaries()]
+        self.rows: list[Row] = [
+            Row(r[0], r[1], ItemSummary(r[2], r[3], r[4], bool(r[5]), *r[6:10]), r[10])
+            for r in store.summary_rows()
+        ]
         self._cached: OrderedDict[int, Row] = OrderedDict()  # clean rows read, oldest first
         self.dirty: dict[int, set[str]] = {}  # key -> fields changed
         self.new: set[int] = set()  # keys (negative) of rows not in the store yet

@@ -109,6 +109,13 @@ def _is_file(p: Path) -> bool:
         return False
 
 
+def _is_file_str(p: str) -> bool:
+    try:
+        return os.path.isfile(p)
+    except (OSError, ValueError):
+        return False
+
+
 def _same_file_key(p: Path) -> str:
     return os.path.normcase(os.path.realpath(p))
 
@@ -238,11 +245,26 @@ class Session:
     def resolve_image(self, i: int) -> Path:
         """The image file of item ``i``: a relative path resolves against the session
         file's folder (the working folder while the session has never been saved)."""
-        p = Path(self.items.image(self._check_index(i)))
-        if p.is_absolute():
+        return Path(self.image_path(i))
+
+    def image_paths(self) -> list[str]:
+        """Every item's :meth:`image_path`, in order (one pass: the window's list)."""
+        base = str(self.path.parent) if self.path is not None else os.getcwd()
+        isabs, join, norm = os.path.isabs, os.path.join, os.path.normpath
+        out = []
+        for i in range(len(self.items)):
+            p = self.items.image(i)
+            out.append(p if isabs(p) else norm(join(base, p)))
+        return out
+
+    def image_path(self, i: int) -> str:
+        """:meth:`resolve_image` as a string (os.path: a 100,000-photo list is not
+        100,000 ``Path`` objects)."""
+        p = self.items.image(self._check_index(i))
+        if os.path.isabs(p):
             return p
-        base = self.path.parent if self.path is not None else Path.cwd()
-        return Path(os.path.abspath(base / p))
+        base = str(self.path.parent) if self.path is not None else os.getcwd()
+        return os.path.abspath(os.path.join(base, p))
 
     def relocate(self, i: int, path: str | os.PathLike) -> SessionItem:
         """Point item ``i`` at its photo's new place (the photo moved): its clicks and
@@ -269,7 +291,7 @@ class Session:
 
     def missing_images(self) -> list[int]:
         """Indices of the items whose image file does not exist (moved or deleted)."""
-        return [i for i in range(len(self.items)) if not _is_file(self.resolve_image(i))]
+        return [i for i, p in enumerate(self.image_paths()) if not _is_file_str(p)]
 
     # --- edits ------------------------------------------------------------------------
     def remove(self, i: int) -> SessionItem:

@@ -228,6 +228,11 @@ class SessionStore:
         rows = self.con.execute(f"SELECT {cols} FROM photos ORDER BY pos, id")
         return [Summary(*r) for r in rows]
 
+    def summary_rows(self) -> Iterator[tuple]:
+        """:meth:`summaries` as plain tuples (:data:`SUMMARY_COLUMNS`), in order."""
+        cols = ", ".join(SUMMARY_COLUMNS)
+        return self.con.execute(f"SELECT {cols} FROM photos ORDER BY pos, id")
+
     def summary(self, key: int) -> Summary | None:
         cols = ", ".join(SUMMARY_COLUMNS)
         r = self.con.execute(f"SELECT {cols} FROM photos WHERE id=?", (key,)).fetchone()

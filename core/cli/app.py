@@ -12,9 +12,11 @@ def register(commands, bench) -> None:
         "open",
         help="start the application with photos or a session",
         description="Start the posetrace window. Images become a new session's photos; a "
-        ".json file is opened as a session.",
+        ".json file or a session store is opened as a session.",
     )
-    p.add_argument("files", nargs="*", help="photos (png, jpg, ...) or a session .json")
+    p.add_argument(
+        "files", nargs="*", help="photos (png, jpg, ...) or a session (.json, or a store)"
+    )
     p.add_argument("--model", help="prior .npz (default: the shipped prior)")
     p.set_defaults(func=cmd_open)
 
