@@ -40,7 +40,7 @@ BUTTONS = ("yes", "no", "save", "discard", "cancel", "ok")
 
 #: the file filters of the window's file dialogs
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
-SESSION_FILTER = "Sessions (*.json)"
+SESSION_FILTER = "Sessions (*.json *.ptsession)"
 JSON_FILTER = "JSON (*.json)"
 
 

@@ -59,6 +59,7 @@ from PySide6.QtWidgets import (
 from app.window import dialogs
 from app.window.constraints_panel import ConstraintsPanel
 from app.window.edit_commands import LIMB_KEYS, EditCommands
+from app.window.photo_list import PhotoList
 from app.window.photo_view import TOOL_HINTS, PhotoView
 from app.window.pose_feedback import PoseFeedback
 from app.window.posing_tools import install as install_posing_tools
@@ -436,6 +437,7 @@ class MainWindow(QMainWindow):
         self.addDockWidget(Qt.RightDockWidgetArea, d3)
         # photos of the session
         self.photos = QListWidget()
+        self.photo_list = PhotoList(self.photos)
         self.photos.currentRowChanged.connect(self.sessions.photo_row_changed)
         self.photos.setContextMenuPolicy(Qt.CustomContextMenu)
         self.photos.customContextMenuRequested.connect(self.sessions.photos_menu)

@@ -17,9 +17,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import Qt, QTimer
-from PySide6.QtGui import QColor, QImageReader
-from PySide6.QtWidgets import QListWidgetItem, QMenu, QStyle
+from PySide6.QtCore import QTimer
+from PySide6.QtGui import QImageReader
+from PySide6.QtWidgets import QMenu
 
 from app.window import dialogs
 from app.window.dialogs import IMAGE_FILTER, JSON_FILTER, SESSION_FILTER
@@ -281,33 +281,8 @@ class SessionController:
         self.refresh_title()
 
     def refresh_photos(self) -> None:
-        """The session's photos: ticked when posed, a dash when skipped, a warning
-        icon and colour when the image is missing (never ticked then)."""
-        photos = self.window.photos
-        photos.blockSignals(True)
-        photos.clear()
-        warn = self.window.style().standardIcon(QStyle.StandardPixmap.SP_MessageBoxWarning)
-        for i, it in enumerate(self.session.items):
-            name = Path(it.image).name
-            path = self.session.resolve_image(i)
-            if not _is_file(path):
-                what = "missing" if not _exists(path) else "not a file"
-                row = QListWidgetItem(warn, f"{name} ({what})")
-                row.setForeground(QColor(200, 60, 30))
-                row.setToolTip(
-                    f"{what}: {path}\nits clicks and pose are kept ({it.status}); "
-                    "File > Locate photo… points the session at its new place"
-                )
-                row.setData(Qt.UserRole, "missing")
-            else:
-                mark = {"posed": "✓ ", "skipped": "– "}.get(it.status, "")
-                row = QListWidgetItem(f"{mark}{name}")
-                row.setToolTip(f"{path}\n{it.status}")
-                row.setData(Qt.UserRole, it.status)
-            photos.addItem(row)
-        if self.workspace.index is not None:
-            photos.setCurrentRow(self.workspace.index)
-        photos.blockSignals(False)
+        """The session's photos in the Photos list (:mod:`app.window.photo_list`)."""
+        self.window.photo_list.refresh(self.session, self.workspace.index)
 
     def photos_menu(self, pos) -> None:
         """Right-click in the photo list: the photo under the mouse is opened first."""
@@ -438,7 +413,7 @@ class SessionController:
         """One BVH per posed photo of the session (File menu; also ``posetrace session
         export``)."""
         self.store_current()
-        if not any(it.status == "posed" for it in self.session.items):
+        if not self.session.progress()["posed"]:
             self.say(
                 "no posed photo to export yet: a photo is posed once 4 or more body "
                 "points are placed (or after Solve all photos)"
