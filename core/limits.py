@@ -28,6 +28,10 @@ MAX_COORDINATE = 1e6
 MAX_OFFSET = 10.0
 #: Largest magnitude of an entry of a stored pose vector (metres, radians).
 MAX_POSE_VALUE = 1e4
+#: Most constraints in one constraint set (a photo has tens; a sketch adds a few): past
+#: it the solver's per-constraint work (validation, compiling the problem) alone would
+#: outlast any time cap (20,000 point2d constraints took 13.6 s against a 5 s cap).
+MAX_CONSTRAINTS = 5_000
 #: Most photos in one JSON session (a JSON session is rewritten whole on every save).
 MAX_SESSION_ITEMS = 10_000
 #: Most photos in one session store (SQLite, one row per photo: a photo's update costs

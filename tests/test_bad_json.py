@@ -484,3 +484,27 @@ def test_every_reader_checks_format_and_version_the_same_way(tmp_path, case):
     with pytest.raises(error, match=r"is a JSON object, got list") as info:
         read(p)
     assert str(info.value).startswith(str(p))
+
+
+def test_a_set_of_too_many_constraints_is_refused_before_any_work(tmp_path):
+    """380,000 point2d constraints (54 MB, under the JSON limit) took one LM iteration of
+    66 s against --max-seconds 5: a set past MAX_CONSTRAINTS is refused on load, naming
+    the file and the field, and adding past it is refused too."""
+    from core.cli.main import main
+
+    cs = _cset()
+    d = cs.to_dict()
+    one = next(c for c in d["constraints"] if c["type"] == "point2d")
+    d["constraints"] = [dict(one, id=f"c{i}") for i in range(limits.MAX_CONSTRAINTS + 1)]
+    f = tmp_path / "many.json"
+    f.write_text(json.dumps(d))
+    with pytest.raises(ConstraintError, match=r"many\.json: field 'constraints': 5001 constraints"):
+        ConstraintSet.load(f, default_character())
+    assert main(["solve", str(f), "--max-seconds", "1"]) == 2
+    full = ConstraintSet.from_dict(
+        dict(d, constraints=d["constraints"][: limits.MAX_CONSTRAINTS]), default_character()
+    )
+    with pytest.raises(ConstraintError, match="5000 a set may hold"):
+        full.add(Point2D(point="head", target=(1.0, 2.0), camera=one["camera"]))
+    with pytest.raises(ConstraintError, match="5000 a set may hold"):
+        full.extend([Point2D(point="head", target=(1.0, 2.0), camera=one["camera"])])

@@ -526,9 +526,17 @@ class ConstraintSet:
         self.changed.emit(event, cid)
 
     # edits
+    def _room(self, n: int) -> None:
+        if len(self._items) + n > limits.MAX_CONSTRAINTS:
+            raise ConstraintError(
+                f"the constraint set holds {len(self._items)} constraints: {n} more would "
+                f"pass the {limits.MAX_CONSTRAINTS} a set may hold"
+            )
+
     def add(self, c: Constraint) -> str:
         if c.id in self._items:
             raise ConstraintError(f"{c.label}: id already used")
+        self._room(1)
         c.validate(self.character, self.cameras)
         self._items[c.id] = c
         self._bump("added", c.id)
@@ -541,6 +549,8 @@ class ConstraintSet:
         consensus pulls), not user input: not held to the input limits (a legal far
         target can put the solved joints beyond them), only their ids checked."""
         cs = list(cs)
+        if not derived:
+            self._room(len(cs))
         seen = set(self._items)
         for c in cs:
             if c.id in seen:
@@ -732,6 +742,11 @@ class ConstraintSet:
         raw = d.get("constraints", [])
         if not isinstance(raw, list):
             raise ConstraintError(f"{source}: field 'constraints' must be a list")
+        if len(raw) > limits.MAX_CONSTRAINTS:
+            raise ConstraintError(
+                f"{source}: field 'constraints': {len(raw)} constraints, more than the "
+                f"{limits.MAX_CONSTRAINTS} a set may hold"
+            )
         items = [constraint_from_dict(c, f"{source}: constraints[{i}]") for i, c in enumerate(raw)]
         for i, c in enumerate(items):
             try:
