@@ -331,14 +331,23 @@ def test_cli_new_import_solve_export(ch, tmp_path, capsys):
     # export: one BVH per posed item, read back
     s.update_item(2, pose=x, status="posed")  # sub/pose.png: the same stem as pose.jpg
     s.save()
-    code, out, err = _run(capsys, "session", "export", f, "-o", tmp_path / "bvh", "--unit", "m")
+    out_dir = tmp_path / "bvh"
+    code, out, err = _run(
+        capsys, "session", "export", f, "-o", out_dir, "--unit", "m", "--placement", "camera"
+    )
     assert code == 0, err
-    files = sorted(p.name for p in (tmp_path / "bvh").iterdir())
+    files = sorted(p.name for p in out_dir.iterdir())
     assert files == ["pose-2.bvh", "pose.bvh"]
-    m = read_bvh(tmp_path / "bvh" / "pose.bvh")
+    m = read_bvh(out_dir / "pose.bvh")
     assert m.num_frames == 1 and m.skeleton.num_joints == len(ch.joints)
     root = m.skeleton.names[0]
-    assert m.channel(root, "Yposition")[0] == pytest.approx(x[1], abs=1e-4)  # metres
+    assert m.channel(root, "Yposition")[0] == pytest.approx(x[1], abs=1e-4)  # metres, as solved
+    # by default on the floor over the origin (tests/test_export_placement.py reads it back)
+    code, out, err = _run(capsys, "session", "export", f, "-o", tmp_path / "floor", "--unit", "m")
+    assert code == 0, err
+    m = read_bvh(tmp_path / "floor" / "pose.bvh")
+    assert m.channel(root, "Xposition")[0] == pytest.approx(0.0, abs=1e-6)
+    assert m.channel(root, "Zposition")[0] == pytest.approx(0.0, abs=1e-6)
 
 
 def _posable_session(ch, tmp_path, n=3):
