@@ -31,6 +31,7 @@ limb the 2D points leave open; ``source="detect-depth"``, switch it off per bone
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import threading
@@ -116,13 +117,26 @@ def install_hint() -> str:
     )
 
 
+#: The BlazePose models a MediaPipe build must ship (paths inside its package).
+MODEL_FILES = (
+    "modules/pose_detection/pose_detection.tflite",
+    "modules/pose_landmark/pose_landmark_full.tflite",
+)
+
+
 def available() -> bool:
-    """Whether MediaPipe with the bundled BlazePose models is importable."""
+    """Whether MediaPipe with the bundled BlazePose models is installed, found without
+    importing it (the import took 3.4 to 9 s when the window asked this on opening); an
+    install that is there but does not import is told when Detect runs
+    (:class:`DetectError` from :meth:`BlazePose.detect`)."""
     try:
-        _model_root()
-    except DetectError:
+        spec = importlib.util.find_spec("mediapipe")
+    except (ImportError, ValueError):  # ValueError: a module object without a spec
         return False
-    return True
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    root = Path(next(iter(spec.submodule_search_locations)))
+    return all((root / rel).is_file() for rel in (*MODEL_FILES, "python/solution_base.py"))
 
 
 def _model_root() -> Path:
@@ -132,10 +146,7 @@ def _model_root() -> Path:
     except Exception as exc:  # ImportError, or a broken install raising anything
         raise DetectError(f"{install_hint()} ({type(exc).__name__}: {exc})") from None
     root = Path(mediapipe.__file__).parent
-    for rel in (
-        "modules/pose_detection/pose_detection.tflite",
-        "modules/pose_landmark/pose_landmark_full.tflite",
-    ):
+    for rel in MODEL_FILES:
         if not (root / rel).is_file():
             raise DetectError(
                 f"{root / rel}: missing; this mediapipe build ships no BlazePose model. "
