@@ -74,16 +74,16 @@ def _open(win, dialogs, *paths):
 def _click_photo(win, row: int) -> None:
     """A click on a photo in the Photos list."""
     vp = win.photos.viewport()
-    QTest.mouseClick(
-        vp, Qt.LeftButton, Qt.NoModifier, win.photos.visualItemRect(win.photos.item(row)).center()
-    )
+    rect = win.photos.visualRect(win.photos.model().index(row))
+    QTest.mouseClick(vp, Qt.LeftButton, Qt.NoModifier, rect.center())
     assert win.index == row
 
 
 def test_opening_a_photo_makes_a_session_item(win, photo):
     assert len(win.session.items) == 1 and win.index == 0
     assert win.posing.camera.width == 960 and win.posing.camera.height == 1280
-    assert win.photos.count() == 1 and "photo.png" in win.photos.item(0).text()
+    rows = win.photos.model()
+    assert rows.rowCount() == 1 and "photo.png" in rows.index(0).data()
 
 
 def test_dragging_a_joint_moves_it_and_undo_takes_it_back(win):

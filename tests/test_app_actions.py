@@ -263,9 +263,9 @@ def context_menu_openers(win: MainWindow) -> dict:
         out["clicked point (left wrist)"] = right_click_point("left_wrist")
     if any(c.kind == "fixed" and c.point == "left_toe" for c in p.cset):
         out["pinned point (left toe)"] = right_click_point("left_toe")
-    if win.photos.count():
+    if win.photos.model().rowCount():
         out["photo list"] = context_event(
-            win.photos, win.photos.visualItemRect(win.photos.item(0)).center()
+            win.photos, win.photos.visualRect(win.photos.model().index(0)).center()
         )
     tree = win.constraints
     if tree.topLevelItemCount():

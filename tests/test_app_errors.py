@@ -17,6 +17,7 @@ import pytest  # noqa: E402
 
 pytest.importorskip("pytestqt")
 from PySide6.QtCore import Qt  # noqa: E402
+from PySide6.QtGui import QColor  # noqa: E402
 
 from app.window.main_window import MainWindow  # noqa: E402
 from core.annotate.session import Session  # noqa: E402
@@ -113,11 +114,12 @@ def test_a_moved_photo_is_drawn_missing_and_located_again(tmp_path, qtbot, ch, p
     qtbot.addWidget(w)
     dialogs.answer("open_file", str(path))
     w.actions["open_session"].trigger()
-    row = w.photos.item(0)
-    assert "missing" in row.text() and "✓" not in row.text()  # posed, but not ticked
-    assert not row.icon().isNull() and "Locate photo" in row.toolTip()
-    assert row.foreground().color().red() > 150
-    assert "missing" in w.statusBar().currentMessage()
+    row = w.photos.model().index(0)
+    assert "missing" in row.data() and "✓" not in row.data()  # posed, but not ticked
+    assert not row.data(Qt.DecorationRole).isNull() and "Locate photo" in row.data(Qt.ToolTipRole)
+    assert QColor(row.data(Qt.ForegroundRole)).red() > 150
+    # the files are counted in the background once the session is shown
+    qtbot.waitUntil(lambda: "1 of 1 photo(s) missing" in w.statusBar().currentMessage())
     clicks = json.dumps(w.posing.cset.to_dict(), sort_keys=True)
     pose = w.posing.x.copy()
 
@@ -126,13 +128,14 @@ def test_a_moved_photo_is_drawn_missing_and_located_again(tmp_path, qtbot, ch, p
     dialogs.answer("open_file", str(wrong))
     w.actions["locate"].trigger()
     assert "100x100" in w.statusBar().currentMessage()
-    assert "missing" in w.photos.item(0).text()
+    assert "missing" in w.photos.model().index(0).data()
 
     dialogs.answer("open_file", str(moved))
     w.actions["locate"].trigger()
     assert w.session.resolve_image(0) == moved
-    row = w.photos.item(0)
-    assert row.text().startswith("✓ ") and "missing" not in row.text()
+    row = w.photos.model().index(0)
+    assert row.data().startswith("✓ ") and "missing" not in row.data()
+    assert row.data(Qt.DecorationRole) is None and row.data(Qt.ForegroundRole) is None
     assert json.dumps(w.posing.cset.to_dict(), sort_keys=True) == clicks
     assert np.array_equal(w.posing.x, pose)
     assert w.session.dirty
@@ -156,5 +159,5 @@ def test_a_session_photo_that_is_a_fifo_does_not_hang_the_window(tmp_path, qtbot
     w = MainWindow(ch, prior, Session.load(path, ch))
     qtbot.addWidget(w)
     assert w.index == 0 and "unreadable" in w.statusBar().currentMessage()
-    assert w.photos.item(0).data(Qt.UserRole) == "missing"
+    assert w.photos.model().index(0).data(Qt.UserRole) == "missing"
     w.stop_processes()

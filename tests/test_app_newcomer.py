@@ -95,7 +95,7 @@ def drag_joint(win, name: str, target) -> None:
 
 
 def click_row(widget, row: int) -> None:
-    rect = widget.visualItemRect(widget.item(row))
+    rect = widget.visualRect(widget.model().index(row))
     QTest.mouseClick(widget.viewport(), Qt.LeftButton, Qt.NoModifier, rect.center())
 
 

@@ -167,3 +167,103 @@ def bench_panel(moves: int = 100) -> dict:
     win.session.mark_saved()  # nothing to ask at exit
     win.stop_processes()
     return out
+
+
+#: Hard links made of one copy of the photo (ext4 allows 65,000 a file).
+LINKS_PER_FILE = 50_000
+
+
+def make_window_session(folder, n: int, missing_every: int = 1000):
+    """A store of ``n`` photos in ``folder`` for the window to open: each the shipped
+    mannequin photo (a hard link of it under its own name, ``photos/pNNNNNNN.jpg``) with
+    its 28 clicks and pose (:func:`core.evaluation.bench_session.template_item`); every
+    ``missing_every``-th photo (from the second) has no file, as moved photos have not."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    from core.body.skeleton import default_character
+    from core.evaluation.bench_session import template_item, write_store
+    from core.resources import resource_path
+
+    folder = Path(folder)
+    photos = folder / "photos"
+    photos.mkdir(parents=True, exist_ok=True)
+    sample = resource_path("photos/mannequin_kick.jpg")
+    for i in range(n):
+        if i % LINKS_PER_FILE == 0:  # a file system's links per file are limited (ext4: 65,000)
+            src = photos / f"source{i // LINKS_PER_FILE}.jpg"
+            shutil.copy(sample, src)
+        if missing_every and i % missing_every == 1:
+            continue
+        os.link(src, photos / f"p{i:07d}.jpg")
+    path = folder / f"s{n}.ptsession"
+    write_store(path, template_item(default_character()), n)
+    return path
+
+
+def open_window(session, code: str | None = None, screenshot: str | None = None) -> dict:
+    """One fresh process of the posetrace in source tree ``code`` (default: this one)
+    opening ``session`` in the window (:mod:`app.window.open_child`): its JSON."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    source = (Path(__file__).with_name("open_child.py")).read_text()
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", PYOPENGL_PLATFORM="egl")
+    if code:
+        env["PYTHONPATH"] = str(code)
+    cmd = [sys.executable, "-c", source, str(session)] + ([str(screenshot)] if screenshot else [])
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env, cwd=code)
+    if out.returncode != 0:
+        raise RuntimeError(f"window-open child failed: {out.stderr.strip()[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_window_open(
+    photos: int = 100_000,
+    repeats: int = 3,
+    baseline: str | None = None,
+    screenshot: str | None = None,
+    log=None,
+) -> dict:
+    """``posetrace bench window-open``: the window opening a generated store of
+    ``photos`` photos (:func:`make_window_session`) as ``posetrace open`` does, each run
+    a fresh process: medians of ``repeats`` of the time to build it and to its first
+    paint (the Photos list and the photo drawn), and the peak memory; ``baseline``: an
+    older source tree measured in the same run, runs interleaved (``baseline`` and
+    ``first_paint_ratio``: baseline / this)."""
+    import os
+    import tempfile
+
+    import numpy as np
+
+    keys = ("build_s", "first_paint_s", "rss_mb")
+    with tempfile.TemporaryDirectory(prefix="bench-window-open-") as tmp:
+        t = time.perf_counter()
+        path = make_window_session(tmp, photos)
+        made = time.perf_counter() - t
+        runs: dict[str, list[dict]] = {"this": [], "baseline": []}
+        for k in range(repeats):  # interleaved: the machine's load falls on both alike
+            for which in ("baseline", "this") if baseline else ("this",):
+                shot = screenshot if which == "this" and k == repeats - 1 else None
+                res = open_window(path, baseline if which == "baseline" else None, shot)
+                runs[which].append(res)
+                if log is not None:
+                    log(f"{which} {k + 1}/{repeats}: {res}")
+    med = {k: round(float(np.median([r[k] for r in runs["this"]])), 3) for k in keys}
+    out: dict = {"photos": photos, "window_first_paint_s": med["first_paint_s"]} | med
+    out["runs"] = runs["this"]
+    if baseline:
+        base = {k: round(float(np.median([r[k] for r in runs["baseline"]])), 3) for k in keys}
+        out["baseline"] = base | {"runs": runs["baseline"]}
+        out["first_paint_ratio"] = round(base["first_paint_s"] / max(med["first_paint_s"], 1e-9), 1)
+    out["conditions"] = {
+        "cores": os.cpu_count(),
+        "load_avg": [round(v, 2) for v in os.getloadavg()],
+        "session_build_s": round(made, 1),
+        "repeats": repeats,
+        "date": time.strftime("%Y-%m-%d"),
+    }
+    return out

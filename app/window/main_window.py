@@ -45,7 +45,7 @@ from PySide6.QtWidgets import (
     QDockWidget,
     QHBoxLayout,
     QLabel,
-    QListWidget,
+    QListView,
     QMainWindow,
     QMenu,
     QPushButton,
@@ -436,9 +436,10 @@ class MainWindow(QMainWindow):
         d3.setWidget(self.solver_panel)
         self.addDockWidget(Qt.RightDockWidgetArea, d3)
         # photos of the session
-        self.photos = QListWidget()
+        self.photos = QListView()  # a virtual list (app/window/photo_list.py)
         self.photo_list = PhotoList(self.photos)
-        self.photos.currentRowChanged.connect(self.sessions.photo_row_changed)
+        self.photo_list.row_chosen.connect(self.sessions.photo_row_changed)
+        self.photo_list.files_checked.connect(self.sessions.photos_checked)
         self.photos.setContextMenuPolicy(Qt.CustomContextMenu)
         self.photos.customContextMenuRequested.connect(self.sessions.photos_menu)
         d2 = QDockWidget("Photos", self)

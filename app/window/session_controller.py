@@ -136,9 +136,7 @@ class SessionController:
         w.view3d.frame(fit=True)
         if not ws.posing.hypotheses:  # e.g. solved in a batch: its alternatives, for Tab
             self.searches.start(adopt=False)
-        w.photos.blockSignals(True)
-        w.photos.setCurrentRow(i)
-        w.photos.blockSignals(False)
+        w.photo_list.set_current(i)
         self.refresh_title()
 
     def show_image(self) -> None:
@@ -286,16 +284,26 @@ class SessionController:
 
     def photos_menu(self, pos) -> None:
         """Right-click in the photo list: the photo under the mouse is opened first."""
-        photos = self.window.photos
-        item = photos.itemAt(pos)
-        if item is None:
+        photos = self.window.photo_list
+        row = photos.row_at(pos)
+        if row is None:
             return
-        self.select_photo(photos.row(item))
+        self.select_photo(row)
         menu = QMenu(self.window)
-        menu.setTitle(item.text())
+        menu.setTitle(photos.text(row))
         for k in ("locate", "skip", "remove_photo"):
             menu.addAction(self.window.actions[k])
-        dialogs.popup_menu(menu, photos.viewport().mapToGlobal(pos))
+        dialogs.popup_menu(menu, photos.view.viewport().mapToGlobal(pos))
+
+    def photos_checked(self, missing: int, n: int) -> None:
+        """The Photos list's background check of the session's files is done (opening
+        a session checks none: a 100,000-photo store opens without 100,000 stats)."""
+        if missing:
+            self.say(
+                f"{missing:,} of {n:,} photo(s) missing: marked in the Photos list "
+                "(File > Locate photo… points the session at a photo's new place)",
+                15_000,
+            )
 
     def refresh_title(self) -> None:
         s = self.session
@@ -348,12 +356,9 @@ class SessionController:
             self._refused(exc, "Cannot open")
             return
         self.set_session(s)
-        missing = s.missing_images()
-        self.say(
-            f"opened {path}: {len(s.items)} photo(s)"
-            + (f", {len(missing)} missing (File > Locate photo…)" if missing else ""),
-            15_000,
-        )
+        # missing photos: marked as their rows are shown, counted in the background
+        # (photos_checked)
+        self.say(f"opened {path}: {len(s.items):,} photo(s)", 15_000)
 
     def set_session(self, s: Session) -> None:
         """Show session ``s`` (the old one's Solve all stops; its late results are
