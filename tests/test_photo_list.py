@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("pytestqt")
 from PySide6.QtCore import Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
-from PySide6.QtWidgets import QApplication, QListView, QListWidget  # noqa: E402
+from PySide6.QtWidgets import QApplication, QListWidget, QTableWidget  # noqa: E402
 
 from app.window import photo_list  # noqa: E402
 from app.window.main_window import MainWindow  # noqa: E402
@@ -52,6 +52,22 @@ def big_store(tmp_path_factory, ch):
             for i in range(N)
         )
     return path, photos
+
+
+class ModelCalls:
+    """Qt's calls into the Photos list's model (``rowCount`` and ``data``)."""
+
+    def __init__(self, monkeypatch) -> None:
+        self.calls = 0
+        cls = photo_list.PhotoListModel
+        for name in ("rowCount", "data"):
+            real = getattr(cls, name)
+
+            def counted(model, *a, _real=real, **kw):
+                self.calls += 1
+                return _real(model, *a, **kw)
+
+            monkeypatch.setattr(cls, name, counted)
 
 
 class PhotoStats:
@@ -101,17 +117,21 @@ def test_a_large_store_opens_asking_only_about_the_photos_on_screen(
     path, photos = big_store
     monkeypatch.setattr(photo_list, "CHECK_DELAY_MS", 3_600_000)  # no background check
     stats = PhotoStats(monkeypatch, photos)
+    asked = ModelCalls(monkeypatch)
     w = _open(qtbot, ch, prior, dialogs, path)
     view, model = w.photos, w.photos.model()
-    # one model over the session: no list item per photo, rows of one measured size
-    assert isinstance(view, QListView) and not isinstance(view, QListWidget)
-    assert view.uniformItemSizes() and model.rowCount() == N == len(w.session.items)
+    # one model over the session, no list item per photo
+    assert isinstance(model, photo_list.PhotoListModel)
+    assert not isinstance(view, (QListWidget, QTableWidget))
+    assert model.rowCount() == N == len(w.session.items)
     assert w.index == 0 and view.currentIndex().row() == 0
-    shown = view.viewport().height() // max(view.sizeHintForRow(0), 1) + 1
+    shown = view.viewport().height() // view.rowHeight(0) + 1
     assert 10 < shown < 200
-    # the files of the rows on screen were asked about, and no others (but the last
-    # row's: Qt's layout of the list asks for it)
-    assert set(range(shown - 5)) <= stats.photos <= set(range(shown + 1)) | {N - 1}
+    # Qt asked the model about the rows on screen, not about every row (a QListView
+    # lays out all of them: two calls a row), and the files of those rows were asked
+    # about, no others
+    assert asked.calls < 40 * shown
+    assert set(range(shown - 5)) <= stats.photos <= set(range(shown + 1))
     assert len(stats.calls) < 3 * shown + 10
     assert _row(w, 0).data() == "p00000.jpg"
     assert _row(w, 1).data() == "p00001.jpg (missing)"
@@ -126,6 +146,7 @@ def test_a_large_store_opens_asking_only_about_the_photos_on_screen(
     view.viewport().repaint()
     assert w.index == N - 1 and view.currentIndex().row() == N - 1
     assert N - 1 in stats.photos and not any(1000 < p < N - 1000 for p in stats.photos)
+    assert asked.calls < 100 * shown
     assert len(stats.photos) < 2 * shown + 10
 
     # Skip marks its row; Remove takes it out, the rows after it are renumbered

@@ -45,7 +45,6 @@ from PySide6.QtWidgets import (
     QDockWidget,
     QHBoxLayout,
     QLabel,
-    QListView,
     QMainWindow,
     QMenu,
     QPushButton,
@@ -436,8 +435,8 @@ class MainWindow(QMainWindow):
         d3.setWidget(self.solver_panel)
         self.addDockWidget(Qt.RightDockWidgetArea, d3)
         # photos of the session
-        self.photos = QListView()  # a virtual list (app/window/photo_list.py)
-        self.photo_list = PhotoList(self.photos)
+        self.photo_list = PhotoList()  # a virtual list (app/window/photo_list.py)
+        self.photos = self.photo_list.view
         self.photo_list.row_chosen.connect(self.sessions.photo_row_changed)
         self.photo_list.files_checked.connect(self.sessions.photos_checked)
         self.photos.setContextMenuPolicy(Qt.CustomContextMenu)

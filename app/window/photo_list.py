@@ -2,10 +2,15 @@
 
 :class:`PhotoListModel` is a Qt model whose rows are the session's photos, read from
 their summaries (a store-backed session reads no constraint set to list its photos) when
-a row is shown, never all at once; the list (a ``QListView`` with uniform item sizes,
-so Qt does not measure the rows) asks only for the rows on screen. It follows the
-session's ``changed`` signal: a photo added, removed or updated is one row inserted,
-removed or redrawn, whatever the session's size.
+a row is shown, never all at once. It follows the session's ``changed`` signal: a photo
+added, removed or updated is one row inserted, removed or redrawn, whatever the
+session's size.
+
+The view is a one-column ``QTableView`` without headers or grid (it looks like a
+list): its rows all have one fixed height, so it places them without visiting them. A
+``QListView`` lays out every row, uniform item sizes or not, and again after every
+row inserted or removed: on 100,000 rows, 200,218 calls into the model and 0.85 to
+1.2 s, against 26 calls and 0.01 s for the table (offscreen, load 8).
 
 Whether a photo's file is there is checked when its row is first shown, and remembered
 (:class:`FileCheck`); the open photo's is checked again each time it is opened. After
@@ -25,7 +30,7 @@ from typing import Any
 
 from PySide6.QtCore import QAbstractListModel, QModelIndex, QObject, Qt, QTimer, Signal
 from PySide6.QtGui import QColor, QIcon
-from PySide6.QtWidgets import QListView, QStyle
+from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QStyle, QTableView
 
 from core.util.events import switch_model
 
@@ -144,8 +149,41 @@ class PhotoListModel(QAbstractListModel):
             self.dataChanged.emit(self.index(i), self.index(i))
 
 
+class ListTable(QTableView):
+    """A table whose Home and End go to the first and last row, as a list's do (a
+    table's go to the first and last column)."""
+
+    def moveCursor(self, action, modifiers):  # noqa: N802 - Qt's name
+        if action in (QAbstractItemView.MoveHome, QAbstractItemView.MoveEnd):
+            modifiers |= Qt.ControlModifier
+        return super().moveCursor(action, modifiers)
+
+
+def list_view() -> QTableView:
+    """A one-column table that looks and behaves as a list (the module docstring says
+    why not a ``QListView``): one row current and selected, rows of one fixed height,
+    names cut with an ellipsis."""
+    view = ListTable()
+    view.horizontalHeader().hide()
+    view.horizontalHeader().setStretchLastSection(True)
+    rows = view.verticalHeader()
+    rows.hide()
+    rows.setSectionResizeMode(QHeaderView.Fixed)  # no row measured
+    icon = view.style().pixelMetric(QStyle.PixelMetric.PM_SmallIconSize)
+    rows.setDefaultSectionSize(max(view.fontMetrics().height(), icon) + 6)
+    view.setShowGrid(False)
+    view.setWordWrap(False)
+    view.setTextElideMode(Qt.ElideRight)
+    view.setSelectionBehavior(QAbstractItemView.SelectRows)
+    view.setSelectionMode(QAbstractItemView.SingleSelection)
+    view.setEditTriggers(QAbstractItemView.NoEditTriggers)
+    view.setTabKeyNavigation(False)  # Tab leaves the list, as it leaves other lists
+    view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+    return view
+
+
 class PhotoList(QObject):
-    """The window's Photos list: ``view`` (a ``QListView``) showing a
+    """The window's Photos list: :attr:`view` (:func:`list_view`) showing a
     :class:`PhotoListModel`. ``row_chosen(row)``: a person moved the list's current row
     (a click, the arrow keys); ``files_checked(missing, photos)``: the background check
     of a session's files is done."""
@@ -153,12 +191,12 @@ class PhotoList(QObject):
     row_chosen = Signal(int)
     files_checked = Signal(int, int)
 
-    def __init__(self, view: QListView) -> None:
+    def __init__(self) -> None:
+        view = list_view()
         super().__init__(view)
         self.view = view
         self._warn: QIcon | None = None
         self.model = PhotoListModel(self._warn_icon, self)
-        view.setUniformItemSizes(True)  # one row measured, not 100,000
         view.setModel(self.model)
         view.selectionModel().currentRowChanged.connect(self._current_changed)
         self._quiet = 0
