@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 
 import cv2
 import numpy as np
@@ -233,6 +234,74 @@ def test_autosave_and_recovery(ch, photos, tmp_path):
     s.autosave()
     os.utime(auto, ns=(1, 1))
     assert not Session.has_recovery(f)
+
+
+def test_a_json_sessions_autosave_holds_only_its_edits_and_recovers_them(ch, tmp_path):
+    """The autosave of a JSON session is its edits against the file (photos named by
+    their place in it), not the session: recovered, it gives the edited session."""
+    folder = tmp_path / "photos"
+    paths = [_image(folder / f"p{i:02d}.png", 64, 48) for i in range(30)]
+    s = Session.new(ch)
+    s.add_images(paths[:25])
+    pose = [0.0] * ch.n_pose
+    for i in range(25):
+        s.update_item(i, pose=pose, status="posed", note=f"photo {i}")
+    f = s.save(tmp_path / "s.json")
+    whole = f.stat().st_size
+    auto = Session.autosave_path(f)
+    s.update_item(3, note="unsaved edit")
+    s.update_item(7, pose=[0.01] * ch.n_pose)
+    s.remove(10)
+    s.add_images(paths[25:27])
+    moved = tmp_path / "elsewhere" / "p05.png"
+    moved.parent.mkdir()
+    shutil.copy(paths[5], moved)
+    s.relocate(5, moved)
+    s.select(20)
+    assert s.autosave()
+    j = json.loads(auto.read_text())
+    assert j["format"] == "posetrace-session-journal" and j["removed"] == [10]
+    assert [r.get("key") for r in j["rows"]] == [3, 5, 7, None, None]
+    assert j["rows"][0]["fields"] == {"note": "unsaved edit"}
+    assert j["rows"][1]["fields"] == {"image": str(moved)}
+    assert auto.stat().st_size < whole / 3  # the edits, not the session
+    r = Session.recover(f, ch)
+    assert r.to_dict(tmp_path) == s.to_dict(tmp_path) and r.dirty and r.current == 20
+    # recovered and edited again: its autosave is still against the same file
+    r.update_item(0, note="after recovery")
+    assert r.autosave()
+    t = Session.recover(f, ch)
+    assert t.items[0].note == "after recovery" and t.to_dict(tmp_path) == r.to_dict(tmp_path)
+    t.save()
+    assert not auto.exists()
+    assert Session.load(f, ch).to_dict(tmp_path) == r.to_dict(tmp_path)
+
+
+def test_a_json_autosave_is_whole_after_a_move_and_refused_for_a_changed_file(ch, photos, tmp_path):
+    s, f = _saved(ch, photos, tmp_path)
+    auto = Session.autosave_path(f)
+    s.move(1, 0)  # not said by the photos' places in the file: the whole session
+    assert s.autosave()
+    assert json.loads(auto.read_text())["format"] == "posetrace-session"
+    r = Session.recover(f, ch)
+    assert [it.note for it in r.items] == ["second", "first"]
+    r.update_item(0, note="edited")  # recovered from a whole autosave: whole again
+    assert r.autosave() and json.loads(auto.read_text())["format"] == "posetrace-session"
+    # edits for the file as it was: refused once the file was written by someone else
+    s, f = _saved(ch, photos, tmp_path)
+    s.update_item(0, note="unsaved edit")
+    assert s.autosave()
+    other = Session.load(f, ch)
+    other.update_item(1, note="another process's")
+    other.save()
+    os.utime(auto)  # still newer than the file: offered
+    assert Session.has_recovery(f)
+    with pytest.raises(SessionError, match=r"s\.json\.autosave: its edits are for s\.json as it"):
+        Session.recover(f, ch)
+    assert auto.exists()  # kept: nothing lost
+    f.unlink()
+    with pytest.raises(SessionError, match=r"s\.json\.autosave: .* s\.json, which is gone"):
+        Session.recover(f, ch)
 
 
 def test_cli_refuses_to_overwrite_unsaved_work(ch, photos, tmp_path, capsys):

@@ -62,7 +62,46 @@ def summary_of(it: SessionItem) -> ItemSummary:
 
 
 class MemoryItems(list):
-    """A JSON session's photos: a plain list, with the accessors :class:`StoreItems` has."""
+    """A JSON session's photos: a plain list, with the accessors :class:`StoreItems` has.
+
+    It remembers the photos the file holds (:attr:`base`, in the file's order: a photo's
+    *key* is its place there) and which fields of which photos changed since the file
+    was read or written, so an autosave can write only those
+    (:meth:`core.annotate.session.Session.autosave`)."""
+
+    def __init__(self, items: Any = ()) -> None:
+        super().__init__(items)
+        self._pos: dict[int, int] | None = None
+        self.mark_clean()
+
+    def mark_clean(self) -> None:
+        """The photos as the file now holds them (just read or written)."""
+        #: the file's photos, in its order (held, so their ids stay theirs)
+        self.base: list[SessionItem] = list(self)
+        #: id(item) -> fields changed since
+        self.dirty: dict[int, set[str]] = {}
+        #: whether a photo was moved since (then an autosave is the whole session)
+        self.moved = False
+
+    def index_of(self, key: int) -> int | None:
+        """The index now of the photo ``key``-th in the file (None: removed since)."""
+        if isinstance(key, bool) or not isinstance(key, int) or not 0 <= key < len(self.base):
+            return None
+        if self._pos is None:
+            self._pos = {id(x): i for i, x in enumerate(self)}
+        return self._pos.get(id(self.base[key]))
+
+    def append(self, item: SessionItem) -> None:
+        self._pos = None
+        super().append(item)
+
+    def pop(self, i: int = -1) -> SessionItem:
+        self._pos = None
+        return super().pop(i)
+
+    def insert(self, i: int, item: SessionItem) -> None:
+        self._pos = None
+        super().insert(i, item)
 
     def status(self, i: int) -> str:
         return self[i].status
@@ -80,10 +119,16 @@ class MemoryItems(list):
         return 0
 
     def touch(self, i: int, fields: set[str]) -> None:
-        pass
+        """Item ``i`` (changed in place) has new ``fields``."""
+        if fields:
+            self.dirty.setdefault(id(self[i]), set()).update(fields)
 
     def move(self, i: int, j: int) -> None:
         self.insert(j, self.pop(i))
+        self.moved = True
+
+    def sort_by_position(self) -> None:
+        """(A JSON session's photos keep their order: nothing to sort.)"""
 
     @property
     def changed_rows(self) -> int:

@@ -154,6 +154,7 @@ class Session:
         self._saved_revision = 0
         self._autosaved_revision = 0
         self._owns_autosave = False  # the autosave file holds this object's work
+        self._base_file: tuple[int, int] | None = None  # the JSON file read or written
 
     # --- state ----------------------------------------------------------------------
     @classmethod
@@ -600,11 +601,12 @@ class Session:
             )
         d = self.to_dict(target.parent)
         atomic_write_text(target, json.dumps(d, indent=1) + "\n")
-        items = MemoryItems(self.items)
+        items = list(self.items)
         for it, di in zip(items, d["items"], strict=True):
             it.image = di["image"]
         self._close_store()
-        self.items = items
+        self.items = MemoryItems(items)  # what the file holds now
+        self._base_file = _file_stamp(target)
 
     def _write_store(self, target: Path) -> None:
         """The whole session as a new store at ``target`` (built beside it, then renamed
@@ -652,17 +654,20 @@ class Session:
     def autosave(self) -> bool:
         """Write the sibling autosave file (atomic) if there are edits since the last save
         or autosave; returns whether it wrote. A session that was never saved has no
-        file name to put an autosave beside: nothing is written (``False``). A
-        store-backed session's autosave holds only what changed since its last save
-        (:meth:`_journal`), so it costs the edits, not the session."""
+        file name to put an autosave beside: nothing is written (``False``). It holds
+        only what changed since the last save (:meth:`_journal`, for a JSON session
+        :meth:`_json_journal`), so it costs the edits, not the session (a JSON session
+        of 10,000 photos: 29.8 s and 79 MB whole at load 8, ``posetrace bench
+        window-open``'s notes in docs/sessions.md); after a move of a JSON session's
+        photos it is the whole session."""
         if self.path is None or not self.dirty or self._revision == self._autosaved_revision:
             return False
         from core.util.fileio import atomic_write_text
 
-        if self.store is not None:
-            d = self._journal()
+        d = self._journal() if self.store is not None else self._json_journal()
+        if d is not None:
             text = json.dumps(d, separators=(",", ":")) + "\n"
-        else:
+        else:  # the whole session
             text = json.dumps(self.to_dict(self.path.parent), indent=1) + "\n"
         atomic_write_text(self.autosave_path(self.path), text)
         self._autosaved_revision = self._revision
@@ -689,6 +694,45 @@ class Session:
         return {"format": JOURNAL_FORMAT, "version": 1, "removed": sorted(it.removed),
                 "rows": rows} | self._meta()  # fmt: skip
 
+    def _json_journal(self) -> dict | None:
+        """A JSON session's unsaved edits against its file, as :meth:`_journal` with
+        each photo named by its place in the file (``key``) and the file's size and
+        time (``base``: the edits are for that file only); None when they cannot be
+        said so (photos moved, or the session not read from or written to its file)."""
+        it = self.items
+        if it.moved or self._base_file is None:
+            return None
+        key_of = {id(x): k for k, x in enumerate(it.base)}
+        rows: list[dict] = []
+        kept: set[int] = set()
+        last, added = -1, False
+        for i, x in enumerate(it):
+            k = key_of.get(id(x))
+            if k is None:  # added since: appended when recovered
+                added = True
+                rows.append({"item": x.to_dict() | {"image": str(self.resolve_image(i))}})
+                continue
+            if added or k < last:
+                return None  # another order than the file's: not said by keys
+            last = k
+            kept.add(k)
+            fields = it.dirty.get(id(x))
+            if fields:
+                d = x.to_dict()
+                entry = {f: d[f] for f in sorted(fields)}
+                if "image" in entry:
+                    entry["image"] = str(self.resolve_image(i))
+                rows.append({"key": k, "fields": entry})
+        size, mtime = self._base_file
+        return {
+            "format": JOURNAL_FORMAT,
+            "version": 1,
+            # (a string: JSON numbers read here stay within 1e15, nanoseconds do not)
+            "base": {"size": size, "mtime_ns": str(mtime), "items": len(it.base)},
+            "removed": [k for k in range(len(it.base)) if k not in kept],
+            "rows": rows,
+        } | self._meta()
+
     @classmethod
     def has_recovery(cls, path: str | os.PathLike) -> bool:
         """Whether an autosave newer than the session file exists (the application did
@@ -711,10 +755,10 @@ class Session:
     def recover(cls, path: str | os.PathLike, ch=None) -> Session:
         """Load the autosave of ``path`` as the session ``path`` (dirty: saving writes
         ``path`` and removes the autosave). Errors name the autosave file."""
+        from core.util.fileio import read_json
+
         a = cls.autosave_path(path)
         if is_store(path):
-            from core.util.fileio import read_json
-
             s = cls.load(path, ch)
             try:
                 s._apply_journal(read_json(a, SessionError, "a session autosave"))
@@ -722,11 +766,47 @@ class Session:
                 s.close()
                 raise SessionError(f"{a}: {exc}") from None
         else:
-            s = cls.load(a, ch)
+            j = read_json(a, SessionError, "a session autosave")
+            if isinstance(j, Mapping) and j.get("format") == JOURNAL_FORMAT:
+                s = cls._recover_json(Path(path), a, j, ch)
+            else:  # the whole session (photos were moved, or an older posetrace's)
+                s = cls.load(a, ch)
+                s._base_file = None  # not the file at path: the next autosave is whole
         s.path = Path(os.path.abspath(path))
         s._revision = s._saved_revision + 1
         s._autosaved_revision = s._revision
         s._owns_autosave = True
+        return s
+
+    @classmethod
+    def _recover_json(cls, path: Path, a: Path, j: Mapping, ch=None) -> Session:
+        """The JSON session ``path`` with the edits of its autosave ``a`` (journal
+        ``j``), which must be for the file as it is (else :class:`SessionError`: the
+        file was written since, and the autosave is left alone)."""
+        base = j.get("base")
+        stamp = _file_stamp(path)
+        if stamp is None:
+            raise SessionError(
+                f"{a}: holds the unsaved edits of {path.name}, which is gone: put the "
+                "session file back to recover them"
+            )
+        if not isinstance(base, Mapping) or (base.get("size"), base.get("mtime_ns")) != (
+            stamp[0],
+            str(stamp[1]),
+        ):
+            raise SessionError(
+                f"{a}: its edits are for {path.name} as it was when they were made, and the "
+                "file was written since: open the session without recovering them"
+            )
+        s = cls.load(path, ch)
+        try:
+            if base.get("items") != len(s.items):
+                raise SessionError(
+                    f"base.items: {base.get('items')!r}, the file has {len(s.items)}"
+                )
+            s._apply_journal(j)
+        except SessionError as exc:
+            raise SessionError(f"{a}: {exc}") from None
         return s
 
     def _apply_journal(self, j: Any) -> None:
@@ -776,6 +856,7 @@ class Session:
         path = Path(path)
         if is_store(path):
             return cls._open_store(path, ch)
+        stamp = _file_stamp(path)
         d = read_json(path, SessionError, "a session")
         s = cls(ch)
         try:
@@ -783,6 +864,7 @@ class Session:
         except SessionError as exc:
             raise SessionError(f"{path}: {exc}") from None
         s.path = Path(os.path.abspath(path))
+        s._base_file = stamp
         return s
 
     @classmethod
@@ -950,6 +1032,15 @@ def _checked_proportions(prop: Any) -> Proportions | None:
         return None if prop is None else Proportions.from_dict(prop, "proportions")
     except ConstraintError as exc:
         raise SessionError(str(exc)) from None
+
+
+def _file_stamp(path: str | os.PathLike) -> tuple[int, int] | None:
+    """A file's size and modification time (what tells the file has been written)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_size, st.st_mtime_ns
 
 
 def _reason(exc: Exception, path: Path) -> str:
