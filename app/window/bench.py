@@ -1,10 +1,12 @@
-"""The window's benchmarks (``posetrace bench drag --window``, ``bench panel``): GUI-thread
-time per mouse move in the real window, offscreen, on the sample photo."""
+"""The window's benchmarks, offscreen: GUI-thread time per mouse move in the real window
+on the sample photo (``posetrace bench drag --window``, ``bench panel``), and the window
+opening a large session (``bench window-open``)."""
 
 from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 from core.evaluation.timing import timing_stats
 
@@ -221,44 +223,68 @@ def open_window(session, code: str | None = None, screenshot: str | None = None)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _medians(runs: list[dict], keys: tuple[str, ...]) -> dict:
+    import numpy as np
+
+    out = {k: round(float(np.median([r[k] for r in runs])), 4) for k in keys}
+    return out | {k: int(v) for k, v in out.items() if k.endswith("_bytes")}
+
+
+def _open_both(path, repeats, baseline, screenshot, log) -> dict:
+    """``path`` opened ``repeats`` times by this tree and by ``baseline`` (interleaved:
+    the machine's load falls on both alike): medians, runs, the ratios."""
+    keys = ("build_s", "first_paint_s", "autosave_s", "autosave_bytes", "rss_mb")
+    runs: dict[str, list[dict]] = {"this": [], "baseline": []}
+    for k in range(repeats):
+        for which in ("baseline", "this") if baseline else ("this",):
+            shot = screenshot if which == "this" and k == repeats - 1 else None
+            res = open_window(path, baseline if which == "baseline" else None, shot)
+            runs[which].append(res)
+            if log is not None:
+                log(f"{Path(path).name} {which} {k + 1}/{repeats}: {res}")
+    out = {"photos": runs["this"][0]["photos"]} | _medians(runs["this"], keys)
+    out["runs"] = runs["this"]
+    if baseline:
+        base = _medians(runs["baseline"], keys)
+        out["baseline"] = base | {"runs": runs["baseline"]}
+        out["first_paint_ratio"] = round(base["first_paint_s"] / max(out["first_paint_s"], 1e-9), 1)
+        out["autosave_ratio"] = round(base["autosave_s"] / max(out["autosave_s"], 1e-9), 1)
+    return out
+
+
 def bench_window_open(
     photos: int = 100_000,
     repeats: int = 3,
     baseline: str | None = None,
     screenshot: str | None = None,
+    json_photos: int = 0,
     log=None,
 ) -> dict:
     """``posetrace bench window-open``: the window opening a generated store of
     ``photos`` photos (:func:`make_window_session`) as ``posetrace open`` does, each run
-    a fresh process: medians of ``repeats`` of the time to build it and to its first
-    paint (the Photos list and the photo drawn), and the peak memory; ``baseline``: an
-    older source tree measured in the same run, runs interleaved (``baseline`` and
-    ``first_paint_ratio``: baseline / this)."""
+    a fresh process (:mod:`app.window.open_child`): medians of ``repeats`` runs of the
+    time to build the window and to its first paint (the Photos list and the photo
+    drawn), of its autosave after one edit of the open photo (seconds on the GUI thread,
+    and the file's bytes), and the peak memory. ``json_photos``: also the same photos'
+    first ``json_photos`` as a JSON session (``json``). ``baseline``: an older source tree
+    measured in the same run, runs interleaved (``baseline``, ``first_paint_ratio`` and
+    ``autosave_ratio``: baseline / this)."""
     import os
     import tempfile
 
-    import numpy as np
+    from core.body.skeleton import default_character
+    from core.evaluation.bench_session import template_item, write_json
 
-    keys = ("build_s", "first_paint_s", "rss_mb")
     with tempfile.TemporaryDirectory(prefix="bench-window-open-") as tmp:
         t = time.perf_counter()
         path = make_window_session(tmp, photos)
         made = time.perf_counter() - t
-        runs: dict[str, list[dict]] = {"this": [], "baseline": []}
-        for k in range(repeats):  # interleaved: the machine's load falls on both alike
-            for which in ("baseline", "this") if baseline else ("this",):
-                shot = screenshot if which == "this" and k == repeats - 1 else None
-                res = open_window(path, baseline if which == "baseline" else None, shot)
-                runs[which].append(res)
-                if log is not None:
-                    log(f"{which} {k + 1}/{repeats}: {res}")
-    med = {k: round(float(np.median([r[k] for r in runs["this"]])), 3) for k in keys}
-    out: dict = {"photos": photos, "window_first_paint_s": med["first_paint_s"]} | med
-    out["runs"] = runs["this"]
-    if baseline:
-        base = {k: round(float(np.median([r[k] for r in runs["baseline"]])), 3) for k in keys}
-        out["baseline"] = base | {"runs": runs["baseline"]}
-        out["first_paint_ratio"] = round(base["first_paint_s"] / max(med["first_paint_s"], 1e-9), 1)
+        out = _open_both(path, repeats, baseline, screenshot, log)
+        out["window_first_paint_s"] = out["first_paint_s"]
+        if json_photos:
+            js = Path(tmp) / f"s{json_photos}.json"
+            write_json(js, template_item(default_character()), min(json_photos, photos))
+            out["json"] = _open_both(js, repeats, baseline, None, log)
     out["conditions"] = {
         "cores": os.cpu_count(),
         "load_avg": [round(v, 2) for v in os.getloadavg()],

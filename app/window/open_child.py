@@ -1,11 +1,11 @@
 """The child process of ``posetrace bench window-open``: opens a session in the window as
-``posetrace open SESSION`` does (:func:`app.main.build_window`), offscreen, and prints
-JSON: how long the window took to be built and to be first painted, and the process's
-peak memory.
+``posetrace open SESSION`` does (``app.main.build_window``: the window built empty, the
+session opened in it, shown), offscreen, and prints JSON: how long the window took to be
+built and to be first painted, its autosave after one edit, the process's peak memory.
 
 Its source is run with ``python -c`` under the source tree being measured (this one, or
-an older one given as the bench's baseline), so it uses only what both have:
-``app.main.build_window``, the window's ``photos`` list and ``photo`` view.
+an older one given as the bench's baseline), so it uses only what both have: the
+window, its session commands, its ``photos`` list and ``photo`` view.
 
 Usage: ``python -c "$(cat open_child.py)" SESSION [SCREENSHOT.png]``.
 """
@@ -22,12 +22,13 @@ import time
 def main(argv: list[str]) -> dict:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    from argparse import Namespace
-
     from PySide6.QtCore import QEvent, QObject
     from PySide6.QtWidgets import QApplication
 
-    import app.main
+    from app.window.main_window import MainWindow
+    from core.body.skeleton import default_character
+    from core.prior import load_prior
+    from core.resources import DEFAULT_PRIOR, resource_path
 
     app_ = QApplication.instance() or QApplication(sys.argv[:1])
     painted: dict[str, float] = {}
@@ -45,11 +46,13 @@ def main(argv: list[str]) -> dict:
             return False
 
     t0 = time.perf_counter()
-    win = app.main.build_window(Namespace(files=[argv[0]], model=None))
+    win = MainWindow(default_character(), load_prior(resource_path(DEFAULT_PRIOR)))
+    win.sessions.open_session(argv[0])
+    win.show()
     built = time.perf_counter()
     watches = {"photos": PaintWatch("photos"), "photo": PaintWatch("photo")}
     # the paint events are posted by show() and delivered by the event loop, after
-    # build_window returned: the filters see them
+    # this: the filters see them
     win.photos.viewport().installEventFilter(watches["photos"])
     win.photo.viewport().installEventFilter(watches["photo"])
     end = time.perf_counter() + 600
@@ -57,22 +60,32 @@ def main(argv: list[str]) -> dict:
         app_.processEvents()
     app_.processEvents()  # the paint itself is done when the loop comes back
     shown = time.perf_counter()
-    model = win.photos.model()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if len(argv) > 1:
+        win.grab().save(argv[1])
+    # one edit of the open photo (a click moved), then the window's autosave
+    p = win.posing
+    p.set_point2d("left_wrist", p.landmark_pixels()["left_wrist"] + [5.0, -4.0])
+    t = time.perf_counter()
+    win.sessions.autosave()
+    autosave_s = time.perf_counter() - t
+    auto = win.session.autosave_path(win.session.path)
+    autosave_bytes = auto.stat().st_size
+    auto.unlink()  # the next run opens the session without a recovery to offer
     out = {
         "photos": len(win.session.items),
-        "list_rows": model.rowCount(),
+        "list_rows": win.photos.model().rowCount(),
         "build_s": round(built - t0, 3),
         "first_paint_s": round(shown - t0, 3),
         "painted": sorted(painted),
-        "rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "autosave_s": round(autosave_s, 4),
+        "autosave_bytes": autosave_bytes,
+        "rss_mb": round(rss, 1),
     }
-    if len(argv) > 1:
-        win.grab().save(argv[1])
     win.session.mark_saved()  # nothing to ask at exit
-    win.stop_processes()
+    win.close()  # its processes stopped, its renderers freed
     return out
 
 
 if __name__ == "__main__":
     print(json.dumps(main(sys.argv[1:])), flush=True)
-    os._exit(0)  # the window's processes are told to stop; no teardown timed or waited for
