@@ -170,7 +170,7 @@ def list_view() -> QTableView:
     rows.hide()
     rows.setSectionResizeMode(QHeaderView.Fixed)  # no row measured
     icon = view.style().pixelMetric(QStyle.PixelMetric.PM_SmallIconSize)
-    rows.setDefaultSectionSize(max(view.fontMetrics().height(), icon) + 6)
+    rows.setDefaultSectionSize(max(view.fontMetrics().height(), icon) + 4)
     view.setShowGrid(False)
     view.setWordWrap(False)
     view.setTextElideMode(Qt.ElideRight)
