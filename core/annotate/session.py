@@ -879,12 +879,21 @@ class Session:
             n = len(s.items)
             if n > MAX_STORE_ITEMS:
                 raise SessionError(f"{n:,} photos, more than the {MAX_STORE_ITEMS:,} a store holds")
+            statuses = set(STATUSES)
             for i, row in enumerate(s.items.rows):
+                sm = row.s
+                if (
+                    _short_plain_path(sm.image)
+                    and sm.status in statuses
+                    and isinstance(sm.note, str)
+                    and (sm.has_pose or sm.status != "posed")
+                ):
+                    continue  # the common case, checked without naming the photo
                 where = f"photo {row.key} (items[{i}])"
-                checked_image_path(row.s.image, f"{where}.image")
-                _checked_status(row.s.status, f"{where}.status")
-                _checked_note(row.s.note, f"{where}.note")
-                if row.s.status == "posed" and not row.s.has_pose:
+                checked_image_path(sm.image, f"{where}.image")
+                _checked_status(sm.status, f"{where}.status")
+                _checked_note(sm.note, f"{where}.note")
+                if sm.status == "posed" and not sm.has_pose:
                     raise SessionError(f"{where}.status: 'posed' needs a pose")
             meta = st.meta()
             cur = meta.get("current", 0)
@@ -1050,6 +1059,18 @@ def _reason(exc: Exception, path: Path) -> str:
         if msg.startswith(prefix):
             return msg[len(prefix) :]
     return msg
+
+
+def _short_plain_path(image: Any) -> bool:
+    """A path :func:`checked_image_path` accepts, told quickly: no longer than one file
+    name may be (so no part is longer either), no NUL (opening a 100,000-photo store
+    checks every photo's)."""
+    return (
+        type(image) is str
+        and 0 < len(image) <= MAX_NAME_BYTES
+        and "\0" not in image
+        and len(image.encode("utf-8", "surrogateescape")) <= MAX_NAME_BYTES
+    )
 
 
 def checked_image_path(image: Any, where: str) -> str:
