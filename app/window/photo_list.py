@@ -9,15 +9,17 @@ session's size.
 The view is a one-column ``QTableView`` without headers or grid (it looks like a
 list): its rows all have one fixed height, so it places them without visiting them. A
 ``QListView`` lays out every row, uniform item sizes or not, and again after every
-row inserted or removed: on 100,000 rows, 200,218 calls into the model and 0.85 to
-1.2 s, against 26 calls and 0.01 s for the table (offscreen, load 8).
+row inserted or removed: shown offscreen over one 100,000-row model, the list view
+made 200,218 calls into it and took 0.85 to 1.2 s, the table 26 calls and 0.01 s
+(load 8).
 
 Whether a photo's file is there is checked when its row is first shown, and remembered
 (:class:`FileCheck`); the open photo's is checked again each time it is opened. After
 a session is shown, the rest are checked in the background, in slices of
 :data:`CHECK_SLICE_MS` while the window is idle, and the window is told how many are
-missing (:attr:`PhotoList.files_checked`). Opening a 100,000-photo store went from
-60-90 s to first paint to (``posetrace bench window-open``, docs/sessions.md).
+missing (:attr:`PhotoList.files_checked`). With the MediaPipe import gone from the
+window's start, the first paint of a 100,000-photo store took 12.5 s instead of 20.3 s
+(``posetrace bench window-open``, docs/sessions.md).
 """
 
 from __future__ import annotations
@@ -235,12 +237,13 @@ class PhotoList(QObject):
                 self.model.set_session(session)
                 self._start_check()
             if current is not None:
-                self.model.recheck(current)
                 self.set_current(current)
 
     def set_current(self, i: int) -> None:
-        """Make row ``i`` the list's current row (shown; not a choice of photo)."""
+        """Make row ``i``, the photo being opened, the list's current row (shown; not
+        a choice of photo); its file is asked about again."""
         with self._quietly():
+            self.model.recheck(i)
             self.view.setCurrentIndex(self.model.index(i))
 
     def current_row(self) -> int:

@@ -657,9 +657,9 @@ class Session:
         file name to put an autosave beside: nothing is written (``False``). It holds
         only what changed since the last save (:meth:`_journal`, for a JSON session
         :meth:`_json_journal`), so it costs the edits, not the session (a JSON session
-        of 10,000 photos: 29.8 s and 79 MB whole at load 8, ``posetrace bench
-        window-open``'s notes in docs/sessions.md); after a move of a JSON session's
-        photos it is the whole session."""
+        of 10,000 photos written whole: 14.0 s and 82.9 MB in the window, ``posetrace
+        bench window-open``, docs/sessions.md); after a move of a JSON session's photos
+        it is the whole session."""
         if self.path is None or not self.dirty or self._revision == self._autosaved_revision:
             return False
         from core.util.fileio import atomic_write_text
