@@ -1,10 +1,12 @@
-"""The window's benchmarks (``posetrace bench drag --window``, ``bench panel``): GUI-thread
-time per mouse move in the real window, offscreen, on the sample photo."""
+"""The window's benchmarks, offscreen: GUI-thread time per mouse move in the real window
+on the sample photo (``posetrace bench drag --window``, ``bench panel``), and the window
+opening a large session (``bench window-open``)."""
 
 from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 from core.evaluation.timing import timing_stats
 
@@ -166,4 +168,128 @@ def bench_panel(moves: int = 100) -> dict:
     win.session.path = None
     win.session.mark_saved()  # nothing to ask at exit
     win.stop_processes()
+    return out
+
+
+#: Hard links made of one copy of the photo (ext4 allows 65,000 a file).
+LINKS_PER_FILE = 50_000
+
+
+def make_window_session(folder, n: int, missing_every: int = 1000):
+    """A store of ``n`` photos in ``folder`` for the window to open: each the shipped
+    mannequin photo (a hard link of it under its own name, ``photos/pNNNNNNN.jpg``) with
+    its 28 clicks and pose (:func:`core.evaluation.bench_session.template_item`); every
+    ``missing_every``-th photo (from the second) has no file, as moved photos have not."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    from core.body.skeleton import default_character
+    from core.evaluation.bench_session import template_item, write_store
+    from core.resources import resource_path
+
+    folder = Path(folder)
+    photos = folder / "photos"
+    photos.mkdir(parents=True, exist_ok=True)
+    sample = resource_path("photos/mannequin_kick.jpg")
+    for i in range(n):
+        if i % LINKS_PER_FILE == 0:  # a file system's links per file are limited (ext4: 65,000)
+            src = photos / f"source{i // LINKS_PER_FILE}.jpg"
+            shutil.copy(sample, src)
+        if missing_every and i % missing_every == 1:
+            continue
+        os.link(src, photos / f"p{i:07d}.jpg")
+    path = folder / f"s{n}.ptsession"
+    write_store(path, template_item(default_character()), n)
+    return path
+
+
+def open_window(session, code: str | None = None, screenshot: str | None = None) -> dict:
+    """One fresh process of the posetrace in source tree ``code`` (default: this one)
+    opening ``session`` in the window (:mod:`app.window.open_child`): its JSON."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    source = (Path(__file__).with_name("open_child.py")).read_text()
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", PYOPENGL_PLATFORM="egl")
+    if code:
+        env["PYTHONPATH"] = str(code)
+    cmd = [sys.executable, "-c", source, str(session)] + ([str(screenshot)] if screenshot else [])
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env, cwd=code)
+    if out.returncode != 0:
+        raise RuntimeError(f"window-open child failed: {out.stderr.strip()[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _medians(runs: list[dict], keys: tuple[str, ...]) -> dict:
+    import numpy as np
+
+    out = {k: round(float(np.median([r[k] for r in runs])), 4) for k in keys}
+    return out | {k: int(v) for k, v in out.items() if k.endswith("_bytes")}
+
+
+def _open_both(path, repeats, baseline, screenshot, log) -> dict:
+    """``path`` opened ``repeats`` times by this tree and by ``baseline`` (interleaved:
+    the machine's load falls on both alike): medians, runs, the ratios."""
+    keys = ("build_s", "first_paint_s", "autosave_s", "autosave_bytes", "rss_mb")
+    runs: dict[str, list[dict]] = {"this": [], "baseline": []}
+    for k in range(repeats):
+        for which in ("baseline", "this") if baseline else ("this",):
+            shot = screenshot if which == "this" and k == repeats - 1 else None
+            res = open_window(path, baseline if which == "baseline" else None, shot)
+            runs[which].append(res)
+            if log is not None:
+                log(f"{Path(path).name} {which} {k + 1}/{repeats}: {res}")
+    out = {"photos": runs["this"][0]["photos"]} | _medians(runs["this"], keys)
+    out["runs"] = runs["this"]
+    if baseline:
+        base = _medians(runs["baseline"], keys)
+        out["baseline"] = base | {"runs": runs["baseline"]}
+        out["first_paint_ratio"] = round(base["first_paint_s"] / max(out["first_paint_s"], 1e-9), 1)
+        out["autosave_ratio"] = round(base["autosave_s"] / max(out["autosave_s"], 1e-9), 1)
+    return out
+
+
+def bench_window_open(
+    photos: int = 100_000,
+    repeats: int = 3,
+    baseline: str | None = None,
+    screenshot: str | None = None,
+    json_photos: int = 0,
+    log=None,
+) -> dict:
+    """``posetrace bench window-open``: the window opening a generated store of
+    ``photos`` photos (:func:`make_window_session`) as ``posetrace open`` does, each run
+    a fresh process (:mod:`app.window.open_child`): medians of ``repeats`` runs of the
+    time to build the window and to its first paint (the Photos list and the photo
+    drawn), of its autosave after one edit of the open photo (seconds on the GUI thread,
+    and the file's bytes), and the peak memory. ``json_photos``: also the same photos'
+    first ``json_photos`` as a JSON session (``json``). ``baseline``: an older source tree
+    measured in the same run, runs interleaved (``baseline``, ``first_paint_ratio`` and
+    ``autosave_ratio``: baseline / this)."""
+    import os
+    import tempfile
+
+    from core.body.skeleton import default_character
+    from core.evaluation.bench_session import template_item, write_json
+
+    with tempfile.TemporaryDirectory(prefix="bench-window-open-") as tmp:
+        t = time.perf_counter()
+        path = make_window_session(tmp, photos)
+        made = time.perf_counter() - t
+        out = _open_both(path, repeats, baseline, screenshot, log)
+        out["window_first_paint_s"] = out["first_paint_s"]
+        if json_photos:
+            js = Path(tmp) / f"s{json_photos}.json"
+            write_json(js, template_item(default_character()), min(json_photos, photos))
+            out["json"] = _open_both(js, repeats, baseline, None, log)
+    out["conditions"] = {
+        "cores": os.cpu_count(),
+        "load_avg": [round(v, 2) for v in os.getloadavg()],
+        "session_build_s": round(made, 1),
+        "repeats": repeats,
+        "date": time.strftime("%Y-%m-%d"),
+    }
     return out
