@@ -417,3 +417,23 @@ def test_phone_photos_are_measured_upright(tmp_path):
     p = tmp_path / "phone.jpg"
     img.save(p, exif=exif)
     assert image_size(p) == (480, 640)
+
+
+def test_discarded_work_takes_only_its_own_autosave(ch, photos, tmp_path):
+    s, f = _saved(ch, photos, tmp_path)
+    auto = Session.autosave_path(f)
+    other = Session.load(f, ch)  # another process on the same file, with no autosave
+    s.update_item(0, note="unsaved edit")
+    assert s.autosave()
+    other.update_item(1, note="its own edit")
+    assert not other.discard_autosave() and auto.exists()  # not its file to drop
+    assert s.discard_autosave() and not auto.exists() and not Session.has_recovery(f)
+    assert not s.discard_autosave()  # nothing left
+    assert s.autosave() and auto.exists()  # kept open after all: autosaved again
+    # "No" to recovering it: dropped, not offered again; a file already gone is fine
+    assert Session.drop_recovery(f) and not Session.has_recovery(f)
+    assert not Session.drop_recovery(f)
+    s.update_item(0, note="again")
+    s.autosave()
+    r = Session.recover(f, ch)  # recovered work is the recovering object's to drop
+    assert r.discard_autosave() and not auto.exists()

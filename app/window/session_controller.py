@@ -362,11 +362,18 @@ class SessionController:
                     w,
                     "Recover unsaved work?",
                     f"{path} has unsaved changes from a session that did not close "
-                    "(its autosave is newer). Recover them?",
-                    ("yes", "no"),
+                    f"(its autosave, {Session.autosave_path(path).name}, is newer). "
+                    "Recover them? No opens the saved file and deletes the autosave.",
+                    ("yes", "no", "cancel"),
                 )
+                if ans == "cancel":  # closing the question drops nothing
+                    self.say(f"{path} not opened; its autosave is kept")
+                    return
                 if ans == "yes":
                     s = Session.recover(path, self.workspace.character)
+                else:  # dropped once the saved file is read: it is not offered again
+                    s = Session.load(path, self.workspace.character)
+                    w.guard(Session.drop_recovery, path)
             if s is None:
                 s = Session.load(path, self.workspace.character)
         except (PosetraceError, OSError) as exc:
@@ -404,7 +411,9 @@ class SessionController:
         / Discard / Cancel (the autosave keeps it meanwhile).  False: stay."""
         self.store_current()
         s = self.session
-        if not (s.dirty and s.items):
+        # an unsaved session with no photo has nothing to lose; a saved one emptied
+        # of its photos has (the removals)
+        if not (s.dirty and (s.items or s.path is not None)):
             return True
         name = s.path.name if s.path else "The session"
         ans = dialogs.question(
@@ -416,7 +425,10 @@ class SessionController:
         if ans == "cancel":
             self.say("kept open: the session is not saved")
             return False
-        return ans == "discard" or self.save_session()
+        if ans == "discard":  # its autosave goes with it: the next open offers nothing
+            self.window.guard(s.discard_autosave)
+            return True
+        return self.save_session()
 
     # ------------------------------------------------------------------ files in and out
     def export_bvh(self, path: str | None = None) -> None:

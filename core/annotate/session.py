@@ -27,7 +27,9 @@ missing image is not a load error (photos move, annotations must never be lost):
 Saves are atomic (:func:`core.util.fileio.atomic_write_text`). :meth:`Session.autosave`
 writes the sibling ``NAME.autosave`` (e.g. ``s.json.autosave``); after a crash
 :meth:`Session.has_recovery` says whether it is newer than the session file and
-:meth:`Session.recover` loads it.
+:meth:`Session.recover` loads it. Work the user discards (Discard on closing, No to
+recovering it) takes its autosave with it (:meth:`Session.discard_autosave`,
+:meth:`Session.drop_recovery`); only a crash leaves one behind.
 """
 
 from __future__ import annotations
@@ -562,6 +564,24 @@ class Session:
         self._owns_autosave = True
         return True
 
+    def discard_autosave(self) -> bool:
+        """The user discarded this session's unsaved work (Discard on closing it):
+        remove the autosave this object wrote or recovered, so the next open does not
+        offer work the user chose to drop; an autosave another process wrote is left
+        alone. Returns whether a file was removed. If the session stays open after all
+        (the next one failed to open), its next :meth:`autosave` writes it again."""
+        if self.path is None or not self._owns_autosave:
+            return False
+        self._owns_autosave = False
+        self._autosaved_revision = -1  # no revision is -1: the next autosave writes
+        return _unlink(self.autosave_path(self.path))
+
+    @classmethod
+    def drop_recovery(cls, path: str | os.PathLike) -> bool:
+        """The user declined to recover ``path``'s autosave ("No" to Recover): remove
+        it, so it is not offered again; returns whether a file was removed."""
+        return _unlink(cls.autosave_path(path))
+
     @classmethod
     def has_recovery(cls, path: str | os.PathLike) -> bool:
         """Whether an autosave newer than the session file exists (the application did
@@ -650,6 +670,17 @@ class Session:
         if item.status == "posed" and item.pose is None:
             raise SessionError(f"{where}.status: 'posed' needs a pose")
         return item
+
+
+def _unlink(p: Path) -> bool:
+    """Remove ``p``; whether it was there (a file already gone is not an error)."""
+    try:
+        p.unlink()
+    except FileNotFoundError:
+        return False
+    except OSError as exc:
+        raise SessionError(f"{p}: not removed ({exc.strerror or exc})") from None
+    return True
 
 
 def _reason(exc: Exception, path: Path) -> str:
