@@ -56,7 +56,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.window import dialogs
+from app.window import dialogs, settings
 from app.window.constraints_panel import ConstraintsPanel
 from app.window.edit_commands import LIMB_KEYS, EditCommands
 from app.window.photo_view import TOOL_HINTS, PhotoView
@@ -243,6 +243,7 @@ class MainWindow(QMainWindow):
             ("save_cons", "Save constraints…", ed.save_constraints, None, "Save this photo's constraints as JSON", None),
             ("export", "Export BVH…", ss.export_bvh, "Ctrl+E", "Export the pose on screen as BVH", SP.SP_DialogApplyButton),
             ("export_all", "Export all posed photos…", ss.export_all, "Ctrl+Shift+E", "One BVH per posed photo, into a folder", None),
+            ("export_camera", "Export in the photo camera's place", lambda: ss.set_export_placement(self.actions["export_camera"].isChecked()), None, "Exported BVH files keep the pose where the photo's camera sees it (off: standing on the floor over the origin, as Blender expects)", None),
             ("picture", "Save picture…", self.save_picture, "Ctrl+Shift+P", "A PNG: the photo with the skeleton drawn on it, and the 3D view beside it", SP.SP_DesktopIcon),
             ("quit", "Quit", self.close, "Ctrl+Q", "Close posetrace (asks to save unsaved work)", SP.SP_DialogCloseButton),
             ("undo", "Undo", ed.undo, "Ctrl+Z", "Undo the last edit", SP.SP_ArrowBack),
@@ -268,6 +269,8 @@ class MainWindow(QMainWindow):
         ):
             act(name, text, slot, keys, tip, icon)
         # fmt: on
+        self.actions["export_camera"].setCheckable(True)
+        self.actions["export_camera"].setChecked(settings.export_placement() == "camera")
 
         tools = QActionGroup(self)
         self.tool_actions: dict[str, QAction] = {}
@@ -349,6 +352,7 @@ class MainWindow(QMainWindow):
                 None,
                 "export",
                 "export_all",
+                "export_camera",
                 "picture",
                 None,
                 "quit",

@@ -21,7 +21,7 @@ from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QColor, QImageReader
 from PySide6.QtWidgets import QListWidgetItem, QMenu, QStyle
 
-from app.window import dialogs
+from app.window import dialogs, settings
 from app.window.dialogs import IMAGE_FILTER, JSON_FILTER, SESSION_FILTER
 from app.window.photo_view import TOOL_HINTS
 from app.window.search_scheduler import SearchScheduler, plan_batch
@@ -38,6 +38,11 @@ STORE_DELAY_MS = 400
 #: The autosave's period: an unsaved session loses at most this much work in a crash
 #: (only a session saved once has a file to autosave beside).
 AUTOSAVE_MS = 20_000
+#: what an export's placement means, in the status bar's words
+PLACEMENT_WORDS = {
+    "floor": "standing on the floor over the origin",
+    "camera": "in the photo camera's place",
+}
 
 
 class SessionController:
@@ -439,12 +444,13 @@ class SessionController:
             path = dialogs.save_file(self.window, "Export BVH", f"{stem}.bvh", "BVH (*.bvh)")
         if not path:
             return
+        placement = settings.export_placement()
         try:
-            self.workspace.posing.export_bvh(path)
+            self.workspace.posing.export_bvh(path, placement=placement)
         except (PosetraceError, OSError) as exc:
             self._refused(exc, "Not exported")
             return
-        self.say(f"exported {path}", 5000)
+        self.say(f"exported {path} ({PLACEMENT_WORDS[placement]})", 5000)
 
     def export_all(self, folder: str | None = None) -> list[Path]:
         """One BVH per posed photo of the session (File menu; also ``posetrace session
@@ -460,14 +466,25 @@ class SessionController:
             folder = dialogs.open_folder(self.window, "Export all posed photos to")
         if not folder:
             return []
+        placement = settings.export_placement()
         try:
-            written = self.session.export_bvhs(folder)
+            written = self.session.export_bvhs(folder, placement=placement)
         except (PosetraceError, OSError) as exc:
             self._refused(exc, "Not exported")
             return []
         n_left = len(self.session.items) - len(written)
-        self.say(f"exported {len(written)} BVH files to {folder} ({n_left} photos not posed)")
+        self.say(
+            f"exported {len(written)} BVH files to {folder}, {PLACEMENT_WORDS[placement]} "
+            f"({n_left} photos not posed)"
+        )
         return written
+
+    def set_export_placement(self, camera: bool) -> None:
+        """File > Export in the photo camera's place (remembered): where Export BVH and
+        Export all put the pose from now on."""
+        placement = "camera" if camera else "floor"
+        settings.set_export_placement(placement)
+        self.say(f"BVH exports from now on: {PLACEMENT_WORDS[placement]}")
 
     def import_keypoints(self, path: str | None = None) -> None:
         """Detector keypoints (COCO or OpenPose JSON, a file or a folder) become clicks
