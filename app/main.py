@@ -32,7 +32,7 @@ def build_window(args: argparse.Namespace | None = None):
     app.setApplicationName("posetrace")
     ch = default_character()
     prior = load_prior(Path(model) if model else resource_path(DEFAULT_PRIOR))
-    win = MainWindow(ch, prior)
+    win = MainWindow(ch, prior, remember_layout=True)  # its size and docks as left
     sessions = [f for f in files if f.lower().endswith(".json")]
     images = [f for f in files if not f.lower().endswith(".json")]
     if sessions:

@@ -103,6 +103,9 @@ class DialogScript:
         self._answers: list[tuple[str, str | None, object]] = []
         #: answers what no queued answer matches (a function of the Ask), if set
         self.auto = None
+        #: sees every dialog (menus aside) before it is answered, if set: e.g. a check
+        #: that the real dialog (``app.window.dialogs.build``) fits the screen
+        self.inspect = None
         #: set while pytest-qt closes the windows a test left open: their unsaved
         #: work is discarded (the test is over; nobody is there to answer)
         self.tearing_down = False
@@ -117,6 +120,8 @@ class DialogScript:
         from app.window.dialogs import Unanswered
 
         self.asked.append(ask)
+        if self.inspect is not None and ask.kind != "menu":
+            self.inspect(ask)
         for k, (kind, title, value) in enumerate(self._answers):
             if kind == ask.kind and (title is None or title in ask.title):
                 del self._answers[k]

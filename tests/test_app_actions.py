@@ -203,10 +203,29 @@ class QtWarnings:
         qInstallMessageHandler(self._old)
 
 
+def dialog_fits_the_screen(ask) -> None:
+    """The real dialog a person would get for ``ask`` (made by the seam, shown,
+    measured, closed) lies within the screen's work area and is no taller than 768
+    px: F1's was 1438 px high, its OK button off a 1080 px screen."""
+    from app.window import dialogs as seam
+
+    d = seam.build(ask)
+    d.show()
+    QApplication.processEvents()
+    try:
+        area, frame = d.screen().availableGeometry(), d.frameGeometry()
+        assert frame.height() <= 768 and area.contains(frame), (
+            f"the {ask.kind} dialog {ask.title!r} is {frame.width()}x{frame.height()} at "
+            f"{frame.x()},{frame.y()}: not within the screen's {area.width()}x{area.height()}"
+        )
+    finally:
+        d.close()
+        d.deleteLater()
+
+
 def make_window(qtbot, ch, prior) -> MainWindow:
-    w = MainWindow(ch, prior)
+    w = MainWindow(ch, prior)  # at its first size: within the screen
     qtbot.addWidget(w)
-    w.resize(1400, 900)
     w.show()
     qtbot.waitExposed(w)
     return w
@@ -351,6 +370,7 @@ def observable(before: dict, after: dict, msgs: list, asked: list, px: tuple) ->
 def test_every_action_does_something_observable(qtbot, ch, prior, tmp_path, dialogs, state):
     files = Files(tmp_path, ch, prior)
     dialogs.auto = answer_for(files)
+    dialogs.inspect = dialog_fits_the_screen  # every dialog an action opens
     win = make_window(qtbot, ch, prior)
     set_state(win, state, files)
     actions = reachable_actions(win, dialogs)

@@ -131,3 +131,103 @@ def test_every_menu_key_is_unique_and_shown_in_its_tooltip(win):
             seen[k] = a.text()
         if a.shortcuts() and a.toolTip():
             assert _keys(a)[0] in a.toolTip(), (a.text(), a.toolTip())
+
+
+def _run_real_dialog(qtbot, trigger, look, answers=None) -> dict:
+    """``trigger`` opens a real dialog (the ones ``answers`` gives no answer for are
+    the real Qt dialogs); ``look(dialog, seen)`` measures it while it waits for a
+    person, then it is closed. Returns ``seen``."""
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from app.window import dialog_widgets
+    from app.window import dialogs as seam
+
+    seen: dict = {}
+
+    def attempt(left=40):
+        d = QApplication.activeModalWidget()
+        if d is None:  # not up yet
+            if left:
+                QTimer.singleShot(100, lambda: attempt(left - 1))
+            return
+        try:
+            look(d, seen)
+        finally:
+            if d.isVisible():
+                d.reject()
+
+    def answer(ask):
+        given = answers(ask) if answers is not None else None
+        return given if given is not None else dialog_widgets.run(ask)
+
+    old = seam.answer_with(answer)
+    try:
+        QTimer.singleShot(100, attempt)
+        trigger()
+    finally:
+        seam.answer_with(old)
+    return seen
+
+
+def test_f1_fits_the_screen_and_starts_with_orbiting(win, qtbot):
+    """F1 as a person meets it: the real dialog within the screen's work area (a
+    768 px high one at most; offscreen's is 800x600), its OK button on the screen and
+    pressed by the mouse, and the 3D view's orbit drag told in the part shown without
+    scrolling (F1 was 500x1438 px, the orbit line near its bottom)."""
+    from PySide6.QtCore import Qt
+    from PySide6.QtWidgets import QAbstractButton, QTextBrowser
+
+    def look(d, seen):
+        area = d.screen().availableGeometry()
+        seen["fits"] = area.contains(d.frameGeometry()) and d.frameGeometry().height() <= 768
+        seen["size"] = (d.frameGeometry(), area)
+        (ok,) = [b for b in d.findChildren(QAbstractButton) if b.text().replace("&", "") == "OK"]
+        seen["ok_on_screen"] = area.contains(ok.mapToGlobal(ok.rect().center()))
+        text = d.findChildren(QTextBrowser)
+        if text:
+            cursor = text[0].document().find("orbit")
+            rect = text[0].cursorRect(cursor)
+            seen["orbit_shown"] = not cursor.isNull() and text[0].viewport().rect().contains(rect)
+        QTest.mouseClick(ok, Qt.LeftButton)
+        seen["closed_by_ok"] = not d.isVisible()
+
+    seen = _run_real_dialog(qtbot, win.actions["shortcuts"].trigger, look)
+    assert seen["fits"], seen["size"]
+    assert seen["ok_on_screen"] and seen["closed_by_ok"]
+    assert seen.get("orbit_shown"), "F1 does not show how to orbit the 3D view on opening"
+
+
+def test_the_help_tells_how_to_orbit_the_3d_view(win, dialogs):
+    win.actions["shortcuts"].trigger()
+    (ask,) = [a for a in dialogs.asked if a.kind == "information"]
+    keys_at = ask.text.index("<h3>Keys")
+    assert "orbit" in ask.text[:keys_at] and "drag" in ask.text[: ask.text.index("orbit")]
+    assert "orbit" in win.view3d.toolTip() and "drag" in win.view3d.toolTip()
+
+
+def test_a_long_message_scrolls_inside_a_dialog_that_fits(win, qtbot, tmp_path, dialogs):
+    """Opening 80 unreadable photos lists them all in a warning that fits the screen,
+    scrolled, its OK button on the screen."""
+    from PySide6.QtCore import Qt
+    from PySide6.QtWidgets import QAbstractButton, QTextBrowser
+
+    bad = []
+    for i in range(80):
+        p = tmp_path / f"broken_{i:02d}.png"
+        p.write_bytes(b"not an image")
+        bad.append(str(p))
+
+    def look(d, seen):
+        area = d.screen().availableGeometry()
+        seen["fits"] = area.contains(d.frameGeometry())
+        (text,) = d.findChildren(QTextBrowser)
+        seen["all_listed"] = all(Path(p).name in text.toPlainText() for p in bad)
+        seen["scrolls"] = text.verticalScrollBar().maximum() > 0
+        (ok,) = [b for b in d.findChildren(QAbstractButton) if b.text().replace("&", "") == "OK"]
+        seen["ok_on_screen"] = area.contains(ok.mapToGlobal(ok.rect().center()))
+        QTest.mouseClick(ok, Qt.LeftButton)
+
+    answers = {"open_files": bad}.get
+    seen = _run_real_dialog(qtbot, win.actions["open"].trigger, look, lambda a: answers(a.kind))
+    assert seen == {"fits": True, "all_listed": True, "scrolls": True, "ok_on_screen": True}

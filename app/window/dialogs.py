@@ -6,7 +6,9 @@ and it must be able to do so in one place.  :func:`answer_with` installs a funct
 that receives an :class:`Ask` and returns what the user would have answered (the
 tests' fixture does; see ``tests/conftest.py``); without one, the real Qt dialogs
 open.  Message dialogs (information, warning) need no answer: an answerer only sees
-them.
+them. The real dialogs are made by :mod:`app.window.dialog_widgets`, each no larger
+than the screen (a long message scrolls inside it); :func:`build` makes one without
+showing it, for a test to measure.
 
 Return values are plain Python: a path (``str``) or ``None`` for cancelled, a list of
 paths (empty: cancelled), a number / text / item or ``None``, and for questions the
@@ -75,10 +77,24 @@ def answer_with(fn: Callable[[Ask], Any] | None) -> Callable[[Ask], Any] | None:
     return old
 
 
-def _ask(ask: Ask, real: Callable[[], Any]) -> Any:
+def _ask(ask: Ask, real: Callable[[], Any] | None = None) -> Any:
+    """``ask`` answered by the answerer if one is installed, else by a person in the
+    real dialog (:func:`app.window.dialog_widgets.run`, or ``real``)."""
     if _answerer is not None:
         return _answerer(ask)
-    return real()
+    if real is not None:
+        return real()
+    from app.window.dialog_widgets import run
+
+    return run(ask)
+
+
+def build(ask: Ask) -> Any:
+    """The Qt dialog a person would see for ``ask`` (made, not shown): tests show it
+    to check that it fits the screen (:func:`app.window.dialog_widgets.build`)."""
+    from app.window.dialog_widgets import build as make
+
+    return make(ask)
 
 
 # --- files -------------------------------------------------------------------------------
@@ -86,50 +102,26 @@ def _ask(ask: Ask, real: Callable[[], Any]) -> Any:
 
 def open_files(parent: Any, title: str, file_filter: str, folder: str = "") -> list[str]:
     """Several existing files; [] when cancelled."""
-
-    def real() -> list[str]:
-        from PySide6.QtWidgets import QFileDialog
-
-        return list(QFileDialog.getOpenFileNames(parent, title, folder, file_filter)[0])
-
-    out = _ask(Ask("open_files", title, default=folder, options=file_filter, parent=parent), real)
+    out = _ask(Ask("open_files", title, default=folder, options=file_filter, parent=parent))
     return [str(p) for p in (out or [])]
 
 
 def open_file(parent: Any, title: str, file_filter: str, folder: str = "") -> str | None:
     """One existing file; None when cancelled."""
-
-    def real() -> str | None:
-        from PySide6.QtWidgets import QFileDialog
-
-        return QFileDialog.getOpenFileName(parent, title, folder, file_filter)[0] or None
-
-    out = _ask(Ask("open_file", title, default=folder, options=file_filter, parent=parent), real)
+    out = _ask(Ask("open_file", title, default=folder, options=file_filter, parent=parent))
     return str(out) if out else None
 
 
 def open_folder(parent: Any, title: str, folder: str = "") -> str | None:
     """An existing folder; None when cancelled."""
-
-    def real() -> str | None:
-        from PySide6.QtWidgets import QFileDialog
-
-        return QFileDialog.getExistingDirectory(parent, title, folder) or None
-
-    out = _ask(Ask("open_folder", title, default=folder, parent=parent), real)
+    out = _ask(Ask("open_folder", title, default=folder, parent=parent))
     return str(out) if out else None
 
 
 def save_file(parent: Any, title: str, suggested: str, file_filter: str) -> str | None:
     """A file to write; None when cancelled.  The suggested name's suffix is added
     when the user typed a name without one (``pose`` -> ``pose.bvh``)."""
-
-    def real() -> str | None:
-        from PySide6.QtWidgets import QFileDialog
-
-        return QFileDialog.getSaveFileName(parent, title, suggested, file_filter)[0] or None
-
-    out = _ask(Ask("save_file", title, default=suggested, options=file_filter, parent=parent), real)
+    out = _ask(Ask("save_file", title, default=suggested, options=file_filter, parent=parent))
     if not out:
         return None
     p, suffix = Path(str(out)), Path(suggested).suffix
@@ -142,13 +134,7 @@ def save_file(parent: Any, title: str, suggested: str, file_filter: str) -> str 
 
 
 def get_text(parent: Any, title: str, label: str, default: str = "") -> str | None:
-    def real() -> str | None:
-        from PySide6.QtWidgets import QInputDialog
-
-        text, ok = QInputDialog.getText(parent, title, label, text=default)
-        return text if ok else None
-
-    out = _ask(Ask("text", title, label, default=default, parent=parent), real)
+    out = _ask(Ask("text", title, label, default=default, parent=parent))
     return None if out is None else str(out)
 
 
@@ -163,16 +149,9 @@ def get_number(
 ) -> float | None:
     """A number in [minimum, maximum]; None when cancelled.  An answer outside the
     range is clamped, as the real spin box would."""
-
-    def real() -> float | None:
-        from PySide6.QtWidgets import QInputDialog
-
-        v, ok = QInputDialog.getDouble(parent, title, label, value, minimum, maximum, decimals)
-        return v if ok else None
-
     ask = Ask("number", title, label, default=value, extra=(minimum, maximum, decimals))
     ask.parent = parent
-    out = _ask(ask, real)
+    out = _ask(ask)
     if out is None:
         return None
     return float(min(max(float(out), minimum), maximum))
@@ -182,17 +161,8 @@ def get_item(
     parent: Any, title: str, label: str, items: Sequence[str], current: int = 0
 ) -> str | None:
     """One of ``items``; None when cancelled."""
-
-    def real() -> str | None:
-        from PySide6.QtWidgets import QInputDialog
-
-        item, ok = QInputDialog.getItem(parent, title, label, list(items), current, False)
-        return item if ok else None
-
     default = items[current] if items else None
-    out = _ask(
-        Ask("item", title, label, default=default, options=tuple(items), parent=parent), real
-    )
+    out = _ask(Ask("item", title, label, default=default, options=tuple(items), parent=parent))
     if out is not None and out not in items:
         raise ValueError(f"{title}: {out!r} is not one of {list(items)}")
     return out
@@ -213,56 +183,22 @@ def question(
     for b in buttons:
         if b not in BUTTONS:
             raise ValueError(f"unknown button {b!r} (known: {', '.join(BUTTONS)})")
-
-    def real() -> str:
-        from PySide6.QtWidgets import QMessageBox
-
-        names = {
-            "yes": QMessageBox.Yes,
-            "no": QMessageBox.No,
-            "save": QMessageBox.Save,
-            "discard": QMessageBox.Discard,
-            "cancel": QMessageBox.Cancel,
-            "ok": QMessageBox.Ok,
-        }
-        flags = names[buttons[0]]
-        for b in buttons[1:]:
-            flags |= names[b]
-        ans = QMessageBox.question(parent, title, text, flags, names[default or buttons[0]])
-        for b in buttons:
-            if ans == names[b]:
-                return b
-        return "cancel" if "cancel" in buttons else buttons[-1]
-
     ask = Ask("question", title, text, default=default or buttons[0], options=tuple(buttons))
     ask.parent = parent
-    out = _ask(ask, real)
+    out = _ask(ask)
     if out not in buttons:
         raise ValueError(f"{title}: answer {out!r} is not one of {list(buttons)}")
     return out
 
 
 def information(parent: Any, title: str, text: str) -> None:
-    """A message (rich text allowed: an HTML table shows as a table)."""
-
-    def real() -> None:
-        from PySide6.QtCore import Qt
-        from PySide6.QtWidgets import QMessageBox
-
-        box = QMessageBox(QMessageBox.Information, title, text, QMessageBox.Ok, parent)
-        box.setTextFormat(Qt.RichText if text.lstrip().startswith("<") else Qt.PlainText)
-        box.exec()
-
-    _ask(Ask("information", title, text, parent=parent), real)
+    """A message (rich text allowed: an HTML table shows as a table); a long one
+    scrolls inside a dialog that fits the screen."""
+    _ask(Ask("information", title, text, parent=parent))
 
 
 def warning(parent: Any, title: str, text: str) -> None:
-    def real() -> None:
-        from PySide6.QtWidgets import QMessageBox
-
-        QMessageBox.warning(parent, title, text)
-
-    _ask(Ask("warning", title, text, parent=parent), real)
+    _ask(Ask("warning", title, text, parent=parent))
 
 
 # --- context menus ---------------------------------------------------------------------------

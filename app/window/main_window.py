@@ -43,12 +43,14 @@ from PySide6.QtGui import (
 from PySide6.QtWidgets import (
     QComboBox,
     QDockWidget,
+    QFrame,
     QHBoxLayout,
     QLabel,
     QListWidget,
     QMainWindow,
     QMenu,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QStyle,
     QToolBar,
@@ -58,6 +60,7 @@ from PySide6.QtWidgets import (
 
 from app.window import dialogs, settings
 from app.window.constraints_panel import ConstraintsPanel
+from app.window.dialog_widgets import screen_area
 from app.window.edit_commands import LIMB_KEYS, EditCommands
 from app.window.photo_view import TOOL_HINTS, PhotoView
 from app.window.pose_feedback import PoseFeedback
@@ -74,6 +77,10 @@ from core.annotate.workspace import Workspace
 from core.body.skeleton import Character
 from core.errors import ConstraintError, PosetraceError
 
+#: the photo's narrowest (the docks give way first)
+PHOTO_MIN_WIDTH = 200
+#: the constraint list's and the solver panel's narrowest
+SIDE_MIN_WIDTH = 220
 #: what a tool's key selects (also the Tools menu's order)
 TOOL_KEYS = (
     ("drag", "Drag", "D"),
@@ -85,11 +92,30 @@ TOOL_KEYS = (
 )
 
 
+#: the first line of F1's help and the 3D view's tooltip: turning the view is what a
+#: newcomer looks for first (it was the 10th row of the mouse table, under the keys)
+ORBIT_HELP = (
+    "Turn the 3D view around the figure: drag in it with the left mouse button "
+    "(orbit). Right-drag or Shift+drag pans, the wheel zooms, a double-click frames "
+    "the figure again."
+)
+
+
 class MainWindow(QMainWindow):
     """posetrace's window (see the module docstring)."""
 
-    def __init__(self, ch: Character, prior: Any, session: Session | None = None) -> None:
+    def __init__(
+        self,
+        ch: Character,
+        prior: Any,
+        session: Session | None = None,
+        remember_layout: bool = False,
+    ) -> None:
+        """``remember_layout``: the window's size and docks are restored from the
+        user's settings, and saved there on closing (``posetrace``'s window; a
+        benchmark's or a picture tool's window leaves them alone)."""
         super().__init__()
+        self.remember_layout = remember_layout
         self.character = ch
         self.prior = prior
         self.workspace = Workspace(ch, prior, session)
@@ -114,10 +140,14 @@ class MainWindow(QMainWindow):
         self.photo.drag_move = self.drag_solver.move
         self.photo.on_landmark_menu = lambda *a: self.run(self.edits.landmark_menu, *a)
         self.view3d = View3D(self.posing)
+        self.view3d.setToolTip(ORBIT_HELP)
         split = QSplitter(Qt.Horizontal)
         split.addWidget(self.photo)
         split.addWidget(self.view3d)
         split.setSizes([700, 500])
+        split.setChildrenCollapsible(False)
+        # the docks give way before the photo does (at 800 px wide it was a 70 px strip)
+        self.photo.setMinimumWidth(PHOTO_MIN_WIDTH)
         self.setCentralWidget(split)
 
         self.limb_choice: str | None = None  # the Sketch limb tool's limb (None: guessed)
@@ -140,7 +170,10 @@ class MainWindow(QMainWindow):
         self.detect = DetectController(self)  # File > Detect keypoints (its own module)
         self._keys_in_tooltips()
         self.sessions.autosave_timer.start(AUTOSAVE_MS)
-        self.resize(1400, 860)
+        self.resize(settings.first_size(screen_area(self).size()))
+        self.size_docks()
+        if remember_layout:
+            settings.restore_layout(self)
         self.sessions.refresh_photos()
         self.sessions.refresh_title()
         self.statusBar().showMessage(
@@ -430,13 +463,20 @@ class MainWindow(QMainWindow):
         d = QDockWidget("Constraints", self)
         d.setObjectName("constraints_dock")
         d.setWidget(w)
-        w.setMinimumWidth(280)
+        w.setMinimumWidth(SIDE_MIN_WIDTH)
         self.addDockWidget(Qt.RightDockWidgetArea, d)
-        # the solver panel (pyqtgraph): energy terms and residual bars, live
+        # the solver panel (pyqtgraph): energy terms and residual bars, live; it
+        # scrolls when the dock is shorter than its rows need (their names never overlap)
         self.solver_panel = SolverPanel()
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QFrame.NoFrame)
+        scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        scroll.setWidget(self.solver_panel)
+        scroll.setMinimumWidth(SIDE_MIN_WIDTH)
         d3 = QDockWidget("Solver", self)
         d3.setObjectName("solver_dock")
-        d3.setWidget(self.solver_panel)
+        d3.setWidget(scroll)
         self.addDockWidget(Qt.RightDockWidgetArea, d3)
         # photos of the session
         self.photos = QListWidget()
@@ -447,9 +487,22 @@ class MainWindow(QMainWindow):
         d2.setObjectName("photos_dock")
         d2.setWidget(self.photos)
         self.addDockWidget(Qt.LeftDockWidgetArea, d2)
-        # the photo and the 3D view get the room: narrow side columns to start with
-        self.resizeDocks([d2, d, d3], [150, 380, 380], Qt.Horizontal)
-        self.resizeDocks([d, d3], [380, 480], Qt.Vertical)
+        self.docks = {"photos": d2, "constraints": d, "solver": d3}
+
+    def size_docks(self) -> None:
+        """The side columns' first widths, from the window's: the photo and the 3D view
+        get the room (at 1366 px, 135 and 350 px columns leave them 860 px)."""
+        width = self.width()
+        d = self.docks
+        left = int(min(max(0.10 * width, 110), 160))
+        right = int(min(max(0.26 * width, SIDE_MIN_WIDTH), 380))
+        self.resizeDocks(
+            [d["photos"], d["constraints"], d["solver"]], [left, right, right], Qt.Horizontal
+        )
+        column = max(self.height() - 100, 200)  # less the menu, tool and status bars
+        self.resizeDocks(
+            [d["constraints"], d["solver"]], [column * 4 // 9, column * 5 // 9], Qt.Vertical
+        )
 
     # ------------------------------------------------------------------ telling the user
     def guard(self, fn, *args, **kw):
@@ -574,9 +627,10 @@ class MainWindow(QMainWindow):
             f"<tr><td>{escape(w)}</td><td colspan=2>{escape(h)}</td></tr>" for w, h in MOUSE_HINTS
         )
         html = (
+            f"<p>{escape(ORBIT_HELP)}</p>"
+            f"<h3>Mouse</h3><table cellspacing=4>{mouse}</table>"
             "<h3>Keys</h3><table cellspacing=4><tr><th align=left>menu</th>"
             f"<th align=left>action</th><th align=left>key</th></tr>{keys}</table>"
-            f"<h3>Mouse</h3><table cellspacing=4>{mouse}</table>"
         )
         dialogs.information(self, "Keyboard shortcuts", html)
         self.say("keyboard shortcuts shown (F1)")
@@ -606,6 +660,8 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.sessions.autosave_timer.stop()
+        if self.remember_layout:
+            settings.save_layout(self)
         self.release_renderers()
         self.stop_processes()
         super().closeEvent(event)

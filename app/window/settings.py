@@ -1,6 +1,6 @@
 """What the window remembers between runs (QSettings, the platform's own place for an
 application's preferences): where exported BVH files stand, and the window's size, its
-docks and toolbar, and the split between the photo and the 3D view.
+docks and toolbar.
 
 Tests never touch the user's: ``tests/conftest.py`` points QSettings at a temporary
 folder of each test's own.
@@ -18,7 +18,6 @@ from PySide6.QtCore import QByteArray, QSettings, QSize
 EXPORT_PLACEMENT = "export/placement"
 GEOMETRY = "window/geometry"
 STATE = "window/state"
-SPLIT = "window/split"
 #: bumped when the docks or toolbars change, so an older saved layout is not applied
 #: to widgets it does not know (QMainWindow.restoreState refuses another version)
 STATE_VERSION = 1
@@ -48,21 +47,20 @@ def first_size(available: QSize) -> QSize:
     )
 
 
-def save_layout(window: Any, split: Any) -> None:
-    """The window's geometry, docks and toolbar state and the photo / 3D split."""
+def save_layout(window: Any) -> None:
+    """The window's geometry (size, place, maximized) and its docks' and toolbar's
+    state (where each is, its size, shown or hidden, floating)."""
     s = QSettings()
     s.setValue(GEOMETRY, window.saveGeometry())
     s.setValue(STATE, window.saveState(STATE_VERSION))
-    s.setValue(SPLIT, split.saveState())
 
 
-def restore_layout(window: Any, split: Any) -> bool:
+def restore_layout(window: Any) -> bool:
     """Put back what :func:`save_layout` kept; whether a saved geometry was applied
-    (False on a first start: the caller sizes the window)."""
+    (False on a first start: the caller sizes the window). Qt moves a geometry saved
+    on a larger or another screen onto this one."""
     s = QSettings()
-    geometry, state, parts = (s.value(k) for k in (GEOMETRY, STATE, SPLIT))
+    geometry, state = s.value(GEOMETRY), s.value(STATE)
     if isinstance(state, QByteArray):
         window.restoreState(state, STATE_VERSION)
-    if isinstance(parts, QByteArray):
-        split.restoreState(parts)
     return isinstance(geometry, QByteArray) and bool(window.restoreGeometry(geometry))

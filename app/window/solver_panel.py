@@ -12,10 +12,14 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtGui import QFontMetrics
-from PySide6.QtWidgets import QVBoxLayout, QWidget
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from core.solve.feedback import OK_RATIO, WARN_RATIO, Residual
 
+#: a row's height (its name in the 8 pt font, 11 px, with a gap) and a plot's axis
+#: and margins around its rows
+ROW_PX = 15
+PLOT_FRAME_PX = 40
 #: bars past this many sigmas are drawn at it (the label keeps the true value)
 RATIO_CAP = 10.0
 _BRUSHES = {
@@ -51,13 +55,23 @@ class SolverPanel(QWidget):
         pg.setConfigOptions(antialias=False, background="w", foreground="k")
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
+        lay.setSpacing(0)
         self.energy_plot = pg.PlotWidget()
         self.residual_plot = pg.PlotWidget()
+        self.energy_plot.setObjectName("energy")
+        self.residual_plot.setObjectName("residuals")
         for plot, title in (
             (self.energy_plot, "energy terms, % of the total"),
             (self.residual_plot, "|residual| / sigma, per constraint"),
         ):
-            plot.setTitle(title, size="9pt")
+            # the title above the plot, wrapped: as pyqtgraph's own title it set the
+            # plot's least width (a 270 px dock clipped the bars and the axis)
+            label = QLabel(title)
+            label.setAlignment(Qt.AlignCenter)
+            label.setWordWrap(True)
+            label.setFont(_small_font())
+            label.setStyleSheet("background: white; color: black;")
+            lay.addWidget(label)
             plot.setMenuEnabled(False)
             plot.setMouseEnabled(x=False, y=False)
             plot.hideButtons()
@@ -66,9 +80,12 @@ class SolverPanel(QWidget):
             left.setWidth(150)  # room for the names; the plots line up
             left.setStyle(tickFont=_small_font(), hideOverlappingLabels=False)  # every name
             plot.getAxis("bottom").setStyle(tickFont=_small_font())
+            plot.setMinimumWidth(200)  # not pyqtgraph's larger hint: the dock decides
             lay.addWidget(plot)
-        self.energy_plot.setFixedHeight(150)
-        self.setMinimumWidth(240)
+        self.residual_plot.getAxis("left").setTicks([[]])  # no rows, no numbers to crowd
+        self._fit_rows(self.energy_plot, 1)
+        self._fit_rows(self.residual_plot, 0)
+        self.setMinimumWidth(200)
         self.energy_plot.setXRange(0, 100, padding=0.02)
         self.residual_plot.setXRange(0, RATIO_CAP, padding=0.02)
         no_pen = pg.mkPen(None)
@@ -87,6 +104,17 @@ class SolverPanel(QWidget):
         self.shown: dict[str, tuple[float, str]] = {}
         self.shown_terms: dict[str, float] = {}
 
+    @staticmethod
+    def _fit_rows(plot, rows: int) -> None:
+        """Room for every row's name (they overlapped, smeared, in a short dock): the
+        energy plot as tall as its rows, the residual plot at least that tall (the
+        window's dock scrolls beyond)."""
+        need = PLOT_FRAME_PX + ROW_PX * max(rows, 2)
+        if plot.objectName() == "energy":
+            plot.setFixedHeight(need)
+        else:
+            plot.setMinimumHeight(need)
+
     def show_values(self, residuals: list[Residual], terms: dict[str, float]) -> None:
         """Move the bars to these residuals and energy terms."""
         names = tuple(r.name for r in residuals)
@@ -96,6 +124,7 @@ class SolverPanel(QWidget):
             ticks = [(i, fm.elidedText(n, Qt.ElideRight, 140)) for i, n in enumerate(names)]
             self.residual_plot.getAxis("left").setTicks([ticks])
             self.residual_plot.setYRange(-0.6, max(len(names), 1) - 0.4, padding=0)
+            self._fit_rows(self.residual_plot, len(names))
         ratio = np.array([r.ratio if np.isfinite(r.ratio) else RATIO_CAP for r in residuals])
         self._bars.setOpts(
             x0=np.zeros(len(residuals)),
@@ -111,6 +140,7 @@ class SolverPanel(QWidget):
             ticks = [(i, TERM_WORDS.get(k, k)) for i, k in enumerate(keys)]
             self.energy_plot.getAxis("left").setTicks([ticks])
             self.energy_plot.setYRange(-0.6, max(len(keys), 1) - 0.4, padding=0)
+            self._fit_rows(self.energy_plot, len(keys))
         vals = np.array([max(float(terms[k]), 0.0) for k in keys])
         total = float(vals.sum())
         share = 100.0 * vals / total if total > 0 else np.zeros(len(keys))
