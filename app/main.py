@@ -30,6 +30,7 @@ def build_window(args: argparse.Namespace | None = None):
     model = getattr(args, "model", None)
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("posetrace")
+    app.setOrganizationName("posetrace")  # its settings: ~/.config/posetrace/posetrace.conf
     ch = default_character()
     prior = load_prior(Path(model) if model else resource_path(DEFAULT_PRIOR))
     win = MainWindow(ch, prior, remember_layout=True)  # its size and docks as left
