@@ -31,6 +31,48 @@ def landmark_of(c: Point2D) -> str | None:
     return None
 
 
+#: The machine-made points (a detector's, imported keypoints) that are no landmark but
+#: stand for one, by their keypoint's name: a user's click on that landmark replaces
+#: them (the nose and the head pulled 11 px apart otherwise), as Detect and Import skip
+#: them beside a user's click (core.photo.detect.apply_to_set).
+STANDS_FOR = {"nose": "head", "neck": "neck"}
+
+#: The id prefixes of the machine-made points, by their source.
+MACHINE_IDS = {"detect": "det-", "keypoints": "kp-"}
+
+
+def keypoint_of(c: Point2D) -> str | None:
+    """The detector's or the importer's name of the keypoint a machine-made point is
+    (``det-left_wrist`` -> ``left_wrist``, ``kp-nose`` -> ``nose``), or None."""
+    prefix = MACHINE_IDS.get(c.source or "")
+    if prefix is None or not c.id.startswith(prefix):
+        return None
+    return c.id[len(prefix) :].rstrip("'")
+
+
+def stands_for(c: Point2D) -> str | None:
+    """The landmark a click is, or stands for: :func:`landmark_of`, else the landmark
+    of :data:`STANDS_FOR` (a detector's nose is the user's head)."""
+    name = landmark_of(c)
+    if name is not None:
+        return name
+    return STANDS_FOR.get(keypoint_of(c) or "")
+
+
+def rivals(cset: ConstraintSet, landmark: str, keep: str | None = None) -> list[str]:
+    """The machine-made clicks that stand for ``landmark`` (:func:`stands_for`), but for
+    ``keep``: what a user's click on it replaces."""
+    return [
+        c.id
+        for c in cset
+        if isinstance(c, Point2D)
+        and c.source in MACHINE_IDS
+        and c.id != keep
+        and c.camera == PHOTO
+        and stands_for(c) == landmark
+    ]
+
+
 def clicks_by_landmark(cset: ConstraintSet) -> dict[str, Point2D]:
     """The photo's clicks by landmark: the user's and imported detector keypoints (not
     those a sketch derived), enabled or not. Dragging one moves it, whichever made it."""

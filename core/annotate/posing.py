@@ -48,6 +48,7 @@ from core.annotate.clicks import (
     clicks,
     clicks_by_landmark,
     determined,
+    rivals,
     solved_status,
 )
 from core.annotate.hypotheses import alternatives, nearest, pose_distance, replaces
@@ -379,7 +380,10 @@ class Posing:
     def begin_drag(self, landmark: str | None = None, *, click: str | None = None) -> None:
         """Start dragging a body point (``landmark``), or an existing click by its id
         (``click``: e.g. a detector's neck, on a point that is no landmark); one undo
-        step for the whole drag.  A detector's keypoint becomes the user's click."""
+        step for the whole drag.  The dragged click is the user's and in use: a
+        detector's keypoint (an unsure one Detect left off included) becomes the user's
+        click, and the machine's points that stand for the same part (a detector's
+        nose for the head: :func:`core.annotate.clicks.rivals`) go."""
         if self._drag is not None:
             self.end_drag()
         if click is not None:
@@ -392,16 +396,28 @@ class Posing:
         else:
             raise ConstraintError(f"unknown body point {landmark!r}")
         before = self._snapshot()
+        edited = False
         if cid is None:
             uv = self.landmark_pixels()[landmark]
             cid = self.cset.add(Point2D(point=landmark, target=tuple(uv), camera=PHOTO))
-            self._touched()
-            self.changed.emit(Change.CONSTRAINTS)
+            edited = True
         elif self.cset[cid].source is not None:  # a detector keypoint the user corrects
             # it becomes the user's click, on the landmark the user sees (a detector's
-            # point may sit a few cm off it: core.photo.detect.MAPPING)
+            # point may sit a few cm off it: core.photo.detect.MAPPING), and in use: an
+            # unsure one Detect left off is what the user drags into place
             point = name if name in LANDMARKS else self.cset[cid].point
-            self.cset.update(cid, source=None, sigma=DEFAULT_SIGMA["point2d"], point=point)
+            self.cset.update(
+                cid, source=None, sigma=DEFAULT_SIGMA["point2d"], point=point, enabled=True
+            )
+            edited = True
+        elif not self.cset[cid].enabled:  # a click the user switched off, dragged again
+            self.cset.update(cid, enabled=True)
+            edited = True
+        if name in LANDMARKS:  # the user's click replaces the machine's for that part
+            for other in rivals(self.cset, name, keep=cid):
+                self.cset.remove(other)
+                edited = True
+        if edited:
             self._touched()
             self.changed.emit(Change.CONSTRAINTS)
         start = np.asarray(self.cset[cid].target, dtype=float).copy()

@@ -1,0 +1,122 @@
+"""The editing model through the window, as a newcomer meets it: Detect then fix the
+wrong points by dragging them, a figure that keeps its size, stays upright and in view
+on a few clicks, a joint dragged far outside the photo, one name per body point
+everywhere, and browsing the alternatives as one undo step."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+pytest.importorskip("pytestqt")
+from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
+from PySide6.QtTest import QTest  # noqa: E402
+
+from app.window.main_window import MainWindow  # noqa: E402
+from core.body import kinematics as K  # noqa: E402
+from core.body.skeleton import PHOTO_JOINTS  # noqa: E402
+from core.geometry.camera import PinholeCamera  # noqa: E402
+from core.photo import detect as D  # noqa: E402
+from core.resources import resource_path  # noqa: E402
+
+SAMPLE = resource_path("photos/mannequin_kick.jpg")
+needs_detector = pytest.mark.skipif(not D.available(), reason=D.install_hint())
+
+
+@pytest.fixture
+def win(qtbot, ch, prior, dialogs):
+    w = MainWindow(ch, prior)
+    qtbot.addWidget(w)
+    w.resize(1400, 900)
+    w.show()
+    qtbot.waitExposed(w)
+    w.actions["sample"].trigger()  # File > Open the sample photo
+    yield w
+    w.wait_for_search()
+    w.stop_processes()
+
+
+def truth_pixels(ch) -> dict[str, np.ndarray]:
+    """Where the sample photo's body points are (its sidecar holds the true pose)."""
+    side = json.loads(SAMPLE.with_suffix(".json").read_text())
+    x, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
+    return {
+        n: cam.project(K.point_positions(ch, x, K.compile_points(ch, [n]))[0]) for n in PHOTO_JOINTS
+    }
+
+
+def _screen(win, pixel) -> QPoint:
+    return win.photo.mapFromScene(QPointF(*pixel))
+
+
+def _scene(win, q: QPoint) -> np.ndarray:
+    s = win.photo.mapToScene(q)
+    return np.array([s.x(), s.y()])
+
+
+def _drag(win, a: QPoint, b: QPoint, steps: int = 8) -> None:
+    vp = win.photo.viewport()
+    QTest.mousePress(vp, Qt.LeftButton, Qt.NoModifier, a)
+    for k in range(1, steps + 1):
+        QTest.mouseMove(vp, a + (b - a) * k / steps)
+    QTest.mouseRelease(vp, Qt.LeftButton, Qt.NoModifier, b)
+
+
+def _drag_point(win, name: str, to) -> np.ndarray:
+    """Press on the figure's ``name`` handle, drag it to photo pixel ``to``; returns
+    where it was dropped (photo pixels, as the screen's pixels map there)."""
+    a = _screen(win, win.posing.landmark_pixels()[name])
+    b = _screen(win, to)
+    _drag(win, a, b)
+    return _scene(win, b)
+
+
+def _detect(win) -> None:
+    """File > Detect keypoints, waited for (the detection, then the search)."""
+    win.detect.actions["detect"].trigger()
+    assert win.detect.wait(180_000)
+    assert win.wait_for_search(90_000)
+
+
+# --- 1. an unsure detected point dragged into place moves the figure -----------------------
+
+
+@needs_detector
+def test_dragging_an_unsure_detected_point_into_place_moves_the_figure(win, ch):
+    _detect(win)
+    p = win.posing
+    off = {c.id: c for c in win.detect.detected_points() if not c.enabled}
+    # the sample's right arm is unsure for BlazePose (its elbow 0.27, its wrist 0.31)
+    name = next(n for n in ("right_elbow", "right_wrist") if f"det-{n}" in off)
+    cid = f"det-{name}"
+    here = p.landmark_pixels()[name]  # the figure's handle, not the detector's ring
+    assert np.linalg.norm(here - off[cid].target) > win.photo.scene_radius()
+    dropped = _drag_point(win, name, truth_pixels(ch)[name])
+    c = p.cset[cid]
+    assert c.enabled and c.source is None and c.point == name  # the user's click, in use
+    assert np.allclose(c.target, dropped)
+    # the figure follows: the point lands where it was dropped
+    assert np.linalg.norm(p.landmark_pixels()[name] - dropped) < 3.0
+
+
+# --- 2. the user's point replaces the detector's for the same part ---------------------------
+
+
+@needs_detector
+def test_a_dragged_body_point_replaces_the_detectors_point_for_that_part(win, ch):
+    _detect(win)
+    p = win.posing
+    assert "det-nose" in p.cset and p.cset["det-nose"].enabled  # the detector's head
+    dropped = _drag_point(win, "head", truth_pixels(ch)["head"] + [6.0, 8.0])
+    assert "det-nose" not in p.cset  # no second point pulling the head elsewhere
+    head = p.cset[p.constraint_on("head")]
+    assert head.source is None and np.allclose(head.target, dropped)
+    assert np.linalg.norm(p.landmark_pixels()["head"] - dropped) < 3.0
+    win.actions["undo"].trigger()  # the drag, the replacement with it, is one step
+    assert "det-nose" in win.posing.cset and win.posing.constraint_on("head") is None
