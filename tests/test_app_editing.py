@@ -120,3 +120,34 @@ def test_a_dragged_body_point_replaces_the_detectors_point_for_that_part(win, ch
     assert np.linalg.norm(p.landmark_pixels()["head"] - dropped) < 3.0
     win.actions["undo"].trigger()  # the drag, the replacement with it, is one step
     assert "det-nose" in win.posing.cset and win.posing.constraint_on("head") is None
+
+
+# --- 8. browsing the alternatives is one undo step -----------------------------------------
+
+
+def _clicked(win, ch) -> None:
+    """The sample's 14 joints clicked where they are, the search waited for."""
+    for n, uv in truth_pixels(ch).items():
+        win.posing.set_point2d(n, uv)
+    win.start_search()
+    assert win.wait_for_search(90_000)
+    QTest.qWait(50)
+
+
+def test_tabbing_through_the_alternatives_is_one_undo_step(win, ch):
+    _clicked(win, ch)
+    p = win.posing
+    assert len(p.hypotheses) >= 2
+    before, last_edit = p.x.copy(), p.undo_label()
+    win.photo.setFocus()
+    QTest.keyClick(win.photo, Qt.Key_Tab)
+    assert not np.allclose(p.x, before)  # another pose on screen
+    QTest.keyClick(win.photo, Qt.Key_Tab)
+    QTest.keyClick(win.photo, Qt.Key_Backtab)  # Shift+Tab
+    QTest.keyClick(win.photo, Qt.Key_Z, Qt.ControlModifier)  # Undo: the browsing, whole
+    assert np.allclose(win.posing.x, before)
+    assert win.posing.undo_label() == last_edit  # next: the last real edit
+    assert len(win.posing.hypotheses) >= 2  # still there to browse
+    QTest.keyClick(win.photo, Qt.Key_Z, Qt.ControlModifier)
+    assert len(win.posing.cset) == len(PHOTO_JOINTS) - 1  # the last click taken back
+    assert win.statusBar().currentMessage() == f"undone: {last_edit}"

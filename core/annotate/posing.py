@@ -127,6 +127,9 @@ DRAG_ITERATIONS = 8
 #: Joints this close (mean, metres) are the same pose (a pose read back from a file).
 SAME_POSE_M = 1e-4
 
+#: The undo step of browsing the alternatives (Tab, a thumbnail's click).
+BROWSE_LABEL = "alternative pose"
+
 
 @dataclass
 class _Drag:
@@ -166,7 +169,7 @@ class Posing:
         self.edits = 0
         #: emit(kind), kind a :class:`~core.annotate.changes.Change`
         self.changed = Signal()
-        #: what Undo and Redo go back and forth to (one step per edit, drag, Tab, reset)
+        #: what Undo and Redo go back and forth to (one step per edit, drag, browse, reset)
         self.history: UndoStack[Snapshot] = UndoStack()
         self._drag: _Drag | None = None
         self._drags = 0  # drags begun (DragRequest.drag)
@@ -180,6 +183,7 @@ class Posing:
         #: mirrors until another edit, another pose or the next search (_anchored)
         self._anchor: Anchor | None = None
         self._turned: str | None = None  # the joint a turn's solve leaves free
+        self._browsing = -1  # the edit count when the alternatives were last browsed
 
     @property
     def token(self) -> int:
@@ -818,11 +822,16 @@ class Posing:
         return True
 
     def cycle_hypothesis(self, step: int = 1) -> int:
-        """Show the next (or previous) alternative pose; returns its index."""
+        """Show the next (or previous) alternative pose; returns its index. A run of
+        them (no edit between) is one undo step."""
         if len(self.hypotheses) < 2:
             return self.hypothesis_index
         self.hypothesis_index = (self.hypothesis_index + step) % len(self.hypotheses)
-        self.history.push("alternative pose", self._snapshot())
+        # browsing is one undo step: Tabs with no edit between them continue it, so
+        # Undo goes back to the pose before the first, then takes back the last edit
+        again = self._browsing == self.edits and self.history.undo_label() == BROWSE_LABEL
+        self.history.push(BROWSE_LABEL, self._snapshot(), merge=again)
+        self._browsing = self.edits
         h = self.hypotheses[self.hypothesis_index]
         self.x = h.x.copy()
         self._anchor = Anchor.of(h.anchor)
