@@ -151,3 +151,52 @@ def test_tabbing_through_the_alternatives_is_one_undo_step(win, ch):
     QTest.keyClick(win.photo, Qt.Key_Z, Qt.ControlModifier)
     assert len(win.posing.cset) == len(PHOTO_JOINTS) - 1  # the last click taken back
     assert win.statusBar().currentMessage() == f"undone: {last_edit}"
+
+
+# --- 3. the figure keeps its size, stays upright and in view until the clicks pin it ---------
+
+
+def _figure(win) -> dict:
+    """What a person sees of the figure: its height over the photo's, the share of its
+    body points inside the photo, and how far its pelvis is turned from standing
+    upright (degrees between the pelvis's up axis and the standing pose's)."""
+    p = win.posing
+    uv = np.array(list(p.landmark_pixels().values()))
+    cam = p.camera
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+    W0 = K.world_transforms(p.character, p.x)[1][0]
+    Ws = K.world_transforms(p.character, p.standing_pose())[1][0]
+    tilt = np.degrees(np.arccos(np.clip(W0[:, 1] @ Ws[:, 1], -1.0, 1.0)))
+    return {"height": np.ptp(uv[:, 1]) / cam.height, "inside": inside.mean(), "tilt": tilt}
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_one_to_three_clicks_keep_the_figure_plausible_and_in_view(win, seed):
+    """Body points dragged to random places of the photo, one after the other (on the
+    code before, three of them made the figure 10^5 times the photo's height)."""
+    rng = np.random.default_rng(seed)
+    cam = win.posing.camera
+    standing = _figure(win)
+    assert 0.6 < standing["height"] < 0.9 and standing["inside"] == 1.0
+    for k, name in enumerate(rng.choice(PHOTO_JOINTS, 3, replace=False), start=1):
+        _drag_point(win, name, rng.uniform([0, 0], [cam.width, cam.height]))
+        assert len(win.posing.clicks()) == k
+        seen = _figure(win)
+        assert 0.4 < seen["height"] / standing["height"] < 1.5, (k, seen)
+        assert seen["tilt"] < 3.0, (k, seen)
+        assert seen["inside"] >= 0.25, (k, seen)
+    # Edit > Clear constraints: the figure stands again, whole in the photo
+    win.actions["clear"].trigger()
+    assert len(win.posing.cset) == 0
+    seen = _figure(win)
+    assert seen["inside"] == 1.0 and abs(seen["height"] - standing["height"]) < 1e-6
+    win.actions["undo"].trigger()  # the clicks and the pose they made come back
+    assert len(win.posing.clicks()) == 3
+
+
+def test_clearing_a_figure_dragged_off_the_photo_brings_it_back(win, ch):
+    _clicked(win, ch)
+    _drag_point(win, "pelvis", win.posing.landmark_pixels()["pelvis"] + [0.0, 2500.0])
+    win.actions["clear"].trigger()
+    seen = _figure(win)
+    assert seen["inside"] == 1.0 and seen["tilt"] < 1e-6

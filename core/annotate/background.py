@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from core.annotate.anchor import unanchored
+from core.annotate.anchor import ANCHOR_ID
+from core.annotate.placement import HOLD_ID
 from core.body.skeleton import Character
 from core.errors import ConstraintError
 from core.solve import sketch as sk
@@ -51,8 +52,10 @@ class DragRequest:
     options: SolveOptions
     owner: int
     drag: int  # which drag of that photo (an answer never lands on a later drag)
-    #: the constraints carry the consensus's anchor (:mod:`core.annotate.anchor`):
-    #: :func:`drag_solve` scores the answer's energy on the user's own set
+    #: the constraints carry the program's own pulls (the consensus's anchor,
+    #: :mod:`core.annotate.anchor`; the placement held on few clicks,
+    #: :mod:`core.annotate.placement`): :func:`drag_solve` scores the answer's energy on
+    #: the user's own set (:func:`users_own`)
     anchored: bool = False
 
 
@@ -80,9 +83,22 @@ def drag_solve(ch: Character, prior: Any, request: DragRequest) -> SolveResult:
     sk.rederive_sketches(cset)
     res = solve_or_say(solver, cset, request.x)
     if request.anchored:  # the energy shown is the user's set's, not the anchor's
-        energy, terms = solver.energy(unanchored(cset), res.x, res.proportions)
+        energy, terms = solver.energy(users_own(cset), res.x, res.proportions)
         res = replace(res, energy=energy, energies=terms)
     return res
+
+
+#: The id prefixes of the program's own pulls a solve's copy of a set may carry.
+OWN_PULLS = (ANCHOR_ID, HOLD_ID)
+
+
+def users_own(cset: ConstraintSet) -> ConstraintSet:
+    """``cset`` without the program's own pulls (:data:`OWN_PULLS`; in place, returned):
+    the user's set, whose energy is shown."""
+    for c in list(cset):
+        if c.id.startswith(OWN_PULLS):
+            cset.remove(c.id)
+    return cset
 
 
 def solve_or_say(

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from core.annotate import mirroring
+from core.annotate import mirroring, placement
 from core.annotate.anchor import Anchor, Grip
 from core.annotate.background import DragRequest, SearchRequest, solve_or_say
 from core.annotate.changes import Change
@@ -480,7 +480,7 @@ class Posing:
         :func:`core.annotate.background.drag_solve` (None: no drag, or nothing to solve)."""
         if self._drag is None or not self.cset.enabled():
             return None
-        cset = self._anchored()
+        cset = self._solve_set()
         return DragRequest(
             cset.to_dict(),
             self.x.copy(),
@@ -637,8 +637,17 @@ class Posing:
         self.changed.emit(Change.CAMERA)
 
     def clear(self) -> None:
-        self._edit("clear", self.cset.clear, solve=False)
+        """Remove every constraint; the figure stands again where a new photo has it
+        (what was left by the clicks could be anywhere, off the photo included). One
+        undoable step, the pose with it."""
+
+        def do() -> None:
+            self.cset.clear()
+            self.x = self.standing_pose()
+
+        self._edit("clear", do, solve=False)
         self.result = None
+        self.changed.emit(Change.POSE)
 
     def reset_pose(self) -> None:
         """Back to the standing pose (the constraints stay)."""
@@ -661,12 +670,33 @@ class Posing:
             return None
         if cold:
             self._anchor = None  # a pose from scratch is no longer the consensus
-        cset = self.cset if cold else self._anchored()
-        res = solve_or_say(self.solver, cset, None if cold else self.x)
+        cset = self._solve_set(cold)
+        full = self.solver.options
+        if not determined(self.cset):  # the figure's size is held with its placement
+            self.solver.options = replace(full, fit_proportions=False)
+        try:
+            res = solve_or_say(self.solver, cset, None if cold else self.x)
+        finally:
+            self.solver.options = full
         if cset is not self.cset:
             res = self._scored(res)
         self._adopt(res)
         return res
+
+    def _solve_set(self, cold: bool = False) -> ConstraintSet:
+        """The set a solve uses: the user's own; while a consensus is on screen (warm),
+        a copy with its anchor (:meth:`_anchored`); while the clicks do not pin the
+        figure down, a copy with its depth and orientation held
+        (:func:`core.annotate.placement.held`, which says why), the pose on screen
+        first placed where they hold it (:func:`core.annotate.placement.placed`)."""
+        cset = self.cset if cold else self._anchored()
+        if determined(self.cset):
+            return cset
+        x = placement.placed(self.character, self.cset, self.x, self.standing_pose(), PHOTO)
+        if not np.array_equal(x, self.x):  # the figure stands where it is held
+            self.x = x
+            self.changed.emit(Change.POSE)
+        return placement.held(self.character, cset, self.x, PHOTO)
 
     def _grip(self) -> Grip:
         """What the user moves by hand now: the dragged click's joint and how far the

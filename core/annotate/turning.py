@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from core.annotate.joints import below, joint_label
+from core.annotate.placement import HOLD_ID
 from core.body import kinematics as K
 from core.body.joint_fit import fit_coordinates
 from core.body.skeleton import Character
@@ -82,8 +83,8 @@ def pelvis_held(ch: Character, cset: ConstraintSet, x: np.ndarray) -> Constraint
         if not c.enabled:
             held.remove(c.id)
     pelvis = K.point_positions(ch, x, K.compile_points(ch, ["pelvis"]))[0]
-    held.add(Fixed(point="pelvis", target=pelvis, id="hold-pelvis"))
+    held.add(Fixed(point="pelvis", target=pelvis, id=HOLD_ID + "pelvis"))
     if not any(isinstance(c, Orientation3D) and c.joint_index(ch) == 0 for c in held):
         W0 = K.world_transforms(ch, x)[1][0]
-        held.add(Orientation3D(joint="root", rotation=W0, id="hold-root"))
+        held.add(Orientation3D(joint="root", rotation=W0, id=HOLD_ID + "root"))
     return held
