@@ -200,3 +200,41 @@ def test_clearing_a_figure_dragged_off_the_photo_brings_it_back(win, ch):
     win.actions["clear"].trigger()
     seen = _figure(win)
     assert seen["inside"] == 1.0 and seen["tilt"] < 1e-6
+
+
+# --- 4. a joint dragged far outside the photo --------------------------------------------------
+
+
+def _levels(win, but: str) -> dict[str, int]:
+    """How many constraints the Constraints list shows ok, warn and bad, but ``but``."""
+    out = {"ok": 0, "warn": 0, "bad": 0}
+    for c in win.posing.cset:
+        if c.id != but:
+            out[win.constraints.row(c.id).data(1, Qt.UserRole)] += 1
+    return out
+
+
+@pytest.mark.parametrize(
+    "name, far", [("right_ankle", (4000.0, 3000.0)), ("head", (480.0, -4000.0))]
+)
+def test_a_joint_dragged_far_outside_the_photo_leaves_the_body_natural(win, ch, name, far):
+    _clicked(win, ch)
+    p = win.posing
+    energy, start, cid = p.energy, p.landmark_pixels()[name], p.constraint_on(name)
+    before = _levels(win, cid)
+    a, b = _screen(win, start), _screen(win, far)
+    assert not win.photo.viewport().rect().contains(b)  # far outside the photo on screen
+    _drag(win, a, b, steps=20)
+    assert win.wait_for_search(90_000)
+    p = win.posing
+    seen = _levels(win, cid)
+    # no more beyond 3 sigma than before the drag (on the code before: 12 of 13)
+    assert seen["bad"] <= before["bad"], (before, seen)
+    assert p.energy < 2 * energy + 20  # was 697,714 (from 22) for the ankle
+    target = np.asarray(p.cset[cid].target)
+    assert np.all(target > -0.3 * np.array([p.camera.width, p.camera.height]))
+    assert np.linalg.norm(p.landmark_pixels()[name] - target) < 3.0  # the click is met
+    if name == "right_ankle":  # the leg reached out towards the mouse
+        moved = p.landmark_pixels()[name] - start
+        way = np.asarray(far) - start
+        assert moved @ way / np.linalg.norm(way) > 150

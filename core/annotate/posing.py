@@ -53,6 +53,7 @@ from core.annotate.clicks import (
 )
 from core.annotate.hypotheses import alternatives, nearest, pose_distance, replaces
 from core.annotate.joints import joint_label, joint_of
+from core.annotate.reach import within_reach
 from core.annotate.standing import default_camera, standing_pose
 from core.annotate.turning import keep_turn, pelvis_held, turned_pose
 from core.annotate.undo import Snapshot, UndoStack
@@ -127,6 +128,11 @@ DRAG_ITERATIONS = 8
 #: Joints this close (mean, metres) are the same pose (a pose read back from a file).
 SAME_POSE_M = 1e-4
 
+#: A drag beyond its limb's reach (core.annotate.reach) pulls as a Cauchy loss of this
+#: scale (in its sigmas): at most as hard as a click this many sigmas off, so the limb
+#: stretches towards the mouse and the rest of the body stays where its clicks hold it.
+FAR_PULL_SIGMAS = 10.0
+
 #: The undo step of browsing the alternatives (Tab, a thumbnail's click).
 BROWSE_LABEL = "alternative pose"
 
@@ -139,6 +145,8 @@ class _Drag:
     cid: str  # the click's constraint
     start: np.ndarray  # where the drag began (px)
     before: Snapshot  # the state before it: the whole drag is one undo step
+    #: the target is beyond the limb's reach (core.annotate.reach): its pull is bounded
+    far: bool = False
 
 
 class Posing:
@@ -442,12 +450,24 @@ class Posing:
         return best
 
     def drag_to(self, pixel: Sequence[float], solve: bool = True) -> SolveResult | None:
-        """Move the dragged point's target and warm-solve: the pose follows the mouse.
+        """Move the dragged point's target to ``pixel`` (kept on the photo and, once the
+        figure is pinned down, within its limb's reach:
+        :func:`core.annotate.reach.within_reach`) and warm-solve: the pose follows the
+        mouse.
         ``solve=False`` only moves the target (the window solves the move in its drag
         process: :meth:`drag_request`, :meth:`offer_drag`)."""
         if self._drag is None:
             raise ConstraintError("no drag in progress (call begin_drag first)")
-        self.cset.update(self._drag.cid, target=tuple(pixel))
+        c = self.cset[self._drag.cid]
+        target, self._drag.far = within_reach(  # on the photo; within reach, or bounded
+            self.character,
+            self.camera,
+            self._drag.before.x,  # the reach of where the limb hung when the drag began
+            resolve_point(self.character, c.point, c.label),
+            np.asarray(pixel, dtype=float),
+            determined(self.cset),
+        )
+        self.cset.update(self._drag.cid, target=tuple(map(float, target)))
         self._touched()
         self.changed.emit(Change.DRAG)
         return self.solve_move() if solve else None
@@ -510,6 +530,11 @@ class Posing:
             return
         try:
             self.solve()  # the whole iteration budget, once
+            if drag.far:  # out of reach: the click stays where the limb got to
+                drag.far = False
+                c = self.cset[drag.cid]
+                self.cset.update(drag.cid, target=tuple(map(float, self.point_pixel(c.point))))
+                self.solve()
             self._hold_anchor()
         finally:  # the drag ends whatever the solver did; its undo step is kept
             self.history.push(f"drag {drag.name}", drag.before)
@@ -690,6 +715,9 @@ class Posing:
         (:func:`core.annotate.placement.held`, which says why), the pose on screen
         first placed where they hold it (:func:`core.annotate.placement.placed`)."""
         cset = self.cset if cold else self._anchored()
+        if self._drag is not None and self._drag.far:  # out of reach: a bounded pull
+            cset = cset.copy() if cset is self.cset else cset
+            cset.update(self._drag.cid, loss="cauchy", loss_scale=FAR_PULL_SIGMAS)
         if determined(self.cset):
             return cset
         x = placement.placed(self.character, self.cset, self.x, self.standing_pose(), PHOTO)
