@@ -238,3 +238,48 @@ def test_a_joint_dragged_far_outside_the_photo_leaves_the_body_natural(win, ch, 
         moved = p.landmark_pixels()[name] - start
         way = np.asarray(far) - start
         assert moved @ way / np.linalg.norm(way) > 150
+
+
+# --- 6. one name per body point, in words, everywhere ------------------------------------------
+
+
+def _list_names(win) -> dict[str, str]:
+    """Every constraint row of the Constraints list: id -> its name."""
+    out = {}
+    for c in win.posing.cset:
+        row = win.constraints.row(c.id)
+        if row is not None:
+            out[c.id] = row.text(0)
+    return out
+
+
+@needs_detector
+def test_names_stay_put_agree_and_are_words_everywhere(win, qtbot):
+    said: list[str] = []
+    win.statusBar().messageChanged.connect(said.append)
+    _detect(win)
+    names = _list_names(win)
+    assert len(names) == len(win.posing.cset) >= 20
+    assert len(set(names.values())) == len(names), names  # no two read the same
+    assert set(win.solver_panel.shown) == set(names.values())  # the Solver dock's names
+    for preset in ("chibi", "child", "heroic"):  # Proportions > the photo's figure
+        win.actions[f"preset_{preset}"].trigger()
+        assert win.wait_for_search(90_000)
+        assert _list_names(win) == names, preset  # the names do not move
+        assert set(win.solver_panel.shown) == set(names.values()), preset
+    # a detector's point is named by the part it is, as the user's click on it is
+    assert names["det-left_elbow"] == "left elbow → detector point"
+    assert names["det-nose"] == "nose → detector point"
+    assert names["det-depth-left_shoulder-left_elbow"] == "left upper arm depth"
+    # the status bar: hovering a point, dragging it, undoing the drag
+    vp = win.photo.viewport()
+    ankle = _screen(win, win.posing.landmark_pixels()["left_ankle"])
+    QTest.mouseMove(vp, ankle + QPoint(30, 30))
+    QTest.mouseMove(vp, ankle)
+    assert win.statusBar().currentMessage().startswith("left ankle: drag it")
+    _drag(win, ankle, ankle + QPoint(-20, 10))
+    assert win.posing.undo_label() == "drag left ankle"
+    win.actions["undo"].trigger()
+    assert win.statusBar().currentMessage() == "undone: drag left ankle"
+    code = [w for m in said for w in m.split() if "_" in w and "/" not in w and "." not in w]
+    assert said and not code  # never a code name (a file's name may have one)

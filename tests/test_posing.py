@@ -50,7 +50,7 @@ def test_drag_moves_the_point_and_is_one_undo_step(posing):
     posing.end_drag()
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - (start + [0, -140])) < 1.0
     assert len(posing.cset) == 1 and Change.POSE in events and Change.CONSTRAINTS in events
-    assert posing.undo_label() == "drag left_wrist"
+    assert posing.undo_label() == "drag left wrist"
     assert posing.undo() and len(posing.cset) == 0
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - start) < 1e-6
     assert posing.redo() and len(posing.cset) == 1
@@ -548,7 +548,7 @@ def test_a_drag_ends_even_when_the_solver_fails_at_release(posing, monkeypatch):
     monkeypatch.setattr(posing.solver, "solve", singular)
     with pytest.raises(ConstraintError, match="solver failed"):
         posing.end_drag()
-    assert posing.dragging is None and posing.undo_label() == "drag left_wrist"
+    assert posing.dragging is None and posing.undo_label() == "drag left wrist"
     with pytest.raises(ConstraintError, match="begin_drag"):
         posing.drag_to((1.0, 1.0))  # no stuck drag moving the point on hover
 

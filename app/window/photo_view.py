@@ -18,6 +18,7 @@ from PySide6.QtWidgets import QGraphicsItem, QGraphicsPixmapItem, QGraphicsScene
 
 from core.annotate.changes import Change
 from core.annotate.posing import NEXT_LANDMARK, Posing
+from core.body.names import point_name
 from core.body.skeleton import LANDMARKS
 from core.errors import ConstraintError
 from core.photo import plot
@@ -37,10 +38,6 @@ MINOR_HANDLE_PX = 3.2  # hands, toes, head top
 MINOR_POINTS = ("head_top", "left_toe", "right_toe", "left_hand", "right_hand")
 
 TOOLS = ("drag", "distance", "direction", "pin", "limb", "spine")
-
-
-def _words(name: str) -> str:
-    return name.replace("_", " ")
 
 
 SELECTED = QColor(245, 184, 0)  # the selected joint's ring (as in the 3D view)
@@ -145,6 +142,10 @@ class PhotoView(QGraphicsView):
     def scene_radius(self) -> float:
         return PICK_RADIUS_PX * self.ui_scale() / max(self.transform().m11(), 1e-6)
 
+    def _name(self, point: str) -> str:
+        """A body point's name, as everywhere (:func:`core.body.names.point_name`)."""
+        return point_name(self.posing.character, point)
+
     def _pick(self, pos: QPointF) -> str | None:
         return self.posing.pick((pos.x(), pos.y()), self.scene_radius())
 
@@ -194,7 +195,7 @@ class PhotoView(QGraphicsView):
         elif self.tool == "distance" and name:
             if self._first is None:
                 self._first = name
-                self.hint.emit(f"distance from {name}: click the second body point")
+                self.hint.emit(f"distance from the {self._name(name)}: click the second body point")
             else:
                 a, self._first = self._first, None
                 if a != name:
@@ -204,11 +205,15 @@ class PhotoView(QGraphicsView):
                 self.posing.character, Orientation2D(a=name, b=NEXT_LANDMARK[name])
             )
             if why:  # said at once, not after the drag
-                self.failed.emit(ConstraintError(f"no direction from the {_words(name)}: {why}"))
+                self.failed.emit(
+                    ConstraintError(f"no direction from the {self._name(name)}: {why}")
+                )
             elif name in NEXT_LANDMARK:
                 self._direction = (name, pos)
             else:
-                self.hint.emit(f"{name} starts no bone: press on a joint and drag along the bone")
+                self.hint.emit(
+                    f"the {self._name(name)} starts no bone: press on a joint and drag along it"
+                )
         elif self.tool in ("limb", "spine"):
             self._stroke = [(pos.x(), pos.y())]
         self.viewport().update()
@@ -230,7 +235,7 @@ class PhotoView(QGraphicsView):
             if hover != self._hover:
                 self._hover = hover
                 if hover is not None:  # the name on hover: drawn beside it, and said
-                    self.hint.emit(f"{_words(hover)}: {TOOL_VERBS.get(self.tool, '')}")
+                    self.hint.emit(f"{self._name(hover)}: {TOOL_VERBS.get(self.tool, '')}")
         self.viewport().update()
 
     def mouseReleaseEvent(self, event) -> None:
@@ -369,7 +374,7 @@ class PhotoView(QGraphicsView):
             painter.setPen(QPen(SELECTED, 2.5 * s))
             painter.drawEllipse(QPointF(*ring), SELECTED_RING_PX * s, SELECTED_RING_PX * s)
         if hover is not None and hover in px:
-            self._label(painter, px[hover], _words(hover), s)
+            self._label(painter, px[hover], self._name(hover), s)
 
     def selection_ring(self) -> np.ndarray | None:
         """Where the ring around the selected joint is drawn (photo pixels), or None.

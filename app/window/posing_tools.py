@@ -29,6 +29,7 @@ from app.window.alternatives import AlternativesStrip
 from app.window.camera_view import CameraView
 from core.annotate.joints import joint_label
 from core.body import kinematics as K
+from core.body.names import words
 from core.errors import PosetraceError
 
 #: degrees per key press
@@ -286,9 +287,7 @@ class PosingTools(QObject):
         except PosetraceError as exc:
             self.window.show_error(exc)
             return
-        self._status(
-            f"the {dest.replace('_', ' ')} is posed as its mirror image (Undo takes it back)"
-        )
+        self._status(f"the {words(dest)} is posed as its mirror image (Undo takes it back)")
         self.window.start_search()
 
     def swap_sides(self) -> None:

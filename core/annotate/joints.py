@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from core.body.names import joint_name
 from core.body.skeleton import LANDMARKS, Character
 from core.errors import ConstraintError
 
@@ -17,25 +18,9 @@ def joint_of(ch: Character, name: str) -> str:
 
 
 def joint_label(ch: Character, name: str) -> str:
-    """A joint as a user names it: the landmark at it (``lradius`` -> ``left elbow``)."""
-    for lm, (joint, where) in LANDMARKS.items():
-        if joint == name and where in ("joint", "mid"):
-            return lm.replace("_", " ")
-    side = {"l": "left ", "r": "right "}.get(name[:1], "")
-    rest = (
-        {
-            "hipjoint": "pelvis side",  # the bone from the pelvis's centre to the hip
-            "toes": "toes",
-            "clavicle": "collarbone",
-            "wrist": "forearm twist",  # CMU's wrist bone turns the forearm about its axis
-            "thumb": "thumb",
-        }.get(name[1:])
-        if side
-        else None
-    )
-    if rest is not None:
-        return side + rest
-    return {"lowerback": "lower back", "upperback": "upper back"}.get(name, name)
+    """A joint as a user names it (:func:`core.body.names.joint_name`: ``lradius`` ->
+    ``left elbow``)."""
+    return joint_name(ch, name)
 
 
 def below(ch: Character, j: int, ancestor: int) -> bool:

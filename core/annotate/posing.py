@@ -59,6 +59,7 @@ from core.annotate.turning import keep_turn, pelvis_held, turned_pose
 from core.annotate.undo import Snapshot, UndoStack
 from core.body import kinematics as K
 from core.body import mirror
+from core.body.names import bone_name, point_name, words
 from core.body.proportions import Proportions, proportions_of, scaled_character
 from core.body.skeleton import LANDMARKS, Character
 from core.errors import ConstraintError
@@ -75,6 +76,7 @@ from core.solve.constraints import (
     Point3D,
     resolve_point,
 )
+from core.solve.feedback import click_point_name, constraint_name, never_met, sketch_name
 from core.solve.solver import SolveOptions, Solver, SolveResult
 from core.util.events import Signal
 
@@ -298,6 +300,22 @@ class Posing:
         c = clicks_by_landmark(self.cset).get(landmark)
         return c.id if c else None
 
+    def _named(self, point: Any) -> str:
+        """A body point's name (:func:`core.body.names.point_name`)."""
+        return point_name(self.character, point)
+
+    def _dragged_name(self, cid: str) -> str:
+        """The body point a click is on, named (a detector's by its keypoint)."""
+        c = self.cset[cid]
+        return click_point_name(self.character, c) if isinstance(c, Point2D) else c.label
+
+    def _click_name(self, cid: str) -> str:
+        """A constraint's name (:func:`core.solve.feedback.constraint_name`), as the
+        constraint list has it."""
+        c = self.cset[cid]
+        kinds = {r.get("id"): r.get("kind") for r in self.cset.sketches}
+        return constraint_name(self.character, c, kinds.get(c.source))
+
     @property
     def energy(self) -> float | None:
         return None if self.result is None else self.result.energy
@@ -387,7 +405,7 @@ class Posing:
             self.cset.update(cid, **fields)
             return cid
 
-        return self._edit(f"move {landmark}", do)
+        return self._edit(f"move {self._named(landmark)}", do)
 
     def begin_drag(self, landmark: str | None = None, *, click: str | None = None) -> None:
         """Start dragging a body point (``landmark``), or an existing click by its id
@@ -537,7 +555,7 @@ class Posing:
                 self.solve()
             self._hold_anchor()
         finally:  # the drag ends whatever the solver did; its undo step is kept
-            self.history.push(f"drag {drag.name}", drag.before)
+            self.history.push(f"drag {self._dragged_name(drag.cid)}", drag.before)
             self._drag = None
             self.changed.emit(Change.CONSTRAINTS)
             self.changed.emit(Change.HISTORY)
@@ -551,7 +569,7 @@ class Posing:
         if pixels is None:
             pixels = self.pixel_distance(a, b)
         return self._edit(
-            f"distance {a}-{b}",
+            f"distance {self._named(a)} – {self._named(b)}",
             lambda: self.cset.add(Distance2D(a=a, b=b, distance=pixels, camera=PHOTO)),
         )
 
@@ -560,7 +578,7 @@ class Posing:
         if metres is None:
             metres = float(np.linalg.norm(self.landmark_position(a) - self.landmark_position(b)))
         return self._edit(
-            f"3D distance {a}-{b}",
+            f"3D distance {self._named(a)} – {self._named(b)}",
             lambda: self.cset.add(Distance3D(a=a, b=b, distance=metres)),
         )
 
@@ -569,23 +587,23 @@ class Posing:
         pixel ``start`` to pixel ``end`` (a drag along the bone in the photo)."""
         b = NEXT_LANDMARK.get(a)
         if b is None:
-            raise ConstraintError(f"{a!r} starts no bone to give a direction to")
+            raise ConstraintError(f"the {self._named(a)} starts no bone to give a direction to")
         d = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
         c = Orientation2D(a=a, b=b, direction=tuple(d), camera=PHOTO)
-        from core.solve.feedback import never_met
-
         why = never_met(self.character, c)  # refused now, not left to fight the clicks
         if why:
-            raise ConstraintError(f"direction {a} – {b}: {why}")
-        return self._edit(f"direction {a}-{b}", lambda: self.cset.add(c))
+            raise ConstraintError(f"{bone_name(self.character, a, b)} direction: {why}")
+        return self._edit(f"{bone_name(self.character, a, b)} direction", lambda: self.cset.add(c))
 
     def pin(self, landmark: str) -> str:
         """Keep a body point where it is in 3D (the paper's fixed constraint)."""
-        return self._edit(f"pin {landmark}", lambda: self.cset.add_fixed(landmark, self.x))
+        return self._edit(
+            f"pin {self._named(landmark)}", lambda: self.cset.add_fixed(landmark, self.x)
+        )
 
     def add_point3d(self, landmark: str, target: Sequence[float]) -> str:
         return self._edit(
-            f"3D point {landmark}",
+            f"3D point {self._named(landmark)}",
             lambda: self.cset.add(Point3D(point=landmark, target=tuple(target))),
         )
 
@@ -631,23 +649,27 @@ class Posing:
                 raise ConstraintError(f"sketch {sketch_id!r} is not a limb sketch")
             return mirroring.sketch_as_limb(self.cset, rec, limb, self.x)
 
-        return self._edit(f"limb of {sketch_id}", do)
+        return self._edit(f"the sketch as the {words(limb)}", do)
 
     def remove(self, cid: str) -> None:
         """Remove a constraint; a sketch's constraint removes the whole sketch."""
         c = self.cset[cid]
         if c.source is not None and any(r.get("id") == c.source for r in self.cset.sketches):
-            self._edit(f"remove {c.source}", lambda: sk.remove_sketch(self.cset, c.source))
+            self._edit(
+                f"remove {sketch_name(sk.get_sketch(self.cset, c.source))}",
+                lambda: sk.remove_sketch(self.cset, c.source),
+            )
         else:
-            self._edit(f"remove {c.label}", lambda: self.cset.remove(cid))
+            self._edit(f"remove {self._click_name(cid)}", lambda: self.cset.remove(cid))
 
     def set_sigma(self, cid: str, sigma: float) -> Constraint:
-        return self._edit("sigma", lambda: self.cset.update(cid, sigma=sigma))
+        return self._edit(
+            f"sigma of {self._click_name(cid)}", lambda: self.cset.update(cid, sigma=sigma)
+        )
 
     def set_enabled(self, cid: str, enabled: bool) -> Constraint:
-        return self._edit(
-            "enable" if enabled else "disable", lambda: self.cset.update(cid, enabled=enabled)
-        )
+        what = f"{'enable' if enabled else 'disable'} {self._click_name(cid)}"
+        return self._edit(what, lambda: self.cset.update(cid, enabled=enabled))
 
     def set_prior_weight(self, w: float) -> None:
         self._edit("prior weight", lambda: self.cset.set_prior_weight(w))
@@ -1016,7 +1038,7 @@ class Posing:
             self._solve_turned(anchor, ch.names[min(joints)])  # the limb's top joint
             return dest
 
-        return self._edit(f"mirror {limb.replace('_', ' ')}", do, solve=False)
+        return self._edit(f"mirror {words(limb)}", do, solve=False)
 
     def swap_sides(self) -> int:
         """Swap left and right in the photo's annotations

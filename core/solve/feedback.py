@@ -24,19 +24,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from core.body import kinematics as K
-from core.body.skeleton import LANDMARKS, Character
+from core.body.names import (
+    bone_name,
+    bone_words,
+    joint_name,
+    keypoint_name,
+    point_name,
+    words,
+)
+from core.body.skeleton import Character
 from core.solve.constraints import (
     Constraint,
     ConstraintSet,
+    Direction3D,
     Distance2D,
     Distance3D,
     Fixed,
     Orientation2D,
+    Orientation3D,
     Point2D,
     Point3D,
     resolve_point,
@@ -53,32 +62,6 @@ UNITS = {
     "point3d": "cm",
     "fixed": "cm",
     "distance3d": "cm",
-}
-
-#: Words for the CMU joints no landmark starts at (the rest come from LANDMARKS).
-_JOINT_WORDS = {
-    "lowerback": "lower back",
-    "upperback": "upper back",
-    "hipjoint": "hip joint",
-    "clavicle": "collarbone",
-    "wrist": "forearm twist",
-    "thumb": "thumb",
-    "toes": "toes",
-}
-
-#: The bone between two landmarks, as a person names it.
-_BONES = {
-    ("shoulder", "elbow"): "upper arm",
-    ("elbow", "wrist"): "forearm",
-    ("wrist", "hand"): "hand",
-    ("hip", "knee"): "thigh",
-    ("knee", "ankle"): "shin",
-    ("ankle", "toe"): "foot",
-    ("pelvis", "chest"): "lower spine",
-    ("chest", "neck base"): "upper spine",
-    ("neck base", "neck"): "neck",
-    ("neck", "head"): "head",
-    ("head", "head top"): "head",
 }
 
 
@@ -112,87 +95,57 @@ def level(ratio: float) -> str:
 
 # --- names ---------------------------------------------------------------------------
 
-
-def _words(name: str) -> str:
-    return name.replace("_", " ")
-
-
-_SIDED = {"hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus", "radius"}
-_SIDED |= {"wrist", "hand", "fingers", "thumb"}
+#: The id prefixes of the machine-made points, by their source (a detector's points,
+#: core.photo.detect; imported keypoints, core.photo.keypoints; the detector's depth
+#: directions): such a point is named by the keypoint it is (``det-left_wrist``: the
+#: left wrist), wherever on the bone the detector's mapping puts it.
+MACHINE_IDS = {"detect": "det-", "keypoints": "kp-", "detect-depth": "det-depth-"}
 
 
-def _joint_words(joint: str) -> str:
-    for lm, (j, where) in LANDMARKS.items():
-        if j == joint and where == "joint":
-            return _words(lm)
-    side, base = "", joint
-    if joint[:1] in ("l", "r") and joint[1:] in _SIDED:
-        side, base = ("left " if joint[0] == "l" else "right "), joint[1:]
-    return side + _JOINT_WORDS.get(base, base)
+def machine_keypoint(c: Constraint) -> str | None:
+    """The keypoint a machine-made point is (``det-left_wrist`` -> ``left_wrist``,
+    ``kp-nose`` -> ``nose``), or None (the user's, a sketch's, a depth direction)."""
+    prefix = MACHINE_IDS.get(c.source or "")
+    if prefix is None or c.source == "detect-depth" or not c.id.startswith(prefix):
+        return None
+    return c.id[len(prefix) :].rstrip("'")
 
 
-def point_name(ch: Character, p: Any) -> str:
-    """A body point as a person says it: ``"left wrist"`` for the landmark, for the
-    CMU joint where it starts (``"lhand"``) and for a bone end that is there;
-    ``"near left wrist"`` for a point off every landmark."""
-    if isinstance(p, str) and p in LANDMARKS:
-        return _words(p)
-    try:
-        bp = resolve_point(ch, p, "body point")
-    except Exception:
-        return str(p)
-    here = K.point_positions(ch, ch.rest_pose(), K.compile_points(ch, [bp]))[0]
-    names, places = _rest_landmarks(ch)
-    d = np.linalg.norm(places - here, axis=1)
-    k = int(np.argmin(d))
-    if d[k] < 1e-4:
-        return _words(names[k])
-    if np.allclose(bp.offset, 0):
-        return _joint_words(ch.joints[bp.joint].name)
-    return f"near {_words(names[k])}"
+def click_point_name(ch: Character, c: Point2D) -> str:
+    """The name of the body point a 2D point is on: its keypoint's for a machine's
+    point (``det-left_wrist``: ``left wrist``, wherever on the bone the detector's
+    mapping puts it), else :func:`core.body.names.point_name`."""
+    kp = machine_keypoint(c)
+    return keypoint_name(kp) if kp else point_name(ch, c.point)
 
 
-_REST: list[tuple[Character, list[str], np.ndarray]] = []
-
-
-def _rest_landmarks(ch: Character) -> tuple[list[str], np.ndarray]:
-    """Every landmark's position in the rest pose (cached per character)."""
-    for c, names, places in _REST:
-        if c is ch:
-            return names, places
-    names = list(LANDMARKS)
-    places = K.point_positions(ch, ch.rest_pose(), K.compile_points(ch, names))
-    _REST.append((ch, names, places))
-    del _REST[:-4]
-    return names, places
-
-
-def bone_name(ch: Character, a: Any, b: Any) -> str:
-    """The bone from body point ``a`` to ``b``: ``"left forearm"``."""
-    na, nb = point_name(ch, a), point_name(ch, b)
-    side = ""
-    for s in ("left ", "right "):
-        if na.startswith(s) and nb.startswith(s):
-            side, na, nb = s, na[len(s) :], nb[len(s) :]
-    word = _BONES.get((na, nb))
-    return f"{side}{word}" if word else f"{side}{na} – {nb}"
+def _depth_bone(ch: Character, c: Constraint) -> str:
+    """The bone of a direction: the detector's keypoints' for its depth terms."""
+    prefix = MACHINE_IDS["detect-depth"]
+    if c.source == "detect-depth" and c.id.startswith(prefix):
+        a, _, b = c.id[len(prefix) :].rstrip("'").partition("-")
+        if a and b:
+            return bone_words(keypoint_name(a), keypoint_name(b))
+    return bone_name(ch, c.a, c.b)
 
 
 def constraint_name(ch: Character, c: Constraint, sketch_kind: str | None = None) -> str:
-    """A constraint in words: ``"left wrist → photo point"``, ``"left forearm
-    direction"``, ``"pin: pelvis"``, ``"distance: left wrist – right wrist"``;
-    ``sketch_kind``: the kind of the sketch that made it ("limb", "spine")."""
+    """A constraint in words: ``"left wrist → photo point"``, ``"left wrist → detector
+    point"``, ``"left forearm direction"``, ``"pin: pelvis"``, ``"distance: left wrist –
+    right wrist"``, ``"turn: left elbow"``; ``sketch_kind``: the kind of the sketch
+    that made it ("limb", "spine"). Its body points are named by
+    :func:`core.body.names.point_name` (a machine's point by its keypoint)."""
     where = "photo" if c.camera in (None, "photo") else c.camera
     if isinstance(c, Point2D):
         target = f"{where} point"
-        if c.source == "keypoints":
+        if machine_keypoint(c) is not None or c.source in MACHINE_IDS:
             target = "detector point"
         elif sketch_kind == "limb":  # its id says which: .joint .root .tip
             role = c.id.rsplit(".", 1)[-1]
             target = "sketched joint" if role == "joint" else "stroke end"
         elif sketch_kind is not None:
             target = f"{sketch_kind} curve"
-        return f"{point_name(ch, c.point)} → {target}"
+        return f"{click_point_name(ch, c)} → {target}"
     if isinstance(c, Fixed):
         return f"pin: {point_name(ch, c.point)}"
     if isinstance(c, Point3D):
@@ -203,6 +156,10 @@ def constraint_name(ch: Character, c: Constraint, sketch_kind: str | None = None
         return f"3D distance: {point_name(ch, c.a)} – {point_name(ch, c.b)}"
     if isinstance(c, Orientation2D):
         return f"{bone_name(ch, c.a, c.b)} direction"
+    if isinstance(c, Direction3D):
+        return f"{_depth_bone(ch, c)} depth"
+    if isinstance(c, Orientation3D):
+        return f"turn: {point_name(ch, c.joint)}"
     points = " – ".join(point_name(ch, p) for p in c.points())
     return f"{c.kind}: {points}" if points else c.kind
 
@@ -210,7 +167,7 @@ def constraint_name(ch: Character, c: Constraint, sketch_kind: str | None = None
 def sketch_name(rec: dict) -> str:
     """``"sketch: left arm"``, ``"sketch: spine"``."""
     if rec.get("kind") == "limb":
-        return f"sketch: {_words(str(rec.get('limb', 'limb')))}"
+        return f"sketch: {words(str(rec.get('limb', 'limb')))}"
     return f"sketch: {rec.get('kind', '?')}"
 
 
@@ -270,7 +227,7 @@ def never_met(ch: Character, c: Constraint) -> str | None:
         parent = ch.joints[parent].parent
     instead = ""
     if parent >= 0:
-        start = _joint_words(ch.joints[parent].name)
+        start = joint_name(ch, ch.joints[parent].name)
         instead = f"; give the direction of the bone from the {start} instead"
     return (
         f"the {bone} cannot turn on its own (it is rigid in the motion-capture data "
