@@ -8,8 +8,8 @@ sigma (a median 229 px off). So a drag's target (:func:`within_reach`) is
 
 * kept on the photo plus :data:`MARGIN` of its size on every side (a cropped person's
   feet may be below the photo's edge, not in the next room), and
-* once the figure is pinned down, kept within :data:`REACH` times its limb's length
-  from the joint the limb turns about (a wrist's shoulder, an ankle's hip joint), as
+* once the figure is pinned down, when the mouse is off the photo, kept within
+  :data:`REACH` times its limb's length from the joint the limb turns about (a wrist's shoulder, an ankle's hip joint), as
   the photo's camera sees it there; a target put back on that circle is *far*, and the
   drag then pulls it with a bounded force (``core.annotate.posing.FAR_PULL_SIGMAS``):
   the limb stretches towards the mouse, the rest of the body stays where its clicks
@@ -31,10 +31,10 @@ from core.geometry.camera import PinholeCamera
 
 #: The margin around the photo a drag's target may go into (a fraction of its size).
 MARGIN = 0.25
-#: How far from the joint its limb turns about a target may be, in the limb's straight
-#: lengths: within it the body leans and turns to reach (``posetrace bench drag``'s
-#: drags all stay within); even a straight limb at 0.9 of it pulled the rest along
-#: (7 of 13 clicks beyond 3 sigma), so beyond it the pull is bounded instead.
+#: How far from the joint its limb turns about a target off the photo may be, in the
+#: limb's straight lengths: within it the body leans and turns to reach; a target put
+#: at 0.9 of it with the full pull still tore the rest along (7 of 13 clicks beyond 3
+#: sigma on the sample), so beyond it the pull is bounded instead.
 REACH = 1.5
 
 
@@ -105,12 +105,15 @@ def within_reach(
     pinned: bool,
 ) -> tuple[np.ndarray, bool]:
     """Where a drag of ``point`` to ``pixel`` puts its target for pose ``x``, and whether
-    that is beyond its limb's reach: on the photo (:func:`on_photo`) and, when the
-    figure is ``pinned`` down, within :data:`REACH` of the limb's length from the joint
-    it turns about, as the photo's camera sees it (see the module docstring)."""
-    target = on_photo(cam, np.asarray(pixel, dtype=float))
-    if not pinned:
-        return target, False
+    that is beyond its limb's reach: on the photo plus its margin (:func:`on_photo`)
+    and, when the figure is ``pinned`` down and the mouse is off the photo, within
+    :data:`REACH` of the limb's length from the joint it turns about, as the photo's
+    camera sees it (see the module docstring). On the photo a drag goes where the
+    mouse is: that is where the person's point is."""
+    pixel = np.asarray(pixel, dtype=float)
+    target = on_photo(cam, pixel)
+    if not pinned or (0 <= pixel[0] <= cam.width and 0 <= pixel[1] <= cam.height):
+        return target, False  # on the photo, where the person is: the click as it is
     top, length = limb_reach(ch, point)
     if top < 0:
         return target, False
