@@ -8,10 +8,15 @@ its height 2.4 times the photo's on one click, 10^5 times on three, and tilted u
 133 degrees from upright (8 photos of 960x1280, 0-3 joints dragged to random places).
 So until the clicks pin it down, the warm solves of a photo hold (:func:`held`):
 
-* its **depth**: the root's distance from the camera stays where it is, within
-  :data:`DEPTH_RANGE` of the standing figure's (a stick of :data:`STICK_M` standing on
-  the pelvis keeps its length in the photo, a ``distance2d`` on two points of the root's
-  frame: the figure slides across the photo, it does not come nearer or go away);
+* its **depth**: the root's distance from the camera stays where it is
+  (:func:`held_depth`), within :data:`DEPTH_RANGE` of the standing figure's (a stick of
+  :data:`STICK_M` standing on the pelvis keeps its length in the photo, a
+  ``distance2d`` on two points of the root's frame: the figure slides across the photo,
+  it does not come nearer or go away). After an edit (not a mouse move) it moves to the
+  depth at which the figure, as it is, best meets the points (:func:`fitted_depth`), and
+  is solved again there: a sketched leg longer than the standing figure's is met. With
+  the depth free instead (the root upright), three random clicks brought the figure to
+  0.2 m from the camera in one solve;
 * its **orientation**: the root upright, as the standing pose has it, turned to the
   heading it has now (an ``orientation3d``; a root the user turned keeps that turn);
 * its **size**: the proportions as they are (no Fit proportions, the caller's option).
@@ -27,6 +32,7 @@ import numpy as np
 
 from core.body import kinematics as K
 from core.body.skeleton import Character
+from core.geometry.camera import PinholeCamera
 from core.geometry.rotations import matrix_to_rotvec, rotvec_to_matrix
 from core.solve.constraints import (
     ConstraintSet,
@@ -48,9 +54,6 @@ UPRIGHT_SIGMA = 0.001
 #: The depths the figure keeps, as multiples of the standing figure's: a figure filling
 #: 100% to 25% of the photo's height (the standing one fills 80%).
 DEPTH_RANGE = (0.8, 3.2)
-#: Pairs of clicks whose points stand closer than this (a fraction of the standing
-#: figure's height in the photo) say little of its depth (:func:`held_depth`).
-SPREAD_PAIR = 0.25
 _UP = np.array([0.0, 1.0, 0.0])
 
 
@@ -67,39 +70,51 @@ def upright(ch: Character, x: np.ndarray, standing: np.ndarray) -> np.ndarray:
     return rotvec_to_matrix(_UP * yaw) @ Ws
 
 
-def held_depth(
-    ch: Character, cset: ConstraintSet, camera: str, x: np.ndarray, standing: np.ndarray
-) -> float:
-    """The depth (camera z, metres) the root keeps: the depth at which the standing
-    figure's points would be as far apart in the photo as the 2D points are (clicks
-    and a sketch's; summed over the pairs whose points stand at least :data:`SPREAD_PAIR` of the figure's
-    height apart: the long pairs count most, an elbow and its wrist not at all); without
-    such a pair, the depth pose ``x`` has. Either kept within :data:`DEPTH_RANGE` of the
-    standing figure's."""
-    cam = cset.cameras[camera]
+def held_depth(cam: PinholeCamera, x: np.ndarray, standing: np.ndarray, ch: Character) -> float:
+    """The depth (camera z, metres) the root keeps: the depth pose ``x`` has, within
+    :data:`DEPTH_RANGE` of the standing pose's. Not a depth the clicks would suggest:
+    one from their spread (as far apart as a standing figure's points) moved the
+    figure away whenever a hand was dragged towards the head or a foot lifted."""
     z0 = float((cam.R @ K.joint_positions(ch, standing)[0] + cam.t)[2])
     z = float((cam.R @ K.joint_positions(ch, x)[0] + cam.t)[2])
-    pts = [c for c in cset.enabled() if isinstance(c, Point2D) and c.camera == camera]
-    if len(pts) >= 2:
-        where = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in pts])
-        seen = cam.project(K.point_positions(ch, standing, where))
-        tall = np.ptp(cam.project(K.joint_positions(ch, standing))[:, 1])
-        asked = np.array([c.target for c in pts], dtype=float)
-        i, j = np.triu_indices(len(pts), 1)
-        apart = np.linalg.norm(seen[i] - seen[j], axis=1)
-        use = apart >= SPREAD_PAIR * tall
-        spread = float(np.linalg.norm(asked[i] - asked[j], axis=1)[use].sum())
-        if use.any():
-            z = z0 * float(apart[use].sum()) / spread if spread > 1e-6 else np.inf
     lo, hi = DEPTH_RANGE
     return float(np.clip(z, lo * z0, hi * z0)) if z > 0 else z0
 
 
+def fitted_depth(
+    ch: Character, cset: ConstraintSet, camera: str, x: np.ndarray, standing: np.ndarray
+) -> float:
+    """The depth at which pose ``x``, as it is, best meets its 2D points (clicks and a
+    sketch's): the figure scaled about its root's pixel by the least-squares factor
+    ``k`` between where its points are and where they are asked to be (twice as far
+    apart: half as deep), within :data:`DEPTH_RANGE` of the standing pose's. Measured
+    on the pose as it is, not on a standing one: a hand dragged to the head leaves it
+    where it is."""
+    cam = cset.cameras[camera]
+    pts = [c for c in cset.enabled() if isinstance(c, Point2D) and c.camera == camera]
+    root = K.joint_positions(ch, x)[0]
+    z = float((cam.R @ root + cam.t)[2])
+    if len(pts) < 2 or z <= 0:
+        return held_depth(cam, x, standing, ch)
+    where = K.compile_points(ch, [resolve_point(ch, c.point, c.label) for c in pts])
+    seen = cam.project(K.point_positions(ch, x, where)) - cam.project(root[None])[0]
+    asked = np.array([c.target for c in pts], dtype=float) - cam.project(root[None])[0]
+    k = float(np.sum(seen * asked)) / max(float(np.sum(seen * seen)), 1e-9)
+    z0 = float((cam.R @ K.joint_positions(ch, standing)[0] + cam.t)[2])
+    lo, hi = DEPTH_RANGE
+    return float(np.clip(z / k, lo * z0, hi * z0)) if k > 0 else hi * z0
+
+
 def placed(
-    ch: Character, cset: ConstraintSet, x: np.ndarray, standing: np.ndarray, camera: str
+    ch: Character,
+    cset: ConstraintSet,
+    x: np.ndarray,
+    standing: np.ndarray,
+    camera: str,
+    depth: float | None = None,
 ) -> np.ndarray:
     """Pose ``x`` with its root where the figure is held: at the same pixel at
-    :func:`held_depth`, upright (:func:`upright`) unless the user turned the root. A
+    ``depth`` (default :func:`held_depth`), upright (:func:`upright`) unless the user turned the root. A
     warm solve starts from it, so the held constraints (:func:`held`) are met at its
     start and only kept (a firm hold far from its target made the solver overshoot)."""
     cam = cset.cameras[camera]
@@ -109,7 +124,8 @@ def placed(
     root = K.joint_positions(ch, out)[0]
     pc = cam.R @ root + cam.t
     if pc[2] > 1e-6:  # the same pixel, at the depth kept
-        target = cam.R.T @ (pc * (held_depth(ch, cset, camera, x, standing) / pc[2]) - cam.t)
+        keep = held_depth(cam, x, standing, ch) if depth is None else depth
+        target = cam.R.T @ (pc * (keep / pc[2]) - cam.t)
     else:  # behind the camera: where the standing figure is
         target = K.joint_positions(ch, standing)[0]
     out[:3] += target - root

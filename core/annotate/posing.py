@@ -194,6 +194,7 @@ class Posing:
         self._anchor: Anchor | None = None
         self._turned: str | None = None  # the joint a turn's solve leaves free
         self._browsing = -1  # the edit count when the alternatives were last browsed
+        self._moving = False  # solving one mouse move of a drag (solve_move)
 
     @property
     def token(self) -> int:
@@ -496,10 +497,12 @@ class Posing:
             raise ConstraintError("no drag in progress (call begin_drag first)")
         full = self.solver.options
         self.solver.options = self.drag_options()
+        self._moving = True  # one move: the figure's depth kept as it is
         try:
             return self.solve()
         finally:
             self.solver.options = full
+            self._moving = False
 
     def drag_options(self) -> SolveOptions:
         """The solver's options for one mouse move: a bounded step (the next move
@@ -718,17 +721,33 @@ class Posing:
         if cold:
             self._anchor = None  # a pose from scratch is no longer the consensus
         cset = self._solve_set(cold)
+        held = not determined(self.cset)
         full = self.solver.options
-        if not determined(self.cset):  # the figure's size is held with its placement
+        if held:  # the figure's size is held with its placement
             self.solver.options = replace(full, fit_proportions=False)
         try:
             res = solve_or_say(self.solver, cset, None if cold else self.x)
+            if held and not self._moving:  # an edit: the depth its points agree on
+                res = self._refit_depth(res, cold)
         finally:
             self.solver.options = full
         if cset is not self.cset:
             res = self._scored(res)
         self._adopt(res)
         return res
+
+    def _refit_depth(self, res: SolveResult, cold: bool) -> SolveResult:
+        """After an edit's solve on too few points: the figure moved to the depth at
+        which it best meets them (:func:`core.annotate.placement.fitted_depth`) and
+        solved again there, when that is more than 1% away (a sketched leg 8% longer
+        than the standing figure's was met 11 px short at both ends)."""
+        ch, cam = self.character, self.camera
+        z = float((cam.R @ K.joint_positions(ch, res.x)[0] + cam.t)[2])
+        depth = placement.fitted_depth(ch, self.cset, PHOTO, res.x, self.standing_pose())
+        if abs(depth - z) <= 0.01 * z:
+            return res
+        self.x = placement.placed(ch, self.cset, res.x, self.standing_pose(), PHOTO, depth)
+        return solve_or_say(self.solver, self._solve_set(cold), self.x)
 
     def _solve_set(self, cold: bool = False) -> ConstraintSet:
         """The set a solve uses: the user's own; while a consensus is on screen (warm),
