@@ -145,6 +145,8 @@ def test_tabbing_through_the_alternatives_is_one_undo_step(win, ch):
     QTest.keyClick(win.photo, Qt.Key_Tab)
     QTest.keyClick(win.photo, Qt.Key_Backtab)  # Shift+Tab
     QTest.keyClick(win.photo, Qt.Key_Z, Qt.ControlModifier)  # Undo: the browsing, whole
+    assert win.wait_for_search(90_000)  # (no search replaces the pose it brought back)
+    QTest.qWait(50)
     assert np.allclose(win.posing.x, before)
     assert win.posing.undo_label() == last_edit  # next: the last real edit
     assert len(win.posing.hypotheses) >= 2  # still there to browse

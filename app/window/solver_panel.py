@@ -32,6 +32,9 @@ TERM_WORDS = {
     "distance2d": "2D distances",
     "distance3d": "3D distances",
     "orientation2d": "directions",
+    "orientation3d": "turned joints",
+    "direction3d": "detector's depths",
+    "proportions": "proportions (unlikeliness)",
 }
 
 

@@ -195,6 +195,7 @@ class Posing:
         self._turned: str | None = None  # the joint a turn's solve leaves free
         self._browsing = -1  # the edit count when the alternatives were last browsed
         self._moving = False  # solving one mouse move of a drag (solve_move)
+        self._searched = -1  # the edit count whose alternatives an undo brought back
 
     @property
     def token(self) -> int:
@@ -334,9 +335,10 @@ class Posing:
         self._anchor = st.anchor
         self._touched()
         self.result = None
-        if keep:
+        if keep:  # they are this state's search's: no search again (it moved the pose)
             self.hypotheses = keep
             self.hypothesis_index = nearest(self.character, keep, self.x)
+            self._searched = self.edits
         self.changed.emit(Change.CONSTRAINTS)
         self.changed.emit(Change.POSE)
         if keep:
@@ -877,9 +879,10 @@ class Posing:
         self, hypotheses: int = 3, starts: int = 10, max_seconds: float = 5.0, adopt: bool = True
     ) -> SearchRequest | None:
         """A snapshot for the thorough search (:func:`core.annotate.background.search`),
-        None if there is nothing to solve or too little to search with
-        (:meth:`determined`)."""
-        if not self.cset.enabled() or not self.determined():
+        None if there is nothing to solve, too little to search with
+        (:meth:`determined`), or the alternatives are this state's already (an undone
+        Tab)."""
+        if not self.cset.enabled() or not self.determined() or self._searched == self.edits:
             return None
         return SearchRequest(
             self.cset.to_dict(),
