@@ -134,7 +134,10 @@ def _clicked(win, ch) -> None:
     QTest.qWait(50)
 
 
-def test_tabbing_through_the_alternatives_is_one_undo_step(win, ch):
+@pytest.mark.parametrize("preset", [None, "heroic"])  # heroic: each pose its fitted figure
+def test_tabbing_through_the_alternatives_is_one_undo_step(win, ch, preset):
+    if preset:
+        win.actions[f"preset_{preset}"].trigger()  # Proportions > Heroic (Fit proportions)
     _clicked(win, ch)
     p = win.posing
     assert len(p.hypotheses) >= 2
@@ -145,11 +148,12 @@ def test_tabbing_through_the_alternatives_is_one_undo_step(win, ch):
     QTest.keyClick(win.photo, Qt.Key_Tab)
     QTest.keyClick(win.photo, Qt.Key_Backtab)  # Shift+Tab
     QTest.keyClick(win.photo, Qt.Key_Z, Qt.ControlModifier)  # Undo: the browsing, whole
-    assert win.wait_for_search(90_000)  # (no search replaces the pose it brought back)
-    QTest.qWait(50)
     assert np.allclose(win.posing.x, before)
+    assert len(win.posing.hypotheses) >= 2  # still there to browse (not searched again)
+    assert win.wait_for_search(90_000)
+    QTest.qWait(50)
+    assert np.allclose(win.posing.x, before)  # and no search replaced the pose
     assert win.posing.undo_label() == last_edit  # next: the last real edit
-    assert len(win.posing.hypotheses) >= 2  # still there to browse
     QTest.keyClick(win.photo, Qt.Key_Z, Qt.ControlModifier)
     assert len(win.posing.cset) == len(PHOTO_JOINTS) - 1  # the last click taken back
     assert win.statusBar().currentMessage() == f"undone: {last_edit}"

@@ -326,10 +326,12 @@ class Posing:
     def _snapshot(self) -> Snapshot:
         return Snapshot(self.cset.to_dict(), self.x.copy(), self._anchor)
 
-    def _restore(self, st: Snapshot) -> None:
-        # the alternatives belong to the constraints: undoing a pick among them (Tab)
-        # or anything else that left the constraints as they are keeps them
-        keep = self.hypotheses if st.constraints == self.cset.to_dict() else []
+    def _restore(self, st: Snapshot, browsed: bool = False) -> None:
+        # the alternatives belong to the constraints: undoing a pick among them (Tab,
+        # ``browsed``: its fitted proportions come and go with each pose) or anything
+        # else that left the constraints as they are keeps them
+        same = browsed or st.constraints == self.cset.to_dict()
+        keep = self.hypotheses if same else []
         self.cset = ConstraintSet.from_dict(st.constraints, self._standard, "undo")
         self.x = st.x.copy()
         self._anchor = st.anchor
@@ -356,13 +358,15 @@ class Posing:
     def undo(self) -> bool:
         if not self.history.can_undo() or self._drag is not None:  # not during a drag
             return False
-        self._restore(self.history.undo(self._snapshot()))
+        browsed = self.history.undo_label() == BROWSE_LABEL
+        self._restore(self.history.undo(self._snapshot()), browsed)
         return True
 
     def redo(self) -> bool:
         if not self.history.can_redo() or self._drag is not None:
             return False
-        self._restore(self.history.redo(self._snapshot()))
+        browsed = self.history.redo_label() == BROWSE_LABEL
+        self._restore(self.history.redo(self._snapshot()), browsed)
         return True
 
     def _edit(self, label: str, fn, *, solve: bool = True, merge: bool = False):

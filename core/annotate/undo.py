@@ -61,6 +61,10 @@ class UndoStack(Generic[T]):
         """The label of the step Undo takes back ("" when none)."""
         return self._undo[-1][0] if self._undo else ""
 
+    def redo_label(self) -> str:
+        """The label of the step Redo brings back ("" when none)."""
+        return self._redo[-1][0] if self._redo else ""
+
     def undo(self, now: T) -> T | None:
         """The state before the last step (None: nothing to undo); ``now`` is kept for
         Redo."""
