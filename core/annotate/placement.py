@@ -4,8 +4,9 @@ With fewer clicks than :func:`core.annotate.clicks.determined` asks for, much of
 figure's placement is free: its depth (twice as near looks twice as large), its tilt,
 and with Fit proportions its size. A solve then met one to three clicks at random
 places by bringing the figure up to the camera or laying it along the camera's axis:
-its height 2.4 times the photo's on one click, 10^5 times on three, and tilted up to
-133 degrees from upright (8 photos of 960x1280, 0-3 joints dragged to random places).
+its height up to 2.4 times the photo's on one click, a median of 6x10^4 times on three,
+the pelvis tilted up to 128 degrees from upright (12 photos of 960x1280, 1-3 joints
+dragged to random places; now at most 0.94 of the photo and 1 degree).
 So until the clicks pin it down, the warm solves of a photo hold (:func:`held`):
 
 * its **depth**: the root's distance from the camera stays where it is
