@@ -341,6 +341,9 @@ class Posing:
             self.hypotheses = keep
             self.hypothesis_index = nearest(self.character, keep, self.x)
             self._searched = self.edits
+            shown = keep[self.hypothesis_index]
+            if pose_distance(self.character, shown.x, self.x) < SAME_POSE_M:
+                self.result = shown  # its energy is said again
         self.changed.emit(Change.CONSTRAINTS)
         self.changed.emit(Change.POSE)
         if keep:
