@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from core.annotate import mirroring
+from core.annotate import mirroring, placement
 from core.annotate.anchor import Anchor, Grip
 from core.annotate.background import DragRequest, SearchRequest, solve_or_say
 from core.annotate.changes import Change
@@ -48,15 +48,18 @@ from core.annotate.clicks import (
     clicks,
     clicks_by_landmark,
     determined,
+    rivals,
     solved_status,
 )
 from core.annotate.hypotheses import alternatives, nearest, pose_distance, replaces
 from core.annotate.joints import joint_label, joint_of
+from core.annotate.reach import within_reach
 from core.annotate.standing import default_camera, standing_pose
 from core.annotate.turning import keep_turn, pelvis_held, turned_pose
 from core.annotate.undo import Snapshot, UndoStack
 from core.body import kinematics as K
 from core.body import mirror
+from core.body.names import bone_name, point_name, words
 from core.body.proportions import Proportions, proportions_of, scaled_character
 from core.body.skeleton import LANDMARKS, Character
 from core.errors import ConstraintError
@@ -73,6 +76,7 @@ from core.solve.constraints import (
     Point3D,
     resolve_point,
 )
+from core.solve.feedback import click_point_name, constraint_name, never_met, sketch_name
 from core.solve.solver import SolveOptions, Solver, SolveResult
 from core.util.events import Signal
 
@@ -126,6 +130,14 @@ DRAG_ITERATIONS = 8
 #: Joints this close (mean, metres) are the same pose (a pose read back from a file).
 SAME_POSE_M = 1e-4
 
+#: A drag beyond its limb's reach (core.annotate.reach) pulls as a Cauchy loss of this
+#: scale (in its sigmas): at most as hard as a click this many sigmas off, so the limb
+#: stretches towards the mouse and the rest of the body stays where its clicks hold it.
+FAR_PULL_SIGMAS = 10.0
+
+#: The undo step of browsing the alternatives (Tab, a thumbnail's click).
+BROWSE_LABEL = "alternative pose"
+
 
 @dataclass
 class _Drag:
@@ -135,6 +147,8 @@ class _Drag:
     cid: str  # the click's constraint
     start: np.ndarray  # where the drag began (px)
     before: Snapshot  # the state before it: the whole drag is one undo step
+    #: the target is beyond the limb's reach (core.annotate.reach): its pull is bounded
+    far: bool = False
 
 
 class Posing:
@@ -165,7 +179,7 @@ class Posing:
         self.edits = 0
         #: emit(kind), kind a :class:`~core.annotate.changes.Change`
         self.changed = Signal()
-        #: what Undo and Redo go back and forth to (one step per edit, drag, Tab, reset)
+        #: what Undo and Redo go back and forth to (one step per edit, drag, browse, reset)
         self.history: UndoStack[Snapshot] = UndoStack()
         self._drag: _Drag | None = None
         self._drags = 0  # drags begun (DragRequest.drag)
@@ -179,6 +193,9 @@ class Posing:
         #: mirrors until another edit, another pose or the next search (_anchored)
         self._anchor: Anchor | None = None
         self._turned: str | None = None  # the joint a turn's solve leaves free
+        self._browsing = -1  # the edit count when the alternatives were last browsed
+        self._moving = False  # solving one mouse move of a drag (solve_move)
+        self._searched = -1  # the edit count whose alternatives an undo brought back
 
     @property
     def token(self) -> int:
@@ -285,6 +302,22 @@ class Posing:
         c = clicks_by_landmark(self.cset).get(landmark)
         return c.id if c else None
 
+    def _named(self, point: Any) -> str:
+        """A body point's name (:func:`core.body.names.point_name`)."""
+        return point_name(self.character, point)
+
+    def _dragged_name(self, cid: str) -> str:
+        """The body point a click is on, named (a detector's by its keypoint)."""
+        c = self.cset[cid]
+        return click_point_name(self.character, c) if isinstance(c, Point2D) else c.label
+
+    def _click_name(self, cid: str) -> str:
+        """A constraint's name (:func:`core.solve.feedback.constraint_name`), as the
+        constraint list has it."""
+        c = self.cset[cid]
+        kinds = {r.get("id"): r.get("kind") for r in self.cset.sketches}
+        return constraint_name(self.character, c, kinds.get(c.source))
+
     @property
     def energy(self) -> float | None:
         return None if self.result is None else self.result.energy
@@ -293,18 +326,24 @@ class Posing:
     def _snapshot(self) -> Snapshot:
         return Snapshot(self.cset.to_dict(), self.x.copy(), self._anchor)
 
-    def _restore(self, st: Snapshot) -> None:
-        # the alternatives belong to the constraints: undoing a pick among them (Tab)
-        # or anything else that left the constraints as they are keeps them
-        keep = self.hypotheses if st.constraints == self.cset.to_dict() else []
+    def _restore(self, st: Snapshot, browsed: bool = False) -> None:
+        # the alternatives belong to the constraints: undoing a pick among them (Tab,
+        # ``browsed``: its fitted proportions come and go with each pose) or anything
+        # else that left the constraints as they are keeps them
+        same = browsed or st.constraints == self.cset.to_dict()
+        keep = self.hypotheses if same else []
         self.cset = ConstraintSet.from_dict(st.constraints, self._standard, "undo")
         self.x = st.x.copy()
         self._anchor = st.anchor
         self._touched()
         self.result = None
-        if keep:
+        if keep:  # they are this state's search's: no search again (it moved the pose)
             self.hypotheses = keep
             self.hypothesis_index = nearest(self.character, keep, self.x)
+            self._searched = self.edits
+            shown = keep[self.hypothesis_index]
+            if pose_distance(self.character, shown.x, self.x) < SAME_POSE_M:
+                self.result = shown  # its energy is said again
         self.changed.emit(Change.CONSTRAINTS)
         self.changed.emit(Change.POSE)
         if keep:
@@ -322,13 +361,15 @@ class Posing:
     def undo(self) -> bool:
         if not self.history.can_undo() or self._drag is not None:  # not during a drag
             return False
-        self._restore(self.history.undo(self._snapshot()))
+        browsed = self.history.undo_label() == BROWSE_LABEL
+        self._restore(self.history.undo(self._snapshot()), browsed)
         return True
 
     def redo(self) -> bool:
         if not self.history.can_redo() or self._drag is not None:
             return False
-        self._restore(self.history.redo(self._snapshot()))
+        browsed = self.history.redo_label() == BROWSE_LABEL
+        self._restore(self.history.redo(self._snapshot()), browsed)
         return True
 
     def _edit(self, label: str, fn, *, solve: bool = True, merge: bool = False):
@@ -374,12 +415,15 @@ class Posing:
             self.cset.update(cid, **fields)
             return cid
 
-        return self._edit(f"move {landmark}", do)
+        return self._edit(f"move {self._named(landmark)}", do)
 
     def begin_drag(self, landmark: str | None = None, *, click: str | None = None) -> None:
         """Start dragging a body point (``landmark``), or an existing click by its id
         (``click``: e.g. a detector's neck, on a point that is no landmark); one undo
-        step for the whole drag.  A detector's keypoint becomes the user's click."""
+        step for the whole drag.  The dragged click is the user's and in use: a
+        detector's keypoint (an unsure one Detect left off included) becomes the user's
+        click, and the machine's points that stand for the same part (a detector's
+        nose for the head: :func:`core.annotate.clicks.rivals`) go."""
         if self._drag is not None:
             self.end_drag()
         if click is not None:
@@ -392,16 +436,28 @@ class Posing:
         else:
             raise ConstraintError(f"unknown body point {landmark!r}")
         before = self._snapshot()
+        edited = False
         if cid is None:
             uv = self.landmark_pixels()[landmark]
             cid = self.cset.add(Point2D(point=landmark, target=tuple(uv), camera=PHOTO))
-            self._touched()
-            self.changed.emit(Change.CONSTRAINTS)
+            edited = True
         elif self.cset[cid].source is not None:  # a detector keypoint the user corrects
             # it becomes the user's click, on the landmark the user sees (a detector's
-            # point may sit a few cm off it: core.photo.detect.MAPPING)
+            # point may sit a few cm off it: core.photo.detect.MAPPING), and in use: an
+            # unsure one Detect left off is what the user drags into place
             point = name if name in LANDMARKS else self.cset[cid].point
-            self.cset.update(cid, source=None, sigma=DEFAULT_SIGMA["point2d"], point=point)
+            self.cset.update(
+                cid, source=None, sigma=DEFAULT_SIGMA["point2d"], point=point, enabled=True
+            )
+            edited = True
+        elif not self.cset[cid].enabled:  # a click the user switched off, dragged again
+            self.cset.update(cid, enabled=True)
+            edited = True
+        if name in LANDMARKS:  # the user's click replaces the machine's for that part
+            for other in rivals(self.cset, name, keep=cid):
+                self.cset.remove(other)
+                edited = True
+        if edited:
             self._touched()
             self.changed.emit(Change.CONSTRAINTS)
         start = np.asarray(self.cset[cid].target, dtype=float).copy()
@@ -422,12 +478,24 @@ class Posing:
         return best
 
     def drag_to(self, pixel: Sequence[float], solve: bool = True) -> SolveResult | None:
-        """Move the dragged point's target and warm-solve: the pose follows the mouse.
+        """Move the dragged point's target to ``pixel`` (kept on the photo and, once the
+        figure is pinned down, within its limb's reach:
+        :func:`core.annotate.reach.within_reach`) and warm-solve: the pose follows the
+        mouse.
         ``solve=False`` only moves the target (the window solves the move in its drag
         process: :meth:`drag_request`, :meth:`offer_drag`)."""
         if self._drag is None:
             raise ConstraintError("no drag in progress (call begin_drag first)")
-        self.cset.update(self._drag.cid, target=tuple(pixel))
+        c = self.cset[self._drag.cid]
+        target, self._drag.far = within_reach(  # on the photo; within reach, or bounded
+            self.character,
+            self.camera,
+            self._drag.before.x,  # the reach of where the limb hung when the drag began
+            resolve_point(self.character, c.point, c.label),
+            np.asarray(pixel, dtype=float),
+            determined(self.cset),
+        )
+        self.cset.update(self._drag.cid, target=tuple(map(float, target)))
         self._touched()
         self.changed.emit(Change.DRAG)
         return self.solve_move() if solve else None
@@ -438,10 +506,12 @@ class Posing:
             raise ConstraintError("no drag in progress (call begin_drag first)")
         full = self.solver.options
         self.solver.options = self.drag_options()
+        self._moving = True  # one move: the figure's depth kept as it is
         try:
             return self.solve()
         finally:
             self.solver.options = full
+            self._moving = False
 
     def drag_options(self) -> SolveOptions:
         """The solver's options for one mouse move: a bounded step (the next move
@@ -460,7 +530,7 @@ class Posing:
         :func:`core.annotate.background.drag_solve` (None: no drag, or nothing to solve)."""
         if self._drag is None or not self.cset.enabled():
             return None
-        cset = self._anchored()
+        cset = self._solve_set()
         return DragRequest(
             cset.to_dict(),
             self.x.copy(),
@@ -490,9 +560,14 @@ class Posing:
             return
         try:
             self.solve()  # the whole iteration budget, once
+            if drag.far:  # out of reach: the click stays where the limb got to
+                drag.far = False
+                c = self.cset[drag.cid]
+                self.cset.update(drag.cid, target=tuple(map(float, self.point_pixel(c.point))))
+                self.solve()
             self._hold_anchor()
         finally:  # the drag ends whatever the solver did; its undo step is kept
-            self.history.push(f"drag {drag.name}", drag.before)
+            self.history.push(f"drag {self._dragged_name(drag.cid)}", drag.before)
             self._drag = None
             self.changed.emit(Change.CONSTRAINTS)
             self.changed.emit(Change.HISTORY)
@@ -506,7 +581,7 @@ class Posing:
         if pixels is None:
             pixels = self.pixel_distance(a, b)
         return self._edit(
-            f"distance {a}-{b}",
+            f"distance {self._named(a)} – {self._named(b)}",
             lambda: self.cset.add(Distance2D(a=a, b=b, distance=pixels, camera=PHOTO)),
         )
 
@@ -515,7 +590,7 @@ class Posing:
         if metres is None:
             metres = float(np.linalg.norm(self.landmark_position(a) - self.landmark_position(b)))
         return self._edit(
-            f"3D distance {a}-{b}",
+            f"3D distance {self._named(a)} – {self._named(b)}",
             lambda: self.cset.add(Distance3D(a=a, b=b, distance=metres)),
         )
 
@@ -524,23 +599,23 @@ class Posing:
         pixel ``start`` to pixel ``end`` (a drag along the bone in the photo)."""
         b = NEXT_LANDMARK.get(a)
         if b is None:
-            raise ConstraintError(f"{a!r} starts no bone to give a direction to")
+            raise ConstraintError(f"the {self._named(a)} starts no bone to give a direction to")
         d = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
         c = Orientation2D(a=a, b=b, direction=tuple(d), camera=PHOTO)
-        from core.solve.feedback import never_met
-
         why = never_met(self.character, c)  # refused now, not left to fight the clicks
         if why:
-            raise ConstraintError(f"direction {a} – {b}: {why}")
-        return self._edit(f"direction {a}-{b}", lambda: self.cset.add(c))
+            raise ConstraintError(f"{bone_name(self.character, a, b)} direction: {why}")
+        return self._edit(f"{bone_name(self.character, a, b)} direction", lambda: self.cset.add(c))
 
     def pin(self, landmark: str) -> str:
         """Keep a body point where it is in 3D (the paper's fixed constraint)."""
-        return self._edit(f"pin {landmark}", lambda: self.cset.add_fixed(landmark, self.x))
+        return self._edit(
+            f"pin {self._named(landmark)}", lambda: self.cset.add_fixed(landmark, self.x)
+        )
 
     def add_point3d(self, landmark: str, target: Sequence[float]) -> str:
         return self._edit(
-            f"3D point {landmark}",
+            f"3D point {self._named(landmark)}",
             lambda: self.cset.add(Point3D(point=landmark, target=tuple(target))),
         )
 
@@ -586,23 +661,27 @@ class Posing:
                 raise ConstraintError(f"sketch {sketch_id!r} is not a limb sketch")
             return mirroring.sketch_as_limb(self.cset, rec, limb, self.x)
 
-        return self._edit(f"limb of {sketch_id}", do)
+        return self._edit(f"the sketch as the {words(limb)}", do)
 
     def remove(self, cid: str) -> None:
         """Remove a constraint; a sketch's constraint removes the whole sketch."""
         c = self.cset[cid]
         if c.source is not None and any(r.get("id") == c.source for r in self.cset.sketches):
-            self._edit(f"remove {c.source}", lambda: sk.remove_sketch(self.cset, c.source))
+            self._edit(
+                f"remove {sketch_name(sk.get_sketch(self.cset, c.source))}",
+                lambda: sk.remove_sketch(self.cset, c.source),
+            )
         else:
-            self._edit(f"remove {c.label}", lambda: self.cset.remove(cid))
+            self._edit(f"remove {self._click_name(cid)}", lambda: self.cset.remove(cid))
 
     def set_sigma(self, cid: str, sigma: float) -> Constraint:
-        return self._edit("sigma", lambda: self.cset.update(cid, sigma=sigma))
+        return self._edit(
+            f"sigma of {self._click_name(cid)}", lambda: self.cset.update(cid, sigma=sigma)
+        )
 
     def set_enabled(self, cid: str, enabled: bool) -> Constraint:
-        return self._edit(
-            "enable" if enabled else "disable", lambda: self.cset.update(cid, enabled=enabled)
-        )
+        what = f"{'enable' if enabled else 'disable'} {self._click_name(cid)}"
+        return self._edit(what, lambda: self.cset.update(cid, enabled=enabled))
 
     def set_prior_weight(self, w: float) -> None:
         self._edit("prior weight", lambda: self.cset.set_prior_weight(w))
@@ -617,8 +696,17 @@ class Posing:
         self.changed.emit(Change.CAMERA)
 
     def clear(self) -> None:
-        self._edit("clear", self.cset.clear, solve=False)
+        """Remove every constraint; the figure stands again where a new photo has it
+        (what was left by the clicks could be anywhere, off the photo included). One
+        undoable step, the pose with it."""
+
+        def do() -> None:
+            self.cset.clear()
+            self.x = self.standing_pose()
+
+        self._edit("clear", do, solve=False)
         self.result = None
+        self.changed.emit(Change.POSE)
 
     def reset_pose(self) -> None:
         """Back to the standing pose (the constraints stay)."""
@@ -641,12 +729,52 @@ class Posing:
             return None
         if cold:
             self._anchor = None  # a pose from scratch is no longer the consensus
-        cset = self.cset if cold else self._anchored()
-        res = solve_or_say(self.solver, cset, None if cold else self.x)
+        cset = self._solve_set(cold)
+        held = not determined(self.cset)
+        full = self.solver.options
+        if held:  # the figure's size is held with its placement
+            self.solver.options = replace(full, fit_proportions=False)
+        try:
+            res = solve_or_say(self.solver, cset, None if cold else self.x)
+            if held and not self._moving:  # an edit: the depth its points agree on
+                res = self._refit_depth(res, cold)
+        finally:
+            self.solver.options = full
         if cset is not self.cset:
             res = self._scored(res)
         self._adopt(res)
         return res
+
+    def _refit_depth(self, res: SolveResult, cold: bool) -> SolveResult:
+        """After an edit's solve on too few points: the figure moved to the depth at
+        which it best meets them (:func:`core.annotate.placement.fitted_depth`) and
+        solved again there, when that is more than 1% away (a sketched leg 8% longer
+        than the standing figure's was met 11 px short at both ends)."""
+        ch, cam = self.character, self.camera
+        z = float((cam.R @ K.joint_positions(ch, res.x)[0] + cam.t)[2])
+        depth = placement.fitted_depth(ch, self.cset, PHOTO, res.x, self.standing_pose())
+        if abs(depth - z) <= 0.01 * z:
+            return res
+        self.x = placement.placed(ch, self.cset, res.x, self.standing_pose(), PHOTO, depth)
+        return solve_or_say(self.solver, self._solve_set(cold), self.x)
+
+    def _solve_set(self, cold: bool = False) -> ConstraintSet:
+        """The set a solve uses: the user's own; while a consensus is on screen (warm),
+        a copy with its anchor (:meth:`_anchored`); while the clicks do not pin the
+        figure down, a copy with its depth and orientation held
+        (:func:`core.annotate.placement.held`, which says why), the pose on screen
+        first placed where they hold it (:func:`core.annotate.placement.placed`)."""
+        cset = self.cset if cold else self._anchored()
+        if self._drag is not None and self._drag.far:  # out of reach: a bounded pull
+            cset = cset.copy() if cset is self.cset else cset
+            cset.update(self._drag.cid, loss="cauchy", loss_scale=FAR_PULL_SIGMAS)
+        if determined(self.cset):
+            return cset
+        x = placement.placed(self.character, self.cset, self.x, self.standing_pose(), PHOTO)
+        if not np.array_equal(x, self.x):  # the figure stands where it is held
+            self.x = x
+            self.changed.emit(Change.POSE)
+        return placement.held(self.character, cset, self.x, PHOTO)
 
     def _grip(self) -> Grip:
         """What the user moves by hand now: the dragged click's joint and how far the
@@ -758,9 +886,10 @@ class Posing:
         self, hypotheses: int = 3, starts: int = 10, max_seconds: float = 5.0, adopt: bool = True
     ) -> SearchRequest | None:
         """A snapshot for the thorough search (:func:`core.annotate.background.search`),
-        None if there is nothing to solve or too little to search with
-        (:meth:`determined`)."""
-        if not self.cset.enabled() or not self.determined():
+        None if there is nothing to solve, too little to search with
+        (:meth:`determined`), or the alternatives are this state's already (an undone
+        Tab)."""
+        if not self.cset.enabled() or not self.determined() or self._searched == self.edits:
             return None
         return SearchRequest(
             self.cset.to_dict(),
@@ -802,11 +931,16 @@ class Posing:
         return True
 
     def cycle_hypothesis(self, step: int = 1) -> int:
-        """Show the next (or previous) alternative pose; returns its index."""
+        """Show the next (or previous) alternative pose; returns its index. A run of
+        them (no edit between) is one undo step."""
         if len(self.hypotheses) < 2:
             return self.hypothesis_index
         self.hypothesis_index = (self.hypothesis_index + step) % len(self.hypotheses)
-        self.history.push("alternative pose", self._snapshot())
+        # browsing is one undo step: Tabs with no edit between them continue it, so
+        # Undo goes back to the pose before the first, then takes back the last edit
+        again = self._browsing == self.edits and self.history.undo_label() == BROWSE_LABEL
+        self.history.push(BROWSE_LABEL, self._snapshot(), merge=again)
+        self._browsing = self.edits
         h = self.hypotheses[self.hypothesis_index]
         self.x = h.x.copy()
         self._anchor = Anchor.of(h.anchor)
@@ -933,7 +1067,7 @@ class Posing:
             self._solve_turned(anchor, ch.names[min(joints)])  # the limb's top joint
             return dest
 
-        return self._edit(f"mirror {limb.replace('_', ' ')}", do, solve=False)
+        return self._edit(f"mirror {words(limb)}", do, solve=False)
 
     def swap_sides(self) -> int:
         """Swap left and right in the photo's annotations
