@@ -189,7 +189,10 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
         hyps = list(posing.hypotheses)
         assert posing.undo() and posing.hypotheses == hyps and posing.hypothesis_index == i
         assert posing.redo() and posing.hypotheses == hyps and posing.hypothesis_index == j
+        assert posing.search_request() is None  # the alternatives are this state's
+    posing.set_point2d("head", px["head"] + 3)
     req2 = posing.search_request()
+    assert req2 is not None  # an edit: a new search is asked for
     posing.set_point2d("head", px["head"] + 5)
     assert not posing.offer(req2, res)  # the user edited meanwhile
 
