@@ -32,6 +32,8 @@ def upload_vertices(renderer: Any, prim: Any, data: np.ndarray) -> None:
     if renderer is None or getattr(prim, "_vaid", None) is None:
         prim.positions = data[:, 0:3].astype(float)
         prim.normals = data[:, 3:6].astype(float)
+        if data.shape[1] >= 10 and prim.color_0 is not None:
+            prim.color_0 = data[:, 6:10].astype(float)
         return
     from OpenGL.GL import GL_ARRAY_BUFFER, glBindBuffer, glBufferSubData
 

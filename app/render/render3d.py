@@ -203,6 +203,7 @@ class SkeletonRenderer:
         floor: float | None = None,
         show_floor: bool = True,
         rgba: bool = False,
+        head_alpha: float = 1.0,
     ) -> np.ndarray:
         """The pose ``x`` seen through ``camera``: an (H, W, 3) uint8 RGB image, or
         (H, W, 4) RGBA with a transparent background when ``rgba``.
@@ -213,7 +214,10 @@ class SkeletonRenderer:
         (joint names, landmarks such as ``left_knee``, ``joint.mid``) drawn as balls in
         the accent colour, wider than the figure there; ``targets3d``: (N,3) points
         drawn as small markers; ``floor``: the grid's height (default: under the
-        figure's lowest point); ``show_floor``: draw the grid at all.
+        figure's lowest point); ``show_floor``: draw the grid at all; ``head_alpha``:
+        the head's opacity where it faces the eye (1: solid; less: the body behind it
+        shows through, and the head's rim stays opaque so its outline reads, see
+        :func:`head_opacity`).
         Raises ValueError for a pose of the wrong length or with NaN / infinity.
         """
         x = self._check_pose(x, "pose x")
@@ -222,10 +226,12 @@ class SkeletonRenderer:
         targets = self._check_targets(targets3d)
         if floor is not None and not np.isfinite(floor):
             raise ValueError(f"floor: must be a finite height, got {floor!r}")
+        if not (isinstance(head_alpha, (int, float)) and 0.0 <= head_alpha <= 1.0):
+            raise ValueError(f"head_alpha: must be a number in [0, 1], got {head_alpha!r}")
         cam = self._camera_for(camera)
         self._ensure_scene()
         try:
-            self._update_scene(x, cam, ghosts, hl, targets, floor, show_floor)
+            self._update_scene(x, cam, ghosts, hl, targets, floor, show_floor, head_alpha)
             self._scene.bg_color = (*BACKGROUND, 0.0 if rgba else 1.0)
             color, _ = self._draw(rgba)
         except Exception as e:  # a lost context, a driver error: say what failed
@@ -252,12 +258,18 @@ class SkeletonRenderer:
         targets: np.ndarray | None,
         floor: float | None,
         show_floor: bool,
+        head_alpha: float = 1.0,
     ) -> None:
         """The figure's vertices, instance matrices of the extras, the floor, the camera."""
         P, W = K.world_transforms(self.ch, x)
-        pos, nrm = self.mannequin.vertices(P, W)
+        m = self.mannequin
+        pos, nrm = m.vertices(P, W)
         self._vertex_data[:, 0:3] = pos
         self._vertex_data[:, 3:6] = nrm
+        head = m.head
+        self._vertex_data[head, 9] = (
+            1.0 if head_alpha >= 1.0 else head_opacity(pos[head], nrm[head], cam, head_alpha)
+        )
         upload_vertices(self._renderer, self._figure_prim, self._vertex_data)
 
         gb, gs = [], []
@@ -413,7 +425,9 @@ class SkeletonRenderer:
                 baseColorFactor=base,
                 metallicFactor=0.0,
                 roughnessFactor=0.7,
-                alphaMode="BLEND" if base[3] < 1.0 else "OPAQUE",
+                # the figure blends by its vertices' alpha: all 1 but the head's when it
+                # is seen through (drawn last, back faces culled: one layer over the body)
+                alphaMode="BLEND" if white or base[3] < 1.0 else "OPAQUE",
             )
 
         scene = pyrender.Scene(bg_color=(*BACKGROUND, 1.0), ambient_light=(0.3, 0.3, 0.3))
@@ -494,6 +508,16 @@ class SkeletonRenderer:
         mesh.is_visible = True
         prim.poses = M
         upload_instances(self._renderer, prim)
+
+
+def head_opacity(pos: np.ndarray, nrm: np.ndarray, cam: PinholeCamera, alpha: float) -> np.ndarray:
+    """Per head vertex: ``alpha`` where the surface faces the eye, rising to 1 at the
+    silhouette, ``alpha + (1 - alpha) (1 - |n . e|)^2`` (``e`` towards the eye): a
+    see-through head keeps a solid outline, so its size and place still read."""
+    e = cam.center - pos
+    e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
+    facing = np.abs(np.einsum("ij,ij->i", nrm, e))
+    return alpha + (1.0 - alpha) * (1.0 - facing) ** 2
 
 
 def _rot_x(a: float) -> np.ndarray:

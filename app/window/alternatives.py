@@ -4,7 +4,9 @@ picks one (as Tab / Shift+Tab cycle them). They are shown here, not as ghosts ov
 pose, so the pose being worked on stays readable.
 
 Each thumbnail is the mannequin seen from the 3D view's direction (depth differences,
-invisible from the photo's camera, show from the side), framed on its own; they are
+invisible from the photo's camera, show from the side; the view's home direction is
+three-quarters off the figure's front) and drawn as the view draws it (the head
+see-through, ``app.window.view3d.HEAD_ALPHA``), framed on its own; they are
 rendered when the alternatives change or the view is turned, never during a drag (an
 edit clears the alternatives until the next search).
 """
@@ -24,6 +26,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.window.view3d import HEAD_ALPHA
 from app.workers.render_service import render_service
 from core.annotate.posing import Posing
 from core.geometry.camera import OrbitCamera
@@ -161,7 +164,9 @@ class AlternativesStrip(QWidget):
             framed = orbit.framing(pts, THUMB.width(), THUMB.height(), margin=0.04)
             r = self._renderer
             # on the render thread, where every GL context of the window is used
-            rgb = render_service().call(lambda: r.render(x, framed, show_floor=False))
+            rgb = render_service().call(
+                lambda: r.render(x, framed, show_floor=False, head_alpha=HEAD_ALPHA)
+            )
             rgb = np.ascontiguousarray(rgb)
         except (RuntimeError, ValueError) as exc:
             self.failed = str(exc)

@@ -1,7 +1,12 @@
 """The live 3D view: the pose rendered by pyrender (offscreen, EGL) as a shaded
 mannequin (:mod:`app.render.mannequin`), orbited with the mouse, the figure kept whole in
 view (:meth:`core.geometry.camera.OrbitCamera.framing` on the figure's own surface, so a kick,
-raised arms or any proportions fit).  A click on a joint selects it (the model's
+raised arms or any proportions fit). Until the user orbits it, it looks from the
+figure's home direction (:func:`core.annotate.viewpoint.home_orbit`: three-quarters off
+its front or back, on the photo camera's side), re-aimed when a search brings new
+alternatives, the proportions change or another photo is shown; a double-click goes
+back to it. The head is drawn see-through with a solid rim (:data:`HEAD_ALPHA`), so a
+big head (a chibi's) does not hide the chest and arms behind it.  A click on a joint selects it (the model's
 :meth:`~core.annotate.posing.Posing.select_joint`); Ctrl+drag turns the selected joint
 (:meth:`~core.annotate.posing.Posing.rotate_joint`), as the arrow keys do (``app.window.posing_tools``).
 If no OpenGL context can be made it falls back to a line drawing
@@ -20,6 +25,7 @@ from PySide6.QtWidgets import QWidget
 from app.render.mannequin import Mannequin
 from app.workers.render_service import render_service
 from core.annotate.posing import Posing, joint_label
+from core.annotate.viewpoint import home_orbit, turn_between
 from core.body import kinematics as K
 from core.errors import PosetraceError
 from core.geometry.camera import OrbitCamera
@@ -36,11 +42,18 @@ PICK_RADIUS_PX = 18.0  # a click this near a joint's centre selects it
 CLICK_SLOP_PX = 4.0  # a press and release closer than this is a click, not a drag
 TURN_DEG_PER_PX = 0.5  # Ctrl+drag: degrees of turn per pixel of mouse motion
 RING = QColor(245, 184, 0)
+#: The head's opacity where it faces the eye (its rim is opaque): the body behind it
+#: shows through (the view through the photo camera keeps it solid, as the photo is)
+HEAD_ALPHA = 0.3
+#: the home direction is re-aimed only when the figure turned more than this (degrees):
+#: small turns after a search do not shake the view
+REAIM_DEG = 20.0
 
 
 class View3D(QWidget):
     """Drag with the left button to orbit, the right (or Shift) to pan, wheel to zoom;
-    double-click frames the figure; click a joint to select it, Ctrl+drag to turn it."""
+    double-click frames the figure from its home direction; click a joint to select it,
+    Ctrl+drag to turn it."""
 
     #: (message) e.g. the renderer fell back to lines, what a click selected
     hint = Signal(str)
@@ -72,6 +85,10 @@ class View3D(QWidget):
         #: keep the figure framed as the pose changes (the orbit and zoom stay); a pan
         #: turns it off, a double-click turns it back on
         self.follow = True
+        #: look from the figure's home direction (an orbit by mouse turns it off, a
+        #: double-click back on)
+        self.home = True
+        self._aimed_for: tuple | None = None  # the alternatives the view was aimed for
         self._throttle = QTimer(self)
         self._throttle.setSingleShot(True)
         self._throttle.setInterval(THROTTLE_MS)
@@ -82,8 +99,23 @@ class View3D(QWidget):
     def set_posing(self, posing: Posing) -> None:
         switch_model(getattr(self, "posing", None), posing, self._model_changed)
         self.posing = posing
+        self.aim(force=True)
         self.frame()
         self.model_switched.emit(posing)
+
+    def aim(self, force: bool = False) -> bool:
+        """Turn to the figure's home direction (while :attr:`home`), if it is more than
+        :data:`REAIM_DEG` away (or ``force``); returns whether the view turned. The
+        framing is the caller's (:meth:`frame`)."""
+        p = self.posing
+        self._aimed_for = tuple(id(h) for h in p.hypotheses)
+        if not self.home:
+            return False
+        new = home_orbit(p.character, p.x, self.orbit, p.camera)
+        if not force and turn_between(new, self.orbit) <= REAIM_DEG:
+            return False
+        self.orbit = new
+        return True
 
     def figure_points(self) -> np.ndarray:
         """The figure's surface (the mannequin's vertices) in the pose on screen: what
@@ -122,12 +154,26 @@ class View3D(QWidget):
             return
         if kind == "pose" and self.follow:
             self.frame()  # the figure stays framed while the user poses it
+        elif kind in ("hypotheses", "proportions") and self._reaim(kind):
+            self._throttle.stop()
+            self.frame()
+            self.turned.emit()  # the thumbnails follow
         elif kind in ("hypotheses", "constraints", "pose", "selection", "proportions"):
             self._throttle.stop()
             if self.follow and kind != "selection":
                 self.frame()
             else:
                 self._invalidate()
+
+    def _reaim(self, kind: str) -> bool:
+        """New alternatives (not a Tab among the same ones) or new proportions: aim
+        again at the home direction; whether the view turned."""
+        p = self.posing
+        if p.dragging is not None or self._mode is not None:
+            return False
+        if kind == "hypotheses" and tuple(id(h) for h in p.hypotheses) == self._aimed_for:
+            return False
+        return self.aim()
 
     def _invalidate(self) -> None:
         self._dirty = True
@@ -210,7 +256,7 @@ class View3D(QWidget):
             r.set_character(ch)  # the photo's (fitted) figure
             r.resize(w, h)
             r.antialias = antialias
-            return r.render(x, orbit, highlight=names, targets3d=t3d)
+            return r.render(x, orbit, highlight=names, targets3d=t3d, head_alpha=HEAD_ALPHA)
 
         return job
 
@@ -346,6 +392,7 @@ class View3D(QWidget):
         else:
             self.orbit = self.orbit.orbit(-0.4 * d.x(), 0.4 * d.y())
             self._orbited = True
+            self.home = False  # the user aims the view now (double-click: home again)
         self._invalidate()
 
     def mouseReleaseEvent(self, event) -> None:
@@ -374,7 +421,8 @@ class View3D(QWidget):
             )
 
     def mouseDoubleClickEvent(self, event) -> None:
-        self.follow, self.zoom = True, 1.0
+        self.follow, self.zoom, self.home = True, 1.0, True
+        self.aim(force=True)
         self.frame()
         self.turned.emit()
 
