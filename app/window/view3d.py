@@ -111,7 +111,8 @@ class View3D(QWidget):
         self._aimed_for = tuple(id(h) for h in p.hypotheses)
         if not self.home:
             return False
-        new = home_orbit(p.character, p.x, self.orbit, p.camera)
+        self.figure_points()  # the mannequin of this figure, for its thickness
+        new = home_orbit(p.character, p.x, self.orbit, p.camera, self._mannequin.thickness)
         if not force and turn_between(new, self.orbit) <= REAIM_DEG:
             return False
         self.orbit = new

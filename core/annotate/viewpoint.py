@@ -23,13 +23,30 @@ from core.body import kinematics as K
 from core.body.skeleton import Character
 from core.geometry.camera import OrbitCamera, PinholeCamera
 
-#: Degrees between the view and the figure's front (or back), about the vertical.
+#: Degrees between the view and the figure's front (or back), about the vertical, that
+#: a near tie prefers (enough to see depth), and the turns the candidates have.
 HOME_TURN = 35.0
+HOME_TURNS = (15.0, 25.0, 35.0, 45.0, 55.0)
+#: How much a degree away from HOME_TURN costs against the share of the limbs seen.
+TURN_PREFERENCE = 0.002
+#: Candidates this many degrees farther from the photo camera than the nearest compete.
+PHOTO_SIDE = 50.0
+SAMPLES = 8  # per bone, for limbs_seen
 #: Degrees the home view looks down: low, so a big head hides less of the chest.
 HOME_ELEVATION = 8.0
 #: The figure's back views count this many degrees farther (a tie goes to the front).
 BACK_PENALTY = 5.0
 _HIPS, _SHOULDERS = ("lfemur", "rfemur"), ("lhumerus", "rhumerus")
+#: The limbs whose view the home direction cares for: upper arm, forearm, hand; thigh,
+#: shin, foot.
+LIMB_CHAINS = (
+    ("lhumerus", "lradius", "lwrist"),
+    ("rhumerus", "rradius", "rwrist"),
+    ("lfemur", "ltibia", "lfoot"),
+    ("rfemur", "rtibia", "rfoot"),
+)
+_TRUNK_BONES = ("lowerback", "upperback", "thorax")
+_TRUNK = ("root", *_TRUNK_BONES)
 
 
 def facing_azimuth(ch: Character, x: np.ndarray) -> float:
@@ -55,27 +72,107 @@ def home_orbit(
     x: np.ndarray,
     orbit: OrbitCamera,
     photo: PinholeCamera | None = None,
+    radii: np.ndarray | None = None,
 ) -> OrbitCamera:
     """``orbit`` turned to the home direction of the pose ``x`` (its distance, target
-    and lens kept; frame it afterwards): :data:`HOME_TURN` off the front or back,
-    whichever is nearest the ``photo`` camera's side of the figure (without one, the
-    orbit's own azimuth), :data:`HOME_ELEVATION` above."""
+    and lens kept; frame it afterwards), :data:`HOME_ELEVATION` above.
+
+    The candidates are :data:`HOME_TURNS` off the figure's front and back; those on
+    the ``photo`` camera's side of the figure (within :data:`PHOTO_SIDE` of the
+    nearest; without a photo, of the orbit's own azimuth) compete by how much of the
+    limbs they show (:func:`limbs_seen`, with ``radii`` (J,) the figure's thickness per
+    joint, metres), a direction near :data:`HOME_TURN` winning a near tie."""
     front = facing_azimuth(ch, x)
     if photo is not None:
         c = photo.center - K.joint_positions(ch, x)[0]
         toward = math.degrees(math.atan2(c[0], c[2]))
     else:
         toward = orbit.azimuth
-    best, best_cost = front, math.inf
-    for back in (0.0, 180.0):
-        for side in (HOME_TURN, -HOME_TURN):
-            az = front + back + side
-            cost = abs(_wrap(az - toward)) + (BACK_PENALTY if back else 0.0)
-            if cost < best_cost:
-                best, best_cost = az, cost
+    cands = [
+        (front + back + side * t, back, t)
+        for back in (0.0, 180.0)
+        for t in HOME_TURNS
+        for side in (1, -1)
+    ]
+    away = np.array(
+        [abs(_wrap(az - toward)) + (BACK_PENALTY if back else 0.0) for az, back, _ in cands]
+    )
+    near = away <= away.min() + PHOTO_SIDE
+    best, best_score = None, -math.inf
+    for (az, _, t), ok in zip(cands, near, strict=True):
+        if not ok:
+            continue
+        seen = limbs_seen(ch, x, az, HOME_ELEVATION, radii)
+        score = float(seen.min()) + 0.25 * float(seen.mean()) - TURN_PREFERENCE * abs(t - HOME_TURN)
+        if score > best_score:
+            best, best_score = az, score
     # the same angle as the orbit's up to whole turns: no spin when it is re-aimed
     az = orbit.azimuth + _wrap(best - orbit.azimuth)
     return replace(orbit, azimuth=az, elevation=HOME_ELEVATION)
+
+
+def limbs_seen(
+    ch: Character,
+    x: np.ndarray,
+    azimuth: float,
+    elevation: float,
+    radii: np.ndarray | None = None,
+) -> np.ndarray:
+    """Per limb (the arms and legs of :data:`LIMB_CHAINS` the figure has): the fraction
+    of its length seen from (``azimuth``, ``elevation``), hidden where the trunk or
+    another limb (capsules of ``radii``, metres; the standard adult's without) lies in
+    front of it. An orthographic estimate from the bones alone, to rank directions;
+    the head is not an occluder (the 3D view draws it see-through)."""
+    P, W = K.world_transforms(ch, x)
+    ends = P + np.einsum("jab,jb->ja", W, np.array([jt.bone for jt in ch.joints]))
+    r = np.asarray(radii, float) if radii is not None else np.full(ch.n_joints, 0.045)
+    if radii is None:
+        for n in _TRUNK:
+            if n in ch.index:
+                r[ch.index[n]] = 0.13
+    a_az, a_el = math.radians(azimuth), math.radians(elevation)
+    d = np.array([math.cos(a_el) * math.sin(a_az), math.sin(a_el), math.cos(a_el) * math.cos(a_az)])
+    right = np.cross((0.0, 1.0, 0.0), d)
+    right /= np.linalg.norm(right)
+    up = np.cross(d, right)
+    basis = np.stack([right, up, -d])  # image x, image y, depth (away from the eye)
+
+    # occluders: (owner, start, end, radius); the trunk's owner is -1
+    segs = []
+    for n in _TRUNK_BONES:
+        if n in ch.index:
+            j = ch.index[n]
+            segs.append((-1, P[j], ends[j], r[j]))
+    if "lfemur" in ch.index and "rfemur" in ch.index:
+        root = ch.index.get("root", 0)
+        segs.append((-1, P[ch.index["lfemur"]], P[ch.index["rfemur"]], 0.8 * r[root]))
+    limbs = [
+        (k, [ch.index[n] for n in chain])
+        for k, chain in enumerate(LIMB_CHAINS)
+        if all(n in ch.index for n in chain)
+    ]
+    for k, js in limbs:
+        segs += [(k, P[j], ends[j], r[j]) for j in js]
+    if not limbs:
+        return np.ones(1)
+    owner = np.array([s[0] for s in segs])
+    A = np.array([s[1] for s in segs]) @ basis.T
+    B = np.array([s[2] for s in segs]) @ basis.T
+    R = np.array([s[3] for s in segs])
+    out = []
+    t = np.linspace(0.15, 1.0, SAMPLES)
+    for k, js in limbs:
+        pts = np.concatenate([P[j] + t[:, None] * (ends[j] - P[j]) for j in js]) @ basis.T
+        # each sample against each occluder: nearest point of the segment in the image
+        ab = B[:, :2] - A[:, :2]
+        L2 = np.maximum(np.einsum("si,si->s", ab, ab), 1e-12)
+        u = np.clip(np.einsum("psi,si->ps", pts[:, None, :2] - A[None, :, :2], ab) / L2, 0.0, 1.0)
+        near = A[None, :, :2] + u[..., None] * ab[None]
+        dist = np.linalg.norm(pts[:, None, :2] - near, axis=2)
+        depth = A[None, :, 2] + u * (B[:, 2] - A[:, 2])[None]
+        hides = (dist < R[None]) & (depth < pts[:, None, 2] - R[None]) & (owner[None] != k)
+        out.append(1.0 - hides.any(axis=1).mean())
+    return np.array(out)
 
 
 def turn_between(a: OrbitCamera, b: OrbitCamera) -> float:
