@@ -221,7 +221,7 @@ def chibi_photo(tmp_path, ch):
         n: cam.project(K.point_positions(fig, x, K.compile_points(fig, [n]))[0])
         for n in PHOTO_JOINTS
     }
-    return path, clicks
+    return path, clicks, {"x": x, "camera": cam}
 
 
 def test_after_a_search_the_view_and_the_thumbnails_show_the_chibi(qtbot, window, chibi_photo):
@@ -235,7 +235,7 @@ def test_after_a_search_the_view_and_the_thumbnails_show_the_chibi(qtbot, window
 
     from app.window.alternatives import THUMB
 
-    path, clicks = chibi_photo
+    path, clicks, _ = chibi_photo
     window.open_photos([str(path)])
     window.actions["preset_chibi"].trigger()
     p, view, strip = window.posing, window.view3d, window.posing_tools.strip
@@ -273,3 +273,78 @@ def test_after_a_search_the_view_and_the_thumbnails_show_the_chibi(qtbot, window
     assert turn_between(view.orbit, turned) > 5.0
     home = home_orbit(p.character, p.x, view.orbit, p.camera, view._mannequin.thickness)
     assert turn_between(view.orbit, home) < 1e-6
+
+
+# --- the figure's thickness: the figurine the photo shows -------------------------------
+
+
+def test_the_camera_view_of_a_chibi_is_as_thick_as_its_photo(qtbot, window, chibi_photo):
+    """The chibi's photo seen through its own camera (V), its true pose and figure: the
+    overlay covers the figurine the photo shows (limbs as stubby as the photo's, the
+    trunk as wide): the silhouettes' intersection over union is 0.90 (0.82 before)."""
+    import cv2
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+
+    path, clicks, truth = chibi_photo
+    photo = cv2.imread(str(path))[:, :, ::-1].astype(int)
+    # the figurine: the wood's saturated orange, unlike the grey wall and floor
+    wood = (photo[..., 0] - photo[..., 2] > 45) & (photo.max(axis=2) > 60)
+    window.open_photos([str(path)])
+    window.actions["preset_chibi"].trigger()
+    p = window.posing
+    p.cset.set_camera("photo", truth["camera"])
+    p.x = truth["x"].copy()
+    p.changed.emit("camera")
+    window.photo.setFocus()
+    QTest.keyClick(window.photo, Qt.Key_V)
+    overlay = window.posing_tools.camera_view
+    if overlay.failed:
+        pytest.skip(f"no OpenGL: {overlay.failed}")
+    img = overlay.item.pixmap().toImage().scaled(photo.shape[1], photo.shape[0])
+    alpha = np.array(
+        [[img.pixelColor(u, v).alpha() for u in range(img.width())] for v in range(img.height())]
+    )
+    drawn = alpha > 127
+    iou = (drawn & wood).sum() / (drawn | wood).sum()
+    assert iou > 0.87, iou  # before: 0.82 (limbs and trunk thinner than the photo's)
+
+
+# --- the trunk: no seams --------------------------------------------------------------
+
+
+def test_the_trunk_has_no_seams_close_up(window):
+    """The sample photo's figure in its true pose, the 3D view aimed close at its trunk
+    from four sides: inside the trunk's outline the shading has no steps (the 99.9th
+    percentile of the brightness gradient, levels per pixel: 11.6-17.8 before, where
+    three overlapping capsules per spine cut jagged seams; 2.2-2.7 after)."""
+    import cv2
+
+    window.open_sample()
+    side = json.loads(resource_path("photos/mannequin_kick.json").read_text())
+    view, p = window.view3d, window.posing
+    p.x = np.asarray(side["pose"], float)
+    p.changed.emit("pose")
+    view.render_image()
+    if view._renderer is None:
+        pytest.skip(f"no OpenGL context: {view._fallback}")
+    ch, r = p.character, view._renderer
+    m = r.mannequin
+    trunk = [ch.index[n] for n in TRUNK]
+    P, W = K.world_transforms(ch, p.x)
+    pts = m.vertices(P, W)[0][np.isin(m.joint, trunk)]
+    view.follow = False
+    steps = []
+    for _ in range(4):
+        view.orbit = view.orbit.orbit(90.0, 0.0).framing(pts, view.width(), view.height())
+        r.mannequin = _only(m, trunk)
+        try:
+            img = view.render_image()
+        finally:
+            r.mannequin = m
+        inside = cv2.erode(_figure(img, 30.0).astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+        g = img.astype(float).mean(axis=2)
+        grad = np.hypot(cv2.Sobel(g, cv2.CV_64F, 1, 0), cv2.Sobel(g, cv2.CV_64F, 0, 1)) / 8.0
+        assert inside.sum() > 20_000, "the trunk is not in view"
+        steps.append(float(np.percentile(grad[inside], 99.9)))
+    assert max(steps) < 6.0, np.round(steps, 1)
