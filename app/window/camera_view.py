@@ -57,6 +57,7 @@ class CameraView(QObject):
         self.item.setVisible(False)
         self.item.setAcceptedMouseButtons(Qt.NoButton)
         photo_view.scene().addItem(self.item)
+        photo_view.photo_changed.connect(self.refresh)  # none on the canvas without a photo
         self._last_ms = 0.0
         self._last_end = 0.0
         self._in_flight = False  # a drag's frame is on the render thread
@@ -75,7 +76,7 @@ class CameraView(QObject):
 
     def set_enabled(self, on: bool) -> None:
         self.enabled = bool(on)
-        self.item.setVisible(self.enabled)
+        self.item.setVisible(self.enabled and self.view.photo_open)
         self.refresh()
 
     def _changed(self, kind: str) -> None:
@@ -128,6 +129,9 @@ class CameraView(QObject):
 
     def refresh(self) -> None:
         if not self.enabled or self.posing is None:
+            return
+        if not self.view.photo_open:  # the blank canvas before a photo: no figure on it
+            self.item.setVisible(False)
             return
         t = time.perf_counter()
         dragging = self.posing.dragging is not None

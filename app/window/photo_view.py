@@ -36,6 +36,8 @@ MINOR_HANDLE_PX = 3.2  # hands, toes, head top
 MINOR_POINTS = ("head_top", "left_toe", "right_toe", "left_hand", "right_hand")
 
 TOOLS = ("drag", "distance", "direction", "pin", "limb", "spine")
+#: What the photo view shows and says before a photo is open
+NO_PHOTO = "Open a photo to pose its figure:\nFile > Open photos\u2026 (Ctrl+O)"
 
 
 def _words(name: str) -> str:
@@ -66,6 +68,8 @@ class PhotoView(QGraphicsView):
     distance_requested = Signal(str, str)
     #: (stroke) a limb stroke far from every limb with no limb chosen; the window asks
     limb_unknown = Signal(object)
+    #: a photo was opened, or the last one closed (photo_open tells which)
+    photo_changed = Signal()
 
     def __init__(self, posing: Posing, parent=None) -> None:
         super().__init__(parent)
@@ -82,6 +86,9 @@ class PhotoView(QGraphicsView):
         # a third of the GUI thread's time per move (bench drag --window)
         self._pixmap.setCacheMode(QGraphicsItem.DeviceCoordinateCache)
         self.scene().addItem(self._pixmap)
+        #: a photo is open (False: the canvas before one is, where no figure is drawn
+        #: nor grabbed, an invitation to open one instead; see clear_photo)
+        self.photo_open = False
         self.tool = "drag"
         #: the limb the Sketch limb tool draws (None: guessed from the pose)
         self.limb: str | None = None
@@ -113,7 +120,19 @@ class PhotoView(QGraphicsView):
         self.viewport().update()
 
     def set_photo(self, image: QImage | None) -> None:
-        """The photo under the overlay (None: a blank canvas of the camera's size)."""
+        """The open photo under the overlay (None: its image is missing, a blank canvas
+        of the camera's size under the pose and clicks, which stay in view)."""
+        self.photo_open = True
+        self._set_pixmap(image)
+        self.photo_changed.emit()
+
+    def clear_photo(self) -> None:
+        """No photo open: the canvas shows how to open one, and no figure."""
+        self.photo_open = False
+        self._set_pixmap(None)
+        self.photo_changed.emit()
+
+    def _set_pixmap(self, image: QImage | None) -> None:
         cam = self.posing.camera
         if image is None or image.isNull():
             pm = QPixmap(cam.width, cam.height)
@@ -126,6 +145,11 @@ class PhotoView(QGraphicsView):
 
     def fit(self) -> None:
         self.fitInView(self.scene().sceneRect(), Qt.KeepAspectRatio)
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if not self.photo_open:  # the empty canvas stays whole, under its invitation
+            self.fit()
 
     def _model_changed(self, kind: str) -> None:
         self.viewport().update()
@@ -155,6 +179,9 @@ class PhotoView(QGraphicsView):
         self.viewport().update()
 
     def mousePressEvent(self, event) -> None:
+        if not self.photo_open:
+            self.hint.emit(NO_PHOTO)
+            return
         pos = self.mapToScene(event.position().toPoint())
         if event.button() == Qt.MiddleButton or (
             event.button() == Qt.LeftButton and event.modifiers() & Qt.AltModifier
@@ -224,7 +251,7 @@ class PhotoView(QGraphicsView):
             self._guard(lambda: self.drag_move(self.posing, (pos.x(), pos.y())))
         elif self._stroke:
             self._stroke.append((pos.x(), pos.y()))
-        elif event.buttons() == Qt.NoButton:  # hovering (a press that did nothing: no)
+        elif event.buttons() == Qt.NoButton and self.photo_open:  # hovering (not a press)
             hover = self._pick(pos)
             if hover != self._hover:
                 self._hover = hover
@@ -301,11 +328,19 @@ class PhotoView(QGraphicsView):
         img.fill(QColor(225, 225, 222))
         painter = QPainter(img)
         painter.drawPixmap(0, 0, pm)
-        self.paint_overlay(painter, max(1.0, max(pm.width(), pm.height()) / 900.0))
+        if self.photo_open:
+            self.paint_overlay(painter, max(1.0, max(pm.width(), pm.height()) / 900.0))
         painter.end()
         return img
 
     def drawForeground(self, painter: QPainter, rect) -> None:
+        if not self.photo_open:  # no figure on an empty canvas: what to do instead
+            painter.save()
+            painter.resetTransform()
+            painter.setPen(QColor(90, 90, 90))
+            painter.drawText(self.viewport().rect(), Qt.AlignCenter | Qt.TextWordWrap, NO_PHOTO)
+            painter.restore()
+            return
         self.overlay_paints += 1  # counted: bench drag --window checks each move is drawn
         s = 1.0 / max(self.transform().m11(), 1e-6)  # one screen pixel in scene units
         self.paint_overlay(painter, s * self.ui_scale(), hover=self._hover)
