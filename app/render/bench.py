@@ -9,7 +9,7 @@ from core.evaluation.timing import timing_stats
 
 def bench_render(ch, x, moves: int) -> dict:
     try:
-        from app.render.render3d import SkeletonRenderer
+        from app.render.render3d import VIEW_HEAD_ALPHA, SkeletonRenderer
         from core.geometry.camera import OrbitCamera
     except ImportError as exc:
         return {"skipped": f"no renderer ({exc})"}
@@ -23,7 +23,8 @@ def bench_render(ch, x, moves: int) -> dict:
             ms = []
             for k in range(moves):
                 t = time.perf_counter()
-                r.render(x, orbit.orbit(k * 0.5, 0.0))
+                # as the 3D view draws it: the head see-through
+                r.render(x, orbit.orbit(k * 0.5, 0.0), head_alpha=VIEW_HEAD_ALPHA)
                 ms.append(1e3 * (time.perf_counter() - t))
             res["multisampled" if aa else "dragging"] = timing_stats(ms)
     except RuntimeError as exc:

@@ -62,6 +62,11 @@ COLOURS: dict[str, tuple[float, float, float, float]] = {
 }
 BACKGROUND = (0.93, 0.93, 0.92)
 
+#: The 3D view's and the thumbnails' head opacity where it faces the eye (its rim is
+#: opaque, :func:`head_opacity`): the body behind a big head shows through. The view
+#: through the photo camera keeps the head solid, as the photo shows it.
+VIEW_HEAD_ALPHA = 0.3
+
 BONE_RADIUS = 0.022  # ghosts: thin sticks
 JOINT_RADIUS = 0.032
 HEAD_RADIUS = 0.095
@@ -72,7 +77,7 @@ GRID_CELLS = 8  # per side: a 4 m x 4 m grid
 
 CYLINDER_SECTIONS = 10
 
-__all__ = ["BACKGROUND", "COLOURS", "SkeletonRenderer", "side_of"]
+__all__ = ["BACKGROUND", "COLOURS", "VIEW_HEAD_ALPHA", "SkeletonRenderer", "side_of"]
 
 
 def _bone_matrices(a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:

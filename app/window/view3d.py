@@ -23,6 +23,7 @@ from PySide6.QtGui import QColor, QImage, QPainter, QPen
 from PySide6.QtWidgets import QWidget
 
 from app.render.mannequin import Mannequin
+from app.render.render3d import VIEW_HEAD_ALPHA
 from app.workers.render_service import render_service
 from core.annotate.posing import Posing, joint_label
 from core.annotate.viewpoint import home_orbit, turn_between
@@ -44,7 +45,7 @@ TURN_DEG_PER_PX = 0.5  # Ctrl+drag: degrees of turn per pixel of mouse motion
 RING = QColor(245, 184, 0)
 #: The head's opacity where it faces the eye (its rim is opaque): the body behind it
 #: shows through (the view through the photo camera keeps it solid, as the photo is)
-HEAD_ALPHA = 0.3
+HEAD_ALPHA = VIEW_HEAD_ALPHA
 #: the home direction is re-aimed only when the figure turned more than this (degrees):
 #: small turns after a search do not shake the view
 REAIM_DEG = 20.0
