@@ -271,8 +271,31 @@ def test_bad_ghost_targets_and_floor_raise_value_error(renderer, ch):
         renderer.render(x, FRONT, targets3d=np.array([[0.0, np.nan, 0.0]]))
     with pytest.raises(ValueError, match="floor"):
         renderer.render(x, FRONT, floor=float("nan"))
+    for bad in (1.5, -0.1, float("nan"), "0.3"):
+        with pytest.raises(ValueError, match="head_alpha"):
+            renderer.render(x, FRONT, head_alpha=bad)
     # a failed call leaves the renderer usable
     assert figure_mask(renderer.render(x, FRONT)).sum() > 2000
+
+
+def test_a_see_through_head_shows_what_is_behind_it(renderer, ch):
+    """A marker just behind the head: hidden by a solid head, seen through a see-through
+    one (the 3D view's); nothing but the head changes."""
+    x = ch.rest_pose()
+    head = K.point_positions(ch, x, K.compile_points(ch, ["head.mid"]))[0]
+    near = OrbitCamera(azimuth=0.0, elevation=0.0, distance=1.2, target=tuple(head))
+    behind = np.array([head + (0.045, 0.02, -0.14)])  # the head's back is ~0.105 behind
+    solid = renderer.render(x, near, targets3d=behind)
+    seen = renderer.render(x, near, targets3d=behind, head_alpha=0.3)
+    assert colour_mask(solid, "target", tol=0.5).sum() == 0
+    assert colour_mask(seen, "target", tol=0.5).sum() > 100  # blended with the head
+    changed = np.abs(solid.astype(int) - seen.astype(int)).max(axis=2) > 8
+    P, Wr = K.world_transforms(ch, x)
+    m = renderer.mannequin
+    uv = near.camera(W, H).project(m.vertices(P, Wr)[0][m.head])
+    v, u = np.nonzero(changed)
+    lo, hi = uv.min(axis=0) - 2, uv.max(axis=0) + 2
+    assert ((u >= lo[0]) & (u <= hi[0]) & (v >= lo[1]) & (v <= hi[1])).all()
 
 
 def test_bad_size_raises_value_error(ch):

@@ -66,6 +66,7 @@ BACKGROUND = (0.93, 0.93, 0.92)
 #: opaque, :func:`head_opacity`): the body behind a big head shows through. The view
 #: through the photo camera keeps the head solid, as the photo shows it.
 VIEW_HEAD_ALPHA = 0.3
+FIGURE_ALPHA = 0.999  # the opaque parts: 0.1% of what is behind, under a grey level
 
 BONE_RADIUS = 0.022  # ghosts: thin sticks
 JOINT_RADIUS = 0.032
@@ -425,14 +426,16 @@ class SkeletonRenderer:
         def material(rgba, *, white: bool = False):
             # pyrender shades in linear light and writes colour ** (1 / 2.2): linearise,
             # so a fully lit surface shows the colour as given.
-            base = (1.0, 1.0, 1.0, 1.0) if white else (*np.power(rgba[:3], 2.2), rgba[3])
+            # the figure blends by its vertices' alpha: all 1 but the head's when it is
+            # seen through (its faces last, back faces culled: one layer over the body).
+            # An alpha just under 1 puts it in pyrender's transparent pass, after every
+            # opaque mesh, so what lies behind the head is drawn before it
+            base = (1.0, 1.0, 1.0, FIGURE_ALPHA) if white else (*np.power(rgba[:3], 2.2), rgba[3])
             return pyrender.MetallicRoughnessMaterial(
                 baseColorFactor=base,
                 metallicFactor=0.0,
                 roughnessFactor=0.7,
-                # the figure blends by its vertices' alpha: all 1 but the head's when it
-                # is seen through (drawn last, back faces culled: one layer over the body)
-                alphaMode="BLEND" if white or base[3] < 1.0 else "OPAQUE",
+                alphaMode="BLEND" if base[3] < 1.0 else "OPAQUE",
             )
 
         scene = pyrender.Scene(bg_color=(*BACKGROUND, 1.0), ambient_light=(0.3, 0.3, 0.3))
