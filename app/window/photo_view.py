@@ -541,7 +541,7 @@ MOUSE_HINTS = (
     ("3D view: click a joint", "select it to turn (arrows, [ ], comma / period; Esc lets go)"),
     ("3D view: Ctrl+drag", "turn the selected joint"),
     ("3D view: right drag or Shift+drag", "pan"),
-    ("3D view: wheel / double-click", "zoom / frame the figure"),
+    ("3D view: wheel / double-click", "zoom / back to the home view, framed"),
     ("lists: right-click", "what can be done with the photo or constraint"),
     ("alternatives' thumbnails: click", "take that pose (as Tab / Shift+Tab do)"),
 )
