@@ -296,6 +296,9 @@ def test_a_see_through_head_shows_what_is_behind_it(renderer, ch):
     v, u = np.nonzero(changed)
     lo, hi = uv.min(axis=0) - 2, uv.max(axis=0) + 2
     assert ((u >= lo[0]) & (u <= hi[0]) & (v >= lo[1]) & (v <= hi[1])).all()
+    # drawn in one layer over the body: the head's faces are the mesh's last, its own
+    assert m.head_faces.stop == len(m.faces) and m.head.stop == len(m.offsets)
+    assert np.isin(m.faces[m.head_faces], np.arange(len(m.offsets))[m.head]).all()
 
 
 def test_bad_size_raises_value_error(ch):

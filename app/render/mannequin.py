@@ -165,7 +165,10 @@ class Mannequin:
         P0 = K.joint_positions(ch, _rest(ch))
         scales = thickness_scales(ch)
         trunk = _trunk(ch, P0)
-        drawn_by_trunk = set(SPINE[1:]) | {"lhipjoint", "rhipjoint"} if trunk else set()
+        # the spine bones and the pelvis's are the trunk's (a capsule each without it)
+        drawn_by_trunk = (
+            (set(SPINE[1:]) | {"lhipjoint", "rhipjoint"}) if trunk is not None else set()
+        )
         parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, tuple]] = []
         head_part = None
         thick = np.zeros(ch.n_joints)

@@ -1,15 +1,16 @@
-"""Where the 3D view looks from until the user turns it: a three-quarter view of the
-figure, chosen from the figure's own facing, not from the world's axes.
+"""Where the 3D view looks from until the user turns it: three-quarters off the
+figure's front or back, chosen from the figure's own facing and its limbs, not from
+the world's axes.
 
-A fixed world direction shows whatever the photo's camera made of the figure: a
+A fixed world direction showed whatever the photo's camera made of the figure: a
 figure photographed from the side (a figurine on a shelf) was seen from the side in
 the 3D view too, its left and right limbs one behind the other and a big head in front
-of the chest. Seen from :data:`HOME_TURN` degrees off its front (or its back), the
-left and right limbs stand apart, the depth a photo cannot show is seen, and the
-trunk shows under the head. Of the four such directions (front or back, either
-side) the one nearest the photo's camera is taken, so the 3D view shows the side of
-the figure the photo shows; the front wins a tie (a figure seen exactly from the
-side).
+of the chest. :func:`home_orbit` looks from :data:`HOME_TURNS` off the figure's front
+or back, on the side of the figure the photo shows (the 3D view and the photo agree on
+which side is seen), and of those takes the direction from which the least seen limb
+is seen most (:func:`limbs_seen`, an estimate from the bones alone); a tie goes to the
+front and to :data:`HOME_TURN`. ``tests/test_view3d_reads.py`` measures what it gives
+on the window's pictures.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ from core.geometry.camera import OrbitCamera, PinholeCamera
 #: a near tie prefers (enough to see depth), and the turns the candidates have.
 HOME_TURN = 35.0
 HOME_TURNS = (15.0, 25.0, 35.0, 45.0, 55.0)
-#: How much a degree away from HOME_TURN costs against the share of the limbs seen.
+#: A direction's score: the least seen limb's share, plus this times the limbs' mean
+#: share, less TURN_PREFERENCE per degree away from HOME_TURN.
+MEAN_WEIGHT = 0.25
 TURN_PREFERENCE = 0.002
 #: Candidates this many degrees farther from the photo camera than the nearest compete.
 PHOTO_SIDE = 50.0
@@ -103,7 +106,11 @@ def home_orbit(
         if not ok:
             continue
         seen = limbs_seen(ch, x, az, HOME_ELEVATION, radii)
-        score = float(seen.min()) + 0.25 * float(seen.mean()) - TURN_PREFERENCE * abs(t - HOME_TURN)
+        score = (
+            float(seen.min())
+            + MEAN_WEIGHT * float(seen.mean())
+            - TURN_PREFERENCE * abs(t - HOME_TURN)
+        )
         if score > best_score:
             best, best_score = az, score
     # the same angle as the orbit's up to whole turns: no spin when it is re-aimed
