@@ -178,7 +178,7 @@ def test_a_figure_photographed_from_its_side_reads_in_the_3d_view(window, prior,
     (chibi before: 0.82 of them seen at worst), and the left and right limbs stand
     apart (the least seen limb's share, median of 10 poses: before 0.30-0.41 by
     preset, after 0.79-0.89)."""
-    window.open_sample()
+    window.sessions.open_sample()
     window.actions[f"preset_{preset}"].trigger()
     view, posing = window.view3d, window.posing
     not_hidden, worst = [], []
@@ -236,13 +236,13 @@ def test_after_a_search_the_view_and_the_thumbnails_show_the_chibi(qtbot, window
     from app.window.alternatives import THUMB
 
     path, clicks, _ = chibi_photo
-    window.open_photos([str(path)])
+    window.sessions.open_photos([str(path)])
     window.actions["preset_chibi"].trigger()
     p, view, strip = window.posing, window.view3d, window.posing_tools.strip
     for n, uv in clicks.items():
         p.set_point2d(n, uv)
-    window.start_search()
-    window.wait_for_search()
+    window.searches.start()
+    window.searches.wait()
     qtbot.wait(50)
     a, b, seen = view_measures(view)
     assert a > 0.97 and b > 0.2, (a, seen)  # before: 0.79 of the torso and arms seen
@@ -265,8 +265,8 @@ def test_after_a_search_the_view_and_the_thumbnails_show_the_chibi(qtbot, window
     QTest.mouseRelease(view, Qt.LeftButton, Qt.NoModifier, start + QPoint(120, 0))
     turned = view.orbit
     p.set_point2d("head", np.asarray(clicks["head"]) + (2.0, 0.0))
-    window.start_search()
-    window.wait_for_search()
+    window.searches.start()
+    window.searches.wait()
     qtbot.wait(50)
     assert turn_between(view.orbit, turned) < 1e-6
     _double_click(view)
@@ -290,7 +290,7 @@ def test_the_camera_view_of_a_chibi_is_as_thick_as_its_photo(qtbot, window, chib
     photo = cv2.imread(str(path))[:, :, ::-1].astype(int)
     # the figurine: the wood's saturated orange, unlike the grey wall and floor
     wood = (photo[..., 0] - photo[..., 2] > 45) & (photo.max(axis=2) > 60)
-    window.open_photos([str(path)])
+    window.sessions.open_photos([str(path)])
     window.actions["preset_chibi"].trigger()
     p = window.posing
     p.cset.set_camera("photo", truth["camera"])
@@ -320,7 +320,7 @@ def test_the_trunk_has_no_seams_close_up(window):
     three overlapping capsules per spine cut jagged seams; 2.2-2.7 after)."""
     import cv2
 
-    window.open_sample()
+    window.sessions.open_sample()
     side = json.loads(resource_path("photos/mannequin_kick.json").read_text())
     view, p = window.view3d, window.posing
     p.x = np.asarray(side["pose"], float)
