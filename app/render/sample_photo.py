@@ -83,36 +83,31 @@ def render_mannequin(
     square root of their length scale (a figurine's limbs are short and stubby).
     ``face``: a nose and two dark eyes on the head's front (a detector tells front
     from back by the face; a faceless mannequin it often mirrors)."""
+    return render_mannequins([(ch, x)], cam, face)
+
+
+def render_mannequins(
+    figures: list[tuple[Character, np.ndarray]], cam: PinholeCamera, face: bool = False
+) -> np.ndarray:
+    """:func:`render_mannequin` of several figures in one frame (a person and a
+    bystander: ``posetrace eval --effort``'s two-person cases), on one floor under the
+    lowest of them."""
     import trimesh
 
     from app.render.render3d import import_pyrender
-    from core.body.proportions import proportions_of
 
     pyrender = import_pyrender()
-    P, R = K.world_transforms(ch, x)
-    scale = proportions_of(ch).bone_multipliers(ch)
-    floor_y = float(P[:, 1].min()) - 0.03
     scene = pyrender.Scene(bg_color=(0.86, 0.84, 0.8, 1.0), ambient_light=(0.28, 0.27, 0.26))
     wood = pyrender.MetallicRoughnessMaterial(
         baseColorFactor=(*np.power(WOOD, 2.2), 1.0), metallicFactor=0.0, roughnessFactor=0.6
     )
-    for j, jt in enumerate(ch.joints):
-        a = P[j]
-        b = a + R[j] @ jt.bone
-        length = float(np.linalg.norm(b - a))
-        r = _radius(jt.name) * (scale[j] if jt.name == "head" else math.sqrt(scale[j]))
-        if jt.name == "head":
-            m = trimesh.creation.icosphere(subdivisions=3, radius=r)
-            m.apply_scale((1.0, 1.25, 1.05))
-            m.apply_translation(0.5 * (a + b))
-        elif length < 1e-4:
-            continue
-        else:
-            m = trimesh.creation.capsule(height=length, radius=r, count=(12, 12))
-            m.apply_transform(_segment(a, b))
-        scene.add(pyrender.Mesh.from_trimesh(m, material=wood, smooth=True))
-    if face:
-        _add_face(scene, pyrender, ch, P, R, wood)
+    floor_y = np.inf
+    for ch, x in figures:
+        P, R = K.world_transforms(ch, x)
+        floor_y = min(floor_y, float(P[:, 1].min()) - 0.03)
+        _add_figure(scene, pyrender, ch, P, R, wood)
+        if face:
+            _add_face(scene, pyrender, ch, P, R, wood)
     floor = trimesh.creation.box((8.0, 0.02, 8.0))
     floor.apply_translation((0.0, floor_y - 0.01, 0.0))
     scene.add(
@@ -140,6 +135,29 @@ def render_mannequin(
     finally:
         r.delete()
     return np.ascontiguousarray(color[:, :, :3])
+
+
+def _add_figure(scene, pyrender, ch: Character, P, R, wood) -> None:
+    import trimesh
+
+    from core.body.proportions import proportions_of
+
+    scale = proportions_of(ch).bone_multipliers(ch)
+    for j, jt in enumerate(ch.joints):
+        a = P[j]
+        b = a + R[j] @ jt.bone
+        length = float(np.linalg.norm(b - a))
+        r = _radius(jt.name) * (scale[j] if jt.name == "head" else math.sqrt(scale[j]))
+        if jt.name == "head":
+            m = trimesh.creation.icosphere(subdivisions=3, radius=r)
+            m.apply_scale((1.0, 1.25, 1.05))
+            m.apply_translation(0.5 * (a + b))
+        elif length < 1e-4:
+            continue
+        else:
+            m = trimesh.creation.capsule(height=length, radius=r, count=(12, 12))
+            m.apply_transform(_segment(a, b))
+        scene.add(pyrender.Mesh.from_trimesh(m, material=wood, smooth=True))
 
 
 def _add_face(scene, pyrender, ch: Character, P, R, wood) -> None:

@@ -175,6 +175,36 @@ def cmd_eval_detect(args: argparse.Namespace, ch, db, prior) -> int:
     return 0
 
 
+def cmd_eval_effort(args: argparse.Namespace, ch, db, prior) -> int:
+    """``posetrace eval --effort``: the hook of the eval command (core.evaluation.effort)."""
+    import json
+
+    from app.render.sample_photo import render_mannequins
+    from core.errors import DatasetError
+    from core.evaluation.effort import markdown, run
+    from core.evaluation.effort_cases import RENDER_KINDS, photo_targets, render_targets
+
+    photos = Path(args.photos) if args.photos else Path("..") / "shared" / "data" / "photos"
+    if not (photos / "annotations.json").is_file():
+        raise DatasetError(f"{photos}: no annotations.json (give --photos)")
+    targets = photo_targets(photos)
+    n = 12 if args.n_test is None else args.n_test
+
+    def render(figures, cam):
+        return render_mannequins(figures, cam, face=True)
+
+    with _bar(len(targets) + n * len(RENDER_KINDS), "eval --effort") as bar:
+        res = run(
+            ch,
+            prior,
+            targets,
+            render_targets(ch, db, render, n, args.seed),
+            progress=lambda: bar.update(1),
+        )
+    print(json.dumps(res) if args.json else markdown(res))
+    return 0
+
+
 def cmd_detect_mapping(args: argparse.Namespace) -> int:
     import json
 

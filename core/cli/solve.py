@@ -110,6 +110,13 @@ def register(commands, bench) -> None:
         action="store_true",
         help="automatic keypoints (BlazePose): real photos and mannequins (--photos, --n-test)",
     )
+    p.add_argument(
+        "--effort",
+        action="store_true",
+        help="the corrections a user still makes after Detect (and the solve): the labelled "
+        "photos and mannequin renders with the hard cases, --n-test renders of each kind "
+        "(default 12; core.evaluation.effort)",
+    )
     p.add_argument("--photos", help="labelled photos folder (default: ../shared/data/photos)")
     p.add_argument(
         "--proportions",
@@ -501,6 +508,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     mfa = load_prior_file(args.model)
     skeletons = _skeletons(args, db, ch, log=None if args.json else _stderr)
     log = (lambda m: print(m, file=sys.stderr, flush=True)) if not args.json else None
+    if args.effort:
+        from core.cli.detect import cmd_eval_effort
+
+        return cmd_eval_effort(args, ch, db, mfa)
     if args.detect:
         from core.cli.detect import cmd_eval_detect
 

@@ -543,6 +543,34 @@ def choose(people: list[DetectedPerson], person: str | int | tuple[float, float]
 # --- to constraints -------------------------------------------------------------------------
 
 
+#: Head and neck places BlazePose has no point for, as fractions of the way from the
+#: shoulders' midpoint to the ears' midpoint (beyond 1: past the ears): the crown, the
+#: head's centre and the upper neck. Fitted (medians) on 40 mannequin renders of
+#: held-out poses (``eval --effort``'s plain renders, seed 101, not the evaluation's)
+#: against the character's ``head_top``, ``head`` and ``neck``; ``posetrace eval
+#: --effort`` scores the detector's head and neck with them.
+HEAD_NECK_ALONG = {"head_top": 2.02, "head": 1.04, "neck": 0.2}
+
+
+def head_neck_points(
+    person: DetectedPerson, min_confidence: float = DEFAULT_MIN_CONFIDENCE
+) -> dict:
+    """The detector's nose, and the crown, head centre and upper neck constructed
+    from its shoulders and ears (:data:`HEAD_NECK_ALONG`), in pixels; a place whose
+    points are less sure than ``min_confidence`` (mean) is left out."""
+    kp, c = person.keypoints, person.confidence
+    out: dict[str, np.ndarray] = {}
+    if c[INDEX["nose"]] >= min_confidence:
+        out["nose"] = kp[INDEX["nose"]]
+    used = [INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_ear", "right_ear")]
+    if float(np.mean(c[used])) >= min_confidence:
+        sh = 0.5 * (kp[INDEX["left_shoulder"]] + kp[INDEX["right_shoulder"]])
+        ear = 0.5 * (kp[INDEX["left_ear"]] + kp[INDEX["right_ear"]])
+        for name, f in HEAD_NECK_ALONG.items():
+            out[name] = sh + f * (ear - sh)
+    return out
+
+
 def body_point(name: str) -> str | dict:
     bp = MAPPING[name]
     return dict(bp) if isinstance(bp, dict) else bp
