@@ -131,7 +131,7 @@ def test_one_person_seen_from_several_regions_is_one_person(monkeypatch):
     det = D.BlazePose()
     monkeypatch.setattr(det, "_ensure", lambda: None)
     monkeypatch.setattr(det, "regions", lambda rgb: [(0.9, (0, 0, 1, 0))] * 4)
-    monkeypatch.setattr(det, "_landmarks", lambda rgb, score, roi: next(results))
+    monkeypatch.setattr(det, "landmarks", lambda rgb, score, roi: next(results))
     people = det.detect(np.zeros((64, 64, 3), np.uint8))
     assert len(people) == 2
     assert any(p is dup for p in people) and any(p is near for p in people)

@@ -141,3 +141,137 @@ def test_head_and_neck_are_built_between_the_shoulders_and_the_ears():
         assert np.allclose(pts[name], (100, 200 - 50 * f))
     p.confidence[:] = 0.2
     assert D.head_neck_points(p) == {}
+
+
+# --- finding the person ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("degrees", [90, 180, 270])
+def test_a_person_found_in_the_turned_photo_is_turned_back_onto_the_photo(degrees):
+    from core.photo import find as F
+
+    rgb = np.zeros((60, 100, 3), np.uint8)
+    spots = {(12, 7): 255, (80, 40): 128}  # (x, y) -> a marked pixel
+    for (x, y), v in spots.items():
+        rgb[y, x] = v
+    t = F.turn(rgb, degrees)
+    kp = np.zeros((33, 2))
+    world = np.zeros((33, 3))
+    for k, v in enumerate(spots.values()):
+        yy, xx = np.argwhere(t[:, :, 0] == v)[0]
+        kp[k] = (xx + 0.5, yy + 0.5)  # the pixel's centre in the turned photo
+    world[0] = (0.3, -0.2, 0.1)
+    p = D.DetectedPerson(kp, np.ones(33), world, (0.0, 0.0, 1.0, 1.0), 1.0)
+    back = F.turned_back(p, degrees, 100, 60)
+    for k, (x, y) in enumerate(spots):
+        assert np.allclose(back.keypoints[k], (x + 0.5, y + 0.5)), (k, back.keypoints[k])
+    # the 3D guess turns with the image: its x, y follow the pixels' directions
+    a, b = back.keypoints[1] - back.keypoints[0], kp[1] - kp[0]
+    wa = back.world[0, :2]
+    ang = math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])
+    rot = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+    assert np.allclose(wa, rot @ world[0, :2], atol=1e-9)
+    assert back.world[0, 2] == world[0, 2]
+
+
+# --- the repair -----------------------------------------------------------------------------
+
+
+def _detected_set(ch):
+    from core.annotate.posing import default_camera
+    from core.solve.constraints import ConstraintSet
+
+    rng = np.random.default_rng(1)
+    kp = rng.uniform(100, 500, size=(33, 2))
+    world = rng.normal(scale=0.3, size=(33, 3))
+    conf = rng.uniform(0.3, 1.0, size=33)
+    p = D.DetectedPerson(kp, conf, world, (100.0, 100.0, 400.0, 400.0), 1.0)
+    cset = ConstraintSet(ch, cameras={"photo": default_camera(ch, 640, 480)})
+    cset.extend(D.to_constraints(ch, p, "photo"))
+    return p, cset
+
+
+def test_the_swapped_set_exchanges_the_detectors_left_and_right_only(ch):
+    from core.photo.repair import mirror_name, swapped
+    from core.solve.constraints import Point2D
+
+    p, cset = _detected_set(ch)
+    cset.add(Point2D(point="left_wrist", target=(5.0, 6.0), camera="photo", id="mine"))
+    s = swapped(cset)
+    for c in cset:
+        d = s[c.id]
+        if c.id == "mine" or c.id == "det-nose":
+            assert tuple(d.target) == tuple(c.target)  # the user's click and the nose stay
+        elif c.kind == "point2d":
+            o = cset["det-" + mirror_name(c.id.removeprefix("det-"))]
+            assert tuple(d.target) == tuple(o.target) and d.sigma == o.sigma
+            assert d.point == c.point  # on the same body point
+            assert d.enabled == o.enabled
+    # a limb bone takes its mirror's direction; a bone across the body turns round
+    w = p.world
+    u = w[D.INDEX["right_elbow"]] - w[D.INDEX["right_shoulder"]]
+    assert np.allclose(s["det-depth-left_shoulder-left_elbow"].direction, u / np.linalg.norm(u))
+    v = w[D.INDEX["left_shoulder"]] - w[D.INDEX["right_shoulder"]]
+    assert np.allclose(s["det-depth-left_shoulder-right_shoulder"].direction, v / np.linalg.norm(v))
+    assert swapped(s).to_dict() == cset.to_dict()  # swapping twice changes nothing
+
+
+def _body(cx, cy, height, conf=0.95, sure=33):
+    """A synthetic person: 33 landmarks spread over a box of this height at (cx, cy),
+    its 3D guess the same shape (one body), ``sure`` of them at ``conf``."""
+    rng = np.random.default_rng(int(cx + cy))
+    u = rng.uniform(-0.5, 0.5, size=(33, 2)) * (0.4, 1.0)
+    kp = np.column_stack([cx + u[:, 0] * height, cy + u[:, 1] * height])
+    world = np.column_stack([u[:, 0] * 1.7, u[:, 1] * 1.7, np.zeros(33)])
+    c = np.full(33, 0.1)
+    c[:sure] = conf
+    lo, hi = kp.min(0), kp.max(0)
+    return D.DetectedPerson(kp, c, world, (*lo, *(hi - lo)), 1.0)
+
+
+def test_the_person_an_annotator_means_is_complete_and_central_not_only_largest():
+    from core.photo import find as F
+
+    w, h = 1280, 960
+    bystander = _body(120, 500, 900, conf=0.9)  # nearer the camera, at the edge
+    bystander.keypoints[:12, 0] -= 300  # half of it out of the photo
+    bystander.box = (0.0, 50.0, 260.0, 900.0)
+    athlete = _body(640, 480, 500, conf=0.95)
+    called = []
+    found = F.decide([bystander, athlete], lambda deg: called.append(deg) or [], w, h)
+    assert found.person is athlete and not called  # sure upright: no turned search
+    assert "most complete and central of 2 people" in found.why
+    assert "the largest has" in found.why
+    assert F.decide([bystander, athlete], lambda deg: [], w, h, "largest").person is bystander
+    assert F.decide([bystander, athlete], lambda deg: [], w, h, (640.0, 480.0)).person is athlete
+
+
+def test_nobody_upright_then_the_turned_photo_is_searched_and_said():
+    from core.photo import find as F
+
+    lying = _body(640, 480, 500)
+    calls = []
+
+    def turned(deg):
+        calls.append(deg)
+        return [lying] if deg == 270 else []
+
+    found = F.decide([], turned, 1280, 960)
+    assert found.person is lying and found.turned == 270
+    assert calls == [90, 270]  # stops at the first sure result
+    assert "turned 270 degrees" in found.why
+    nobody = F.decide([], lambda deg: [], 1280, 960)
+    assert nobody.person is None and nobody.why == "nobody found"
+
+
+def test_two_bodies_merged_into_one_skeleton_are_flagged():
+    from core.photo import find as F
+
+    one = _body(640, 480, 500)
+    assert F.body_oddity(one) < 0.01
+    merged = _body(640, 480, 500)
+    legs = [
+        D.INDEX[n] for n in D.MAPPING if "hip" in n or "knee" in n or "ankle" in n or "foot" in n
+    ]
+    merged.keypoints[legs] = merged.keypoints[legs] * 1.8 - (640 * 0.8, 480 * 0.8) + (250, 0)
+    assert F.body_oddity(merged) > F.ODD  # another person's legs under this one's body

@@ -70,7 +70,9 @@ class DetectController(QObject):
         super().__init__(window)
         self.window = window
         self.people: dict[str, list[D.DetectedPerson]] = {}  # photo path -> people
-        self.person: dict[str, Any] = {}  # photo path -> "largest", an index or a pixel
+        self.person: dict[str, Any] = {}  # photo path -> an index or a pixel (the user's pick)
+        self.chosen: dict[str, tuple[int | None, str]] = {}  # photo path -> (index, why)
+        self.why: dict[str, str] = {}  # photo path -> which person was taken and why
         self.min_confidence = D.DEFAULT_MIN_CONFIDENCE
         self.depth = True
         self._proc: subprocess.Popen | None = None
@@ -305,11 +307,14 @@ class DetectController(QObject):
         else:
             try:
                 self.people[path] = [D.person_from_dict(d) for d in reply["people"]]
+                self.chosen[path] = (reply.get("chosen"), reply.get("why", ""))
                 self.apply(path)
             except PosetraceError as exc:
                 self.window.show_error(exc, "Not detected")
         if self._queue:
             self._next()
+        elif self._done == 1 and path in self.why:
+            self._status(f"Keypoints detected on 1 photo: {self.why[path]}", 15_000)
         else:
             self._status(f"Keypoints detected on {self._done} photo(s)", 10_000)
 
@@ -331,7 +336,13 @@ class DetectController(QObject):
         if not people:
             self._status(f"{path}: nobody detected", 10_000)
             return
-        p = D.choose(people, self.person.get(path, "largest"))
+        auto, why = self.chosen.get(path, (None, ""))
+        if path in self.person or auto is None:
+            p = D.choose(people, self.person.get(path, "largest"))
+            why = "the person picked" if path in self.person else why
+        else:
+            p = people[auto]
+        self.why[path] = why
         cons = D.to_constraints(w.character, p, "photo", self.min_confidence, self.depth)
         if i == w.index:
             cset = w.posing.cset.copy()

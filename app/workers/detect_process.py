@@ -1,7 +1,9 @@
 """The detection process of the window (``python -m app.workers.detect_process``): reads one JSON
 request per line on stdin (``{"id": ..., "path": ...}``), detects every person in the
 photo with :class:`core.photo.detect.BlazePose` and writes one JSON line per request on stdout
-(``{"id", "people": [...]}`` or ``{"id", "error": message}``). A separate process so
+(``{"id", "people": [...], "chosen": index or null, "why": text}`` or ``{"id", "error":
+message}``): every person (for Pick the detected person), the one an annotator means
+(:func:`core.photo.find.find_person`) and why. A separate process so
 that MediaPipe (1-2 s to import, 0.3-3 s per photo) never holds the GUI thread."""
 
 from __future__ import annotations
@@ -16,14 +18,21 @@ def main() -> int:
     out = sys.stdout
     sys.stdout = sys.stderr  # anything MediaPipe prints stays off the reply channel
     from core.errors import PosetraceError
-    from core.photo.detect import BlazePose
+    from core.photo.detect import BlazePose, read_rgb
+    from core.photo.find import find_person
 
     det = BlazePose()
     for line in sys.stdin:
         try:
             req = json.loads(line)
-            people = det.detect(req["path"])
-            reply = {"id": req["id"], "people": [p.to_dict() for p in people]}
+            found = find_person(det, read_rgb(req["path"]), every=True)
+            chosen = next((k for k, p in enumerate(found.people) if p is found.person), None)
+            reply = {
+                "id": req["id"],
+                "people": [p.to_dict() for p in found.people],
+                "chosen": chosen,
+                "why": found.why,
+            }
         except PosetraceError as exc:
             reply = {"id": req.get("id"), "error": str(exc)}
         except Exception as exc:  # keep serving: one bad photo is not the end

@@ -24,9 +24,10 @@ def add_detect_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--person",
-        type=person_choice("largest"),
-        default="largest",
-        help="who, when several are detected: largest (default) or an index (by size)",
+        type=person_choice("auto", "largest"),
+        default="auto",
+        help="who, when several are detected: auto (default: the most complete, central and "
+        "confident person, as an annotator means), largest, or an index (by size)",
     )
     p.add_argument(
         "--no-depth",
@@ -47,6 +48,19 @@ def register(commands, bench) -> None:
     p.add_argument("-o", "--output", required=True, help="folder for the constraint sets")
     add_detect_options(p)
     p.set_defaults(func=cmd_detect)
+
+    p = bench.add_parser(
+        "detect",
+        help="detect + solve time per photo (posetrace detect + solve) against the previous path",
+        description="Times the detection (the person an annotator means) and the solve (both "
+        "left/right assignments) of every photo in a folder, against the previous release's "
+        "path (the whole photo's regions, the largest person, one solve) in the same process. "
+        "Prints JSON: medians and 95th percentiles per photo.",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON (the default output too)")
+    p.add_argument("--photos", help="a folder of photos (default: ../shared/data/photos)")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.set_defaults(func=cmd_bench_detect)
 
     p = commands.add_parser(
         "detect-mapping",
@@ -77,11 +91,11 @@ def cmd_detect(args: argparse.Namespace) -> int:
         BlazePose,
         DetectError,
         available,
-        choose,
         install_hint,
         read_rgb,
         to_constraints,
     )
+    from core.photo.find import find_person
     from core.solve.constraints import ConstraintSet
 
     if not available():
@@ -91,19 +105,22 @@ def cmd_detect(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     photos = [Path(p) for p in args.photos]
     names = unique_names([p.stem for p in photos])
-    det = BlazePose(max_people=1 if args.person == "largest" else None)
+    det = BlazePose()
     failed = 0
     with _bar(len(photos), "detect") as bar:
         for photo, name in zip(photos, names, strict=True):
             try:
                 rgb = read_rgb(photo)
-                people = det.detect(rgb)
-                if not people:
+                found = find_person(det, rgb, args.person)
+                if found.person is None:
                     raise DetectError(f"{photo}: nobody detected")
-                p = choose(people, args.person)
                 cam = default_camera(ch, rgb.shape[1], rgb.shape[0])
                 cset = ConstraintSet(ch, cameras={"photo": cam})
-                cset.extend(to_constraints(ch, p, "photo", args.min_confidence, not args.no_depth))
+                cset.extend(
+                    to_constraints(
+                        ch, found.person, "photo", args.min_confidence, not args.no_depth
+                    )
+                )
                 target = out / f"{name}.json"
                 cset.save(target)
             except PosetraceError as exc:
@@ -111,7 +128,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
                 bar.write(f"posetrace: {exc}", file=sys.stderr)
             else:
                 on = sum(1 for c in cset if c.enabled and c.kind == "point2d")
-                bar.write(f"{target}: {on} points, {len(people)} people detected")
+                bar.write(f"{target}: {on} points; {found.why}")
             bar.update(1)
     det.close()
     print(f"{out}: {len(photos) - failed} constraint sets, {failed} failed")
@@ -124,7 +141,7 @@ def cmd_session_detect(args: argparse.Namespace) -> int:
     if not available():
         raise DetectError(install_hint())
     s = open_session(args.session, writing=True)
-    det = BlazePose(max_people=1 if args.person == "largest" else None)
+    det = BlazePose()
     with _bar(len(s), "detect") as bar:
 
         def saved(i: int) -> None:
@@ -138,8 +155,8 @@ def cmd_session_detect(args: argparse.Namespace) -> int:
     det.close()
     for i, msg in rep.failed.items():
         print(f"posetrace: items[{i}] {s.items[i].image}: {msg}", file=sys.stderr)
-    for i in rep.nobody:
-        print(f"  items[{i}] {s.items[i].image}: nobody detected", file=sys.stderr)
+    for i, why in rep.why.items():
+        print(f"  items[{i}] {s.items[i].image}: {why}", file=sys.stderr)
     n = sum(rep.detected.values())
     print(
         f"{args.session}: {n} detected constraints on {len(rep.detected)} photos, "
@@ -171,6 +188,26 @@ def cmd_eval_detect(args: argparse.Namespace, ch, db, prior) -> int:
 
     with _bar(25 + len(X), "eval --detect") as bar:
         res = run(ch, prior, photos, X, render, progress=lambda: bar.update(1))
+    print(json.dumps(res) if args.json else json.dumps(res, indent=1))
+    return 0
+
+
+def cmd_bench_detect(args: argparse.Namespace) -> int:
+    import json
+
+    from core.body.skeleton import default_character
+    from core.cli.args import load_prior_file
+    from core.errors import DatasetError
+    from core.evaluation.bench_detect import bench_detect, photos_in
+    from core.photo.detect import DetectError, available, install_hint
+
+    if not available():
+        raise DetectError(install_hint())
+    folder = Path(args.photos) if args.photos else Path("..") / "shared" / "data" / "photos"
+    photos = photos_in(folder) if folder.is_dir() else []
+    if not photos:
+        raise DatasetError(f"{folder}: no .jpg or .png photos (give --photos)")
+    res = bench_detect(default_character(), load_prior_file(args.model), photos)
     print(json.dumps(res) if args.json else json.dumps(res, indent=1))
     return 0
 

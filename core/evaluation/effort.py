@@ -3,7 +3,8 @@
 For each target person (:mod:`core.evaluation.effort_cases`: the shared photos' 56
 labelled people, mannequin renders with the hard cases), as a user meets it:
 
-1. **Detect** as ``posetrace detect`` does (the person chosen automatically). When the
+1. **Detect** as ``posetrace detect`` does (the person chosen automatically,
+   :func:`core.photo.find.find_person`). When the
    chosen person is not the target (or nobody is found), the user picks the target
    with one click on its torso (the window's Pick the detected person, every person
    detected): ``picks`` counts these clicks.
@@ -59,26 +60,26 @@ class Pipeline:
 
 
 def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipeline:
-    """Today's ``posetrace detect`` + ``posetrace solve``."""
+    """``posetrace detect`` + ``posetrace solve`` as they ship: the person an annotator
+    means (:func:`core.photo.find.find_person`), a pick among every person found (the
+    window's), the solve of ``posetrace solve`` (the adult, its proportions fitted)."""
     from core.body.proportions import Proportions
+    from core.photo.find import find_person
     from core.solve.constraints import ConstraintSet
     from core.solve.solver import SolveOptions, Solver
 
-    single = D.BlazePose(max_people=1)
-    every = D.BlazePose()
+    det = D.BlazePose()
     solver = Solver(ch, prior, SolveOptions(max_seconds=max_seconds, candidates=10))
 
     def auto(rgb):
-        people = single.detect(rgb)
-        if not people:
-            return None, "nobody detected"
-        return D.choose(people, "largest"), f"{len(people)} people, the largest"
+        found = find_person(det, rgb)
+        return found.person, found.why
 
     seen: dict = {}  # the last image's people (its targets are picked one by one)
 
     def pick(rgb, pixel):
         if seen.get("image") is not rgb:
-            seen.update(image=rgb, people=every.detect(rgb))
+            seen.update(image=rgb, people=find_person(det, rgb, every=True).people)
         return D.choose(seen["people"], pixel) if seen["people"] else None
 
     def solve(person, cam):
@@ -87,11 +88,7 @@ def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipelin
         cset.set_proportions(Proportions.from_preset("adult", fit=True))
         return solver.solve(cset, hypotheses=3)
 
-    def close():
-        single.close()
-        every.close()
-
-    return Pipeline(auto, pick, solve, close)
+    return Pipeline(auto, pick, solve, det.close)
 
 
 # --- scoring -------------------------------------------------------------------------------

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -249,7 +250,7 @@ def _roi_from_points(x0: float, y0: float, x1: float, y1: float) -> Roi:
     return (x0, y0, 2.5 * rad, rot)
 
 
-def _quality(p: DetectedPerson) -> float:
+def quality(p: DetectedPerson) -> float:
     """Mean visibility of the mapped landmarks (which of two views of one person wins)."""
     return float(np.mean(p.confidence[[INDEX[n] for n in MAPPING]]))
 
@@ -257,7 +258,7 @@ def _quality(p: DetectedPerson) -> float:
 _SAME = [INDEX[n] for n in MAPPING] + [INDEX["nose"]]
 
 
-def _same_person(p: DetectedPerson, q: DetectedPerson) -> bool:
+def same_person(p: DetectedPerson, q: DetectedPerson) -> bool:
     """Two results are one person when most of their joints coincide (within 0.1 of
     the larger box's longer side): boxes alone would merge people standing close."""
     d = np.linalg.norm(p.keypoints[_SAME] - q.keypoints[_SAME], axis=1)
@@ -265,7 +266,7 @@ def _same_person(p: DetectedPerson, q: DetectedPerson) -> bool:
     return float(np.mean(d < tol)) > SAME_PERSON_FRACTION
 
 
-def _part_of(p: DetectedPerson, q: DetectedPerson) -> bool:
+def partial_view(p: DetectedPerson, q: DetectedPerson) -> bool:
     """``p`` is a partial view of the more visible person ``q`` (a tile that shows part
     of a body makes the landmark model guess a small whole body inside it): its box
     lies over 80% inside ``q``'s, which is over twice as large, and ``q``'s mapped
@@ -275,7 +276,7 @@ def _part_of(p: DetectedPerson, q: DetectedPerson) -> bool:
     return (
         ix * iy > 0.8 * max(p.area, 1e-9)
         and q.area > 2.0 * p.area
-        and _quality(q) >= _quality(p) + 0.05
+        and quality(q) >= quality(p) + 0.05
     )
 
 
@@ -310,7 +311,7 @@ class BlazePose:
         self.faces = faces
         self.refine = refine
         self._graphs: tuple[Any, Any] | None = None
-        self._lock = threading.Lock()
+        self.lock = threading.Lock()
 
     def _ensure(self):
         if self._graphs is None:
@@ -412,7 +413,7 @@ class BlazePose:
             out.append((0.0, (x + bw / 2, y + bh / 2 + 3.5 * bh, 8.0 * bh, 0.0)))
         return out
 
-    def _landmarks(self, rgb: np.ndarray, score: float, roi: Roi) -> DetectedPerson | None:
+    def landmarks(self, rgb: np.ndarray, score: float, roi: Roi) -> DetectedPerson | None:
         """The landmark model on a region, ``refine`` times more on the region its own
         landmarks give; ``None`` when it says nobody is there."""
         from mediapipe.framework.formats import rect_pb2
@@ -437,42 +438,55 @@ class BlazePose:
         world = np.array([[p.x, p.y, p.z] for p in out.world_landmarks.landmark])
         return DetectedPerson(kp, np.clip(vis, 0.0, 1.0), world, _box(kp, pres > 0.5, w, h), score)
 
+    def region_sources(self, rgb: np.ndarray) -> Iterator[tuple[str, list[tuple[float, Roi]]]]:
+        """The candidate regions source by source, each computed when asked for: the
+        person detector on the whole photo, then on each level of tiles, then HOG's
+        people, then the faces' fallback (:mod:`core.photo.find` stops at the first
+        source that gives an accepted person)."""
+        h, w = rgb.shape[:2]
+        for k, windows in enumerate(self._tiles(w, h)):
+            yield ("the whole photo" if k == 0 else f"tiles of 1/{2**k}"), self._level(rgb, windows)
+        if self.hog:
+            yield "HOG people", self._hog(rgb)
+        if self.faces:
+            yield "faces", self._faces(rgb)
+
+    def photo_regions(self, rgb: np.ndarray) -> list[tuple[float, Roi]]:
+        """The person detector's regions on the whole photo (the first source)."""
+        h, w = rgb.shape[:2]
+        return self._level(rgb, [(0, 0, w, h)])
+
     def regions(self, rgb: np.ndarray) -> list[tuple[float, Roi]]:
         """Every candidate region: the person detector's on each level, coarse to fine
         (only the whole photo's when one person is wanted and it finds someone), then
         HOG's and the face fallback's (for one person: only when the detector found
         nobody)."""
-        h, w = rgb.shape[:2]
         out: list[tuple[float, Roi]] = []
-        for windows in self._tiles(w, h):
-            out.extend(self._level(rgb, windows))
-            if self.max_people == 1 and out:
+        for name, regions in self.region_sources(rgb):
+            out.extend(regions)
+            if self.max_people == 1 and out and not name.startswith(("HOG", "faces")):
                 return out
-        if self.hog:
-            out.extend(self._hog(rgb))
-        if self.faces:
-            out.extend(self._faces(rgb))
         return out
 
     def detect(self, image: np.ndarray | str | os.PathLike) -> list[DetectedPerson]:
         """The people in an RGB uint8 image (or an image file), largest first.
 
         The landmark model runs on every candidate region; results that are one
-        person (most joints coincide, :func:`_same_person`) are merged, the one with
+        person (most joints coincide, :func:`same_person`) are merged, the one with
         the most visible joints kept (non-maximum suppression on the landmarks, not
         on boxes: people standing close keep their own)."""
         rgb = read_rgb(image) if not isinstance(image, np.ndarray) else _checked(image)
-        with self._lock:
+        with self.lock:
             self._ensure()
             found = []
             for score, roi in self.regions(rgb):
-                p = self._landmarks(rgb, score, roi)
+                p = self.landmarks(rgb, score, roi)
                 if p is not None:
-                    found.append((_quality(p), p))
+                    found.append((quality(p), p))
         found.sort(key=lambda f: -f[0])
         people: list[DetectedPerson] = []
         for _q, p in found:
-            if not any(_same_person(p, q) or _part_of(p, q) for q in people):
+            if not any(same_person(p, q) or partial_view(p, q) for q in people):
                 people.append(p)
         people.sort(key=lambda p: -p.area)
         if self.max_people is not None:
@@ -535,8 +549,8 @@ def choose(people: list[DetectedPerson], person: str | int | tuple[float, float]
     x, y = (float(v) for v in person)
     inside = [p for p in people if p.contains(x, y)]
     if inside:  # a partial or hidden body is less visible, or as visible and smaller
-        best = max(_quality(p) for p in inside)
-        return max((p for p in inside if _quality(p) >= best - 0.05), key=lambda p: p.area)
+        best = max(quality(p) for p in inside)
+        return max((p for p in inside if quality(p) >= best - 0.05), key=lambda p: p.area)
     return min(people, key=lambda p: float(np.min(np.linalg.norm(p.keypoints - (x, y), axis=1))))
 
 
@@ -589,44 +603,43 @@ def to_constraints(
     camera: str = "photo",
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
     depth: bool = True,
+    unsure: str = "off",
 ) -> list:
-    """``point2d`` constraints for the mapped landmarks (those below ``min_confidence``
-    disabled), plus the depth term's ``direction3d`` per limb bone when ``depth``."""
+    """``point2d`` constraints for the mapped landmarks, plus the depth term's
+    ``direction3d`` per limb bone when ``depth``. Landmarks below ``min_confidence``
+    are *unsure*: ``unsure="off"`` keeps them disabled, ``"weak"`` keeps them in the
+    solve at the sigma of their confidence (:func:`sigma_px`)."""
     from core.photo.keypoints import nose_point
     from core.solve.constraints import Point2D
 
     if not (0.0 <= min_confidence <= 1.0):
         raise DetectError(f"min_confidence must be in [0, 1], got {min_confidence}")
+    if unsure not in UNSURE:
+        raise DetectError(f"unsure: expected one of {', '.join(UNSURE)}, got {unsure!r}")
+    points = [(n, body_point(n), 1.0) for n in MAPPING]
+    points.append(("nose", nose_point(ch), NOSE_SIGMA_FACTOR))
     out = []
-    for name in MAPPING:
+    for name, bp, factor in points:
         i = INDEX[name]
-        x, y = person.keypoints[i]
+        sure = bool(person.confidence[i] >= min_confidence)
         out.append(
             Point2D(
-                point=body_point(name),
-                target=(float(x), float(y)),
+                point=bp,
+                target=(float(person.keypoints[i][0]), float(person.keypoints[i][1])),
                 camera=camera,
-                sigma=sigma_px(person, name),
-                enabled=bool(person.confidence[i] >= min_confidence),
+                sigma=sigma_px(person, name) * factor,
+                enabled=sure or unsure == "weak",
                 source=SOURCE,
                 id=f"det-{name}",
             )
         )
-    i = INDEX["nose"]
-    out.append(
-        Point2D(
-            point=nose_point(ch),
-            target=tuple(float(v) for v in person.keypoints[i]),
-            camera=camera,
-            sigma=sigma_px(person, "nose") * NOSE_SIGMA_FACTOR,
-            enabled=bool(person.confidence[i] >= min_confidence),
-            source=SOURCE,
-            id="det-nose",
-        )
-    )
     if depth:
         out.extend(depth_constraints(person, camera, min_confidence))
     return out
+
+
+#: What :func:`to_constraints` does with the points below the confidence threshold.
+UNSURE = ("off", "weak")
 
 
 def depth_constraints(person: DetectedPerson, camera: str = "photo", min_confidence: float = 0.5):
@@ -683,6 +696,7 @@ class DetectReport:
     detected: dict[int, int] = field(default_factory=dict)  # item -> constraints added
     nobody: list[int] = field(default_factory=list)
     failed: dict[int, str] = field(default_factory=dict)
+    why: dict[int, str] = field(default_factory=dict)  # item -> which person and why
 
 
 def detect_item(
@@ -690,12 +704,14 @@ def detect_item(
     i: int,
     detector: BlazePose,
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
-    person: str | int | tuple[float, float] = "largest",
+    person: str | int | tuple[float, float] = "auto",
     depth: bool = True,
-) -> tuple[Any, DetectedPerson | None, int]:
-    """Detect on item ``i``'s photo; returns (its new constraint set, the person or
-    ``None`` when nobody was found, constraints added). The session is not changed:
-    store the set with ``session.update_item(i, constraints=cset)``."""
+):
+    """Detect on item ``i``'s photo; returns (its new constraint set, what
+    :func:`core.photo.find.find_person` found, constraints added). The session is not
+    changed: store the set with ``session.update_item(i, constraints=cset)``."""
+    from core.photo.find import find_person
+
     cset = session.constraint_set(i)
     if "photo" not in cset.cameras:
         raise DetectError(f"items[{i}]: no 'photo' camera to put the keypoints on")
@@ -707,21 +723,20 @@ def detect_item(
             f"{path}: the photo is {rgb.shape[1]}x{rgb.shape[0]}, its camera in the session "
             f"is {cam.width}x{cam.height}"
         )
-    people = detector.detect(rgb)
-    if not people:
+    found = find_person(detector, rgb, person)
+    if found.person is None:
         cset.remove_source(SOURCE)
         cset.remove_source(DEPTH_SOURCE)
-        return cset, None, 0
-    p = choose(people, person)
-    n = apply_to_set(cset, to_constraints(session.character, p, "photo", min_confidence, depth))
-    return cset, p, n
+        return cset, found, 0
+    cons = to_constraints(session.character, found.person, "photo", min_confidence, depth)
+    return cset, found, apply_to_set(cset, cons)
 
 
 def detect_session(
     session,
     detector: BlazePose | None = None,
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
-    person: str | int = "largest",
+    person: str | int = "auto",
     depth: bool = True,
     items: list[int] | None = None,
     after_each=None,
@@ -729,16 +744,17 @@ def detect_session(
     """Detect on every (or the listed) item; ``after_each(i)`` runs after each item is
     stored (the CLI saves the session there, so an interrupt loses at most one photo).
     A photo that fails (missing, unreadable) is reported and the others go on."""
-    detector = detector or BlazePose(max_people=1 if person == "largest" else None)
+    detector = detector or BlazePose()
     rep = DetectReport()
     for i in items if items is not None else range(len(session)):
         try:
-            cset, p, n = detect_item(session, i, detector, min_confidence, person, depth)
+            cset, found, n = detect_item(session, i, detector, min_confidence, person, depth)
         except PosetraceError as exc:
             rep.failed[i] = str(exc)
             continue
         session.update_item(i, constraints=cset)
-        if p is None:
+        rep.why[i] = found.why
+        if found.person is None:
             rep.nobody.append(i)
         else:
             rep.detected[i] = n
