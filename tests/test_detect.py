@@ -188,20 +188,26 @@ def test_choose_largest_index_and_pixel():
         D.choose([], "largest")
 
 
-def test_constraints_low_confidence_kept_disabled_sigma_from_confidence(ch):
+def test_constraints_unsure_points_weak_or_off_sigma_from_confidence(ch):
     p = _person()
     p.confidence[D.INDEX["left_wrist"]] = 0.2
     p.confidence[D.INDEX["right_wrist"]] = 0.6
     cons = {c.id: c for c in D.to_constraints(ch, p, min_confidence=0.5)}
-    assert not cons["det-left_wrist"].enabled and cons["det-right_wrist"].enabled
+    # unsure: in the solve at the sigma of its confidence (weight c**2), not dropped
+    assert cons["det-left_wrist"].enabled and cons["det-right_wrist"].enabled
     assert cons["det-left_wrist"].sigma == pytest.approx(cons["det-right_wrist"].sigma * 0.6 / 0.2)
+    off = {c.id: c for c in D.to_constraints(ch, p, min_confidence=0.5, unsure="off")}
+    assert not off["det-left_wrist"].enabled and off["det-right_wrist"].enabled
+    assert off["det-left_wrist"].sigma == cons["det-left_wrist"].sigma
+    with pytest.raises(D.DetectError, match="unsure: expected one of weak, off"):
+        D.to_constraints(ch, p, unsure="drop")
     assert all(c.source in (D.SOURCE, D.DEPTH_SOURCE) for c in cons.values())
     depth = [c for c in cons.values() if c.kind == "direction3d"]
     assert len(depth) == len(D.DEPTH_BONES)
     assert not cons["det-depth-left_elbow-left_wrist"].enabled  # its wrist is unsure
     assert not any(c.kind == "direction3d" for c in D.to_constraints(ch, p, depth=False))
     cset = ConstraintSet(ch, cameras={"photo": _camera()})
-    cset.extend(cons.values())
+    cset.extend(off.values())
     back = ConstraintSet.from_dict(json.loads(json.dumps(cset.to_dict())), ch)
     assert {c.id: c.enabled for c in back} == {c.id: c.enabled for c in cset}
 

@@ -275,3 +275,37 @@ def test_two_bodies_merged_into_one_skeleton_are_flagged():
     ]
     merged.keypoints[legs] = merged.keypoints[legs] * 1.8 - (640 * 0.8, 480 * 0.8) + (250, 0)
     assert F.body_oddity(merged) > F.ODD  # another person's legs under this one's body
+
+
+SAMPLE = REPO / "resources" / "photos" / "mannequin_kick.jpg"
+needs_detector = pytest.mark.skipif(not D.available(), reason=D.install_hint())
+
+
+@needs_detector
+def test_posetrace_solve_says_when_a_detected_pose_is_unlike_a_persons(tmp_path, capsys, ch):
+    from core.annotate.posing import default_camera
+    from core.cli.main import main
+    from core.photo.repair import detected_set
+
+    with D.BlazePose() as det:
+        from core.photo.find import find_person
+
+        found = find_person(det, D.read_rgb(SAMPLE))
+    assert found.person is not None and "one person found" in found.why
+    good = detected_set(ch, found.person, default_camera(ch, 960, 1280))
+    good.save(tmp_path / "good.json")
+    # the same points scrambled: no person stands like that
+    bad_person = D.DetectedPerson(
+        found.person.keypoints[np.random.default_rng(0).permutation(33)],
+        found.person.confidence,
+        found.person.world,
+        found.person.box,
+        1.0,
+    )
+    detected_set(ch, bad_person, default_camera(ch, 960, 1280)).save(tmp_path / "bad.json")
+    assert main(["solve", str(tmp_path / "good.json"), "--try-swap"]) == 0
+    err = capsys.readouterr().err
+    assert "unlike a person's" not in err
+    assert main(["solve", str(tmp_path / "bad.json"), "--max-seconds", "3"]) == 0
+    err = capsys.readouterr().err
+    assert "unlike a person's" in err and "place the figure with 4 clicks" in err

@@ -19,8 +19,15 @@ def add_detect_options(p: argparse.ArgumentParser) -> None:
         "--min-confidence",
         type=fraction,
         default=DEFAULT_MIN_CONFIDENCE,
-        help="landmarks below this confidence are kept but disabled "
-        f"(default {DEFAULT_MIN_CONFIDENCE})",
+        help="landmarks below this confidence are unsure: weak (sigma from the confidence) "
+        f"or off, as --unsure says (default {DEFAULT_MIN_CONFIDENCE})",
+    )
+    p.add_argument(
+        "--unsure",
+        choices=["weak", "off"],
+        default="weak",
+        help="unsure landmarks: weak constraints (default: the solve repairs around them) "
+        "or off (disabled, as before)",
     )
     p.add_argument(
         "--person",
@@ -118,7 +125,12 @@ def cmd_detect(args: argparse.Namespace) -> int:
                 cset = ConstraintSet(ch, cameras={"photo": cam})
                 cset.extend(
                     to_constraints(
-                        ch, found.person, "photo", args.min_confidence, not args.no_depth
+                        ch,
+                        found.person,
+                        "photo",
+                        args.min_confidence,
+                        not args.no_depth,
+                        args.unsure,
                     )
                 )
                 target = out / f"{name}.json"
@@ -149,7 +161,13 @@ def cmd_session_detect(args: argparse.Namespace) -> int:
             bar.update(1)
 
         rep = detect_session(
-            s, det, args.min_confidence, args.person, not args.no_depth, after_each=saved
+            s,
+            det,
+            args.min_confidence,
+            args.person,
+            not args.no_depth,
+            after_each=saved,
+            unsure=args.unsure,
         )
         bar.update(len(rep.failed))
     det.close()

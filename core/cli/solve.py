@@ -43,6 +43,13 @@ def register(commands, bench) -> None:
         help="answer with the lowest-energy minimum instead of the consensus of the "
         "minima found (the default: closer to the truth on average, docs/evaluation.md)",
     )
+    p.add_argument(
+        "--try-swap",
+        action="store_true",
+        help="a detected set (posetrace detect): also solve it with the detector's left and "
+        "right exchanged and keep the lower energy (off by default: measured no better, "
+        "docs/detect.md)",
+    )
     p.add_argument("--unit", choices=["cm", "m"], default="cm", help="BVH length unit")
     p.add_argument(
         "--proportions",
@@ -291,7 +298,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
     # consensus (SolveOptions.consensus_temperature; README); --no-flips for the plain
     # solve
     search = args.hypotheses if args.no_flips else max(args.hypotheses, 3)
-    res = Solver(ch, prior, opts).solve(cset, x0=x0, hypotheses=search)
+    solver = Solver(ch, prior, opts)
+    from core.photo.repair import has_detections, solve_detected
+
+    detected = has_detections(cset)
+    rep = solve_detected(solver, cset, search, try_swap=args.try_swap and detected, x0=x0)
+    res = rep.result
+    if rep.swapped:
+        cset = rep.cset  # the pose solves the set with the detector's sides exchanged
     res = replace(res, hypotheses=res.hypotheses[: args.hypotheses] if args.hypotheses > 1 else [])
     poses = [h.x for h in res.hypotheses] if res.hypotheses else [res.x]
     # the figure's proportions (fitted when the set asks for it): those of the best pose
@@ -321,6 +335,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         atomic_write_text(args.json_out, json.dumps(out, indent=1) + "\n")
     for w in res.warnings:  # numerical trouble the solver went around
         print(f"posetrace: warning: {args.constraints}: {w}", file=sys.stderr)
+    if detected:
+        _say_detected(args.constraints, rep, solver.prior_energy(res.x))
     terms = ", ".join(f"{k} {v:.3g}" for k, v in res.energies.items())
     clicks = out.get("clicks", [])
     print(
@@ -369,6 +385,23 @@ def _load_constraints(path: str, ch):
             file=sys.stderr,
         )
     return cset
+
+
+def _say_detected(name: str, rep, prior_energy: float) -> None:
+    """A detected set's solve: the left/right decision, and a pose unlike a person's."""
+    from core.photo.verdict import FOUR_CLICKS, UNLIKE
+
+    if rep.swapped or rep.close:
+        what = "exchanged (lower energy)" if rep.swapped else "as detected"
+        close = "; a close call: mirror the pose if it faces the wrong way" if rep.close else ""
+        print(f"{name}: the detector's left and right {what}{close}", file=sys.stderr)
+    if prior_energy > UNLIKE:
+        print(
+            f"posetrace: warning: {name}: the pose is unlike a person's (prior energy "
+            f"{prior_energy:.1f}): a figurine or a drawing needs its proportions (--preset), "
+            f"or {FOUR_CLICKS}",
+            file=sys.stderr,
+        )
 
 
 def _photo_clicks(cset) -> bool:

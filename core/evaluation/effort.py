@@ -9,7 +9,8 @@ labelled people, mannequin renders with the hard cases), as a user meets it:
    with one click on its torso (the window's Pick the detected person, every person
    detected): ``picks`` counts these clicks.
 2. **Solve** as ``posetrace solve`` does with a detected set (the adult figure, its
-   proportions fitted, 3 hypotheses searched, the consensus first).
+   proportions fitted, 3 hypotheses searched, the consensus first; the unsure points
+   weak, :mod:`core.photo.repair`).
 
 **Corrections**: of the 14 photo joints with a truth, those more than 0.1 x the
 longer side of the person's box from where they are (or missing: a detected point
@@ -57,15 +58,18 @@ class Pipeline:
     pick: Callable
     solve: Callable
     close: Callable = lambda: None
+    #: (what auto found, the solve's result, width, height) -> a verdict's dict
+    judge: Callable | None = None
+    #: (the solved set's figure, result, camera) -> the photo joints worst first
+    checks: Callable | None = None
 
 
 def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipeline:
     """``posetrace detect`` + ``posetrace solve`` as they ship: the person an annotator
     means (:func:`core.photo.find.find_person`), a pick among every person found (the
     window's), the solve of ``posetrace solve`` (the adult, its proportions fitted)."""
-    from core.body.proportions import Proportions
     from core.photo.find import find_person
-    from core.solve.constraints import ConstraintSet
+    from core.photo.repair import detected_set, solve_detected
     from core.solve.solver import SolveOptions, Solver
 
     det = D.BlazePose()
@@ -73,7 +77,7 @@ def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipelin
 
     def auto(rgb):
         found = find_person(det, rgb)
-        return found.person, found.why
+        return found.person, found.why, found
 
     seen: dict = {}  # the last image's people (its targets are picked one by one)
 
@@ -83,12 +87,22 @@ def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipelin
         return D.choose(seen["people"], pixel) if seen["people"] else None
 
     def solve(person, cam):
-        cset = ConstraintSet(ch, cameras={"photo": cam})
-        cset.extend(D.to_constraints(ch, person, "photo"))
-        cset.set_proportions(Proportions.from_preset("adult", fit=True))
-        return solver.solve(cset, hypotheses=3)
+        cset = detected_set(ch, person, cam)
+        return solve_detected(solver, cset).result, cset
 
-    return Pipeline(auto, pick, solve, det.close)
+    def judge(found, res, width, height):
+        from core.photo.verdict import verdict
+
+        prior_energy = None if res is None else solver.prior_energy(res.x)
+        return verdict(found, prior_energy, width, height).to_dict()
+
+    def checks(cset, res):
+        from core.photo.doubt import check_scores
+
+        alts = [h.x for h in res.hypotheses[1:]]
+        return [c.joint for c in check_scores(res.character(ch), cset, res.x, alts)]
+
+    return Pipeline(auto, pick, solve, det.close, judge, checks)
 
 
 # --- scoring -------------------------------------------------------------------------------
@@ -174,7 +188,7 @@ def score_target(ch: Character, pipe: Pipeline, target: Target, rgb: np.ndarray)
     """One target through the pipeline (see the module doc)."""
     cam = default_camera(ch, rgb.shape[1], rgb.shape[0])
     t0 = time.perf_counter()
-    person, status = pipe.auto(rgb)
+    person, status, found = pipe.auto(rgb)
     t_detect = time.perf_counter() - t0
     row: dict = {
         "name": target.name,
@@ -197,13 +211,21 @@ def score_target(ch: Character, pipe: Pipeline, target: Target, rgb: np.ndarray)
         n = len(target.truth)
         row.update(after_detect=n, after_solve=n, wrong_after_solve=list(target.truth))
         row["solve_s"] = 0.0
+        if pipe.judge is not None:
+            row["verdict"] = pipe.judge(
+                found if row["picks"] == 0 else None, None, *rgb.shape[1::-1]
+            )
         return row
     row["after_detect"], row["wrong_after_detect"] = corrections(
         _detected_pixels(person, target), target
     )
     t1 = time.perf_counter()
-    res = pipe.solve(person, cam)
+    res, cset = pipe.solve(person, cam)
     row["solve_s"] = round(time.perf_counter() - t1, 3)
+    if pipe.judge is not None and row["picks"] == 0:  # the verdict on what Detect gave
+        row["verdict"] = pipe.judge(found, res, *rgb.shape[1::-1])
+    if pipe.checks is not None:
+        row["check_order"] = pipe.checks(cset, res)
     fig = _figure_pixels(ch, res, cam, target)
     row["after_solve"], row["wrong_after_solve"] = corrections(fig, target)
     row["reproj_px"] = _reproj_px(fig, target)
@@ -227,6 +249,30 @@ def distribution(counts) -> dict:
         "share_le3": round(float(np.mean(c <= 3)), 3),
         "share_le1": round(float(np.mean(c <= 1)), 3),
         "share_0": round(float(np.mean(c == 0)), 3),
+    }
+
+
+def _mean(v) -> float | None:
+    return round(float(np.mean(v)), 2) if len(v) else None
+
+
+def _checks_summary(rows: list[dict]) -> dict:
+    """How many of the joints still wrong after the solve are among the 3 the check-me
+    scores put first: of at most 3 per person (what 3 can hold), and of all."""
+    hit = capped = total = 0
+    for r in rows:
+        wrong = set(r.get("wrong_after_solve", ()))
+        if "check_order" not in r or not wrong:
+            continue
+        n = len(wrong & set(r["check_order"][:3]))
+        hit += n
+        capped += min(3, len(wrong))
+        total += len(wrong)
+    if not total:
+        return {}
+    return {
+        "top3_hold_pct": round(100 * hit / capped, 1),
+        "top3_hold_of_all_wrong_pct": round(100 * hit / total, 1),
     }
 
 
@@ -258,6 +304,14 @@ def summary(rows: list[dict]) -> dict:
     rp = [r["reproj_px"] for r in rows if r.get("reproj_px") is not None]
     if rp and not any(r.get("pa_mpjpe_cm") is not None for r in rows):
         out["reproj_vs_labels_px"] = round(float(np.median(rp)), 1)
+    out.update(_checks_summary(rows))
+    judged = [r for r in rows if "verdict" in r]
+    if judged:
+        bad = [r for r in judged if r["verdict"]["level"] != "ok"]
+        good = [r for r in judged if r["verdict"]["level"] == "ok"]
+        out["said_unsure_pct"] = round(100 * len(bad) / len(judged), 1)
+        out["corrections_when_said_unsure"] = _mean([r["after_solve"] for r in bad])
+        out["corrections_when_said_ok"] = _mean([r["after_solve"] for r in good])
     total = [r["detect_s"] + r["solve_s"] for r in rows]
     out["seconds"] = {
         "detect_median": round(float(np.median([r["detect_s"] for r in rows])), 3),
@@ -308,14 +362,19 @@ def run(
     return {"effort": {"tolerance": TOLERANCE, "groups": groups, "targets": rows}}
 
 
+def _pct(v) -> str:
+    return "" if v is None else f"{v:g}%"
+
+
 def markdown(res: dict) -> str:
     """The groups as a table (the README's and docs/detect.md's effort table)."""
     head = (
         "| group | people | corrections after detect: mean / median / <=3 | after the solve: "
         "mean / median / <=3 / <=1 / 0 | nobody / wrong person (subjects) | 3D cm: posetrace / "
-        "BlazePose world | reprojection px | detect + solve s: median / p95 |"
+        "BlazePose world | reprojection px | detect + solve s: median / p95 | top 3 checks "
+        "hold | said unsure (their corrections) |"
     )
-    lines = [head, "|" + "---|" * 8]
+    lines = [head, "|" + "---|" * 10]
     for name, g in res["effort"]["groups"].items():
         d, s = g["after_detect"], g["after_solve"]
         three = f"{g['pa_mpjpe_cm']} / {g['blazepose_world_cm']}" if "pa_mpjpe_cm" in g else ""
@@ -325,6 +384,8 @@ def markdown(res: dict) -> str:
             f"{100 * s['share_le1']:.0f}% / {100 * s['share_0']:.0f}% "
             f"| {g['nobody_found_pct']}% / {g['wrong_person_pct']}% ({g['subjects']}) "
             f"| {three} | {g.get('reproj_vs_labels_px', '')} "
-            f"| {g['seconds']['total_median']} / {g['seconds']['total_p95']} |"
+            f"| {g['seconds']['total_median']} / {g['seconds']['total_p95']} "
+            f"| {_pct(g.get('top3_hold_pct'))} "
+            f"| {_pct(g.get('said_unsure_pct'))} ({g.get('corrections_when_said_unsure') or ''}) |"
         )
     return "\n".join(lines)

@@ -23,7 +23,8 @@ To constraints (:func:`to_constraints`): each used landmark becomes a ``point2d`
 a body point of the character (:data:`MAPPING`: a point rigidly attached to a bone,
 its offset fitted on rendered mannequins whose true pose and camera are known, see
 ``docs/detect.md``), ``source="detect"``, sigma from the confidence. Landmarks below
-``min_confidence`` are kept but disabled (drawn, one click enables them). With
+``min_confidence`` are unsure: weak constraints at the sigma of their confidence (or
+disabled with ``unsure="off"``: drawn, one click enables them). With
 ``depth=True`` the world landmarks also give one weak ``direction3d`` constraint per
 limb bone (:class:`core.solve.constraints.Direction3D`), which picks the depth of each
 limb the 2D points leave open; ``source="detect-depth"``, switch it off per bone.
@@ -603,12 +604,15 @@ def to_constraints(
     camera: str = "photo",
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
     depth: bool = True,
-    unsure: str = "off",
+    unsure: str = "weak",
 ) -> list:
     """``point2d`` constraints for the mapped landmarks, plus the depth term's
     ``direction3d`` per limb bone when ``depth``. Landmarks below ``min_confidence``
-    are *unsure*: ``unsure="off"`` keeps them disabled, ``"weak"`` keeps them in the
-    solve at the sigma of their confidence (:func:`sigma_px`)."""
+    are *unsure*: ``"weak"`` (default) keeps them in the solve at the sigma of their
+    confidence (:func:`sigma_px`: a point of confidence c weighs c**2 as much as a
+    sure one), so the solve repairs around them and the prior fills what they leave;
+    ``"off"`` keeps them disabled (before: they were ignored, and the solved joints
+    landed 14% of the box from the truth). Measured in ``docs/detect.md``."""
     from core.photo.keypoints import nose_point
     from core.solve.constraints import Point2D
 
@@ -639,7 +643,7 @@ def to_constraints(
 
 
 #: What :func:`to_constraints` does with the points below the confidence threshold.
-UNSURE = ("off", "weak")
+UNSURE = ("weak", "off")
 
 
 def depth_constraints(person: DetectedPerson, camera: str = "photo", min_confidence: float = 0.5):
@@ -706,6 +710,7 @@ def detect_item(
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
     person: str | int | tuple[float, float] = "auto",
     depth: bool = True,
+    unsure: str = "weak",
 ):
     """Detect on item ``i``'s photo; returns (its new constraint set, what
     :func:`core.photo.find.find_person` found, constraints added). The session is not
@@ -728,7 +733,7 @@ def detect_item(
         cset.remove_source(SOURCE)
         cset.remove_source(DEPTH_SOURCE)
         return cset, found, 0
-    cons = to_constraints(session.character, found.person, "photo", min_confidence, depth)
+    cons = to_constraints(session.character, found.person, "photo", min_confidence, depth, unsure)
     return cset, found, apply_to_set(cset, cons)
 
 
@@ -740,6 +745,7 @@ def detect_session(
     depth: bool = True,
     items: list[int] | None = None,
     after_each=None,
+    unsure: str = "weak",
 ) -> DetectReport:
     """Detect on every (or the listed) item; ``after_each(i)`` runs after each item is
     stored (the CLI saves the session there, so an interrupt loses at most one photo).
@@ -748,7 +754,9 @@ def detect_session(
     rep = DetectReport()
     for i in items if items is not None else range(len(session)):
         try:
-            cset, found, n = detect_item(session, i, detector, min_confidence, person, depth)
+            cset, found, n = detect_item(
+                session, i, detector, min_confidence, person, depth, unsure
+            )
         except PosetraceError as exc:
             rep.failed[i] = str(exc)
             continue

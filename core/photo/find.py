@@ -324,3 +324,36 @@ def decide(
     return Found(
         chosen, people, why, deg, tried, quality(chosen) < ACCEPT, body_oddity(chosen) > ODD
     )
+
+
+# --- proportions ----------------------------------------------------------------------------
+
+_LIMB_BONES = {
+    "leg": (("hip", "knee"), ("knee", "ankle")),
+    "arm": (("shoulder", "elbow"), ("elbow", "wrist")),
+    "torso": (("hip", "shoulder"),),
+}
+
+
+def limb_ratios(p: DetectedPerson) -> dict[str, float]:
+    """The legs' and the arms' 2D length per metre of BlazePose's 3D guess of them,
+    over the torso's: about 1 for a grown-up's build (BlazePose guesses a grown-up's 3D
+    body whatever it sees), under 1 for short limbs on a long body (a figurine, a
+    cartoon, a small child). Bones seen mostly end-on are left out; a group with no
+    bone left is missing."""
+    per: dict[str, list[float]] = {}
+    for group, bones in _LIMB_BONES.items():
+        for side in ("left_", "right_"):
+            for a, b in bones:
+                i, j = INDEX[side + a], INDEX[side + b]
+                w = p.world[j] - p.world[i]
+                shown = float(np.hypot(w[0], w[1]))
+                if shown < 0.5 * float(np.linalg.norm(w)) or shown < 1e-6:
+                    continue
+                per.setdefault(group, []).append(
+                    float(np.linalg.norm(p.keypoints[j] - p.keypoints[i])) / shown
+                )
+    if "torso" not in per:
+        return {}
+    torso = float(np.median(per["torso"]))
+    return {g: float(np.median(v)) / torso for g, v in per.items() if g != "torso"}

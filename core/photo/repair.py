@@ -1,19 +1,24 @@
 """The solve of a detected photo repairs the detector's points instead of adding to them.
 
-A detector's points are a constraint set like any other (:func:`core.photo.detect
-.to_constraints`: unsure points weak, not dropped, so the prior fills what the detector
-barely saw). What the solve adds here, through the public :class:`core.solve.solver
-.Solver` API only:
+A detector's points are a constraint set like any other. What makes the solve repair
+(measured on ``posetrace eval --effort``'s targets, paired, docs/detect.md):
 
-* **Left and right**: a detector that mirrors a person (seen from above, curled, from
-  behind) puts every left point on the right side; the solve then follows the swap.
-  :func:`solve_detected` also solves the set with the detector's left and right points
-  exchanged (:func:`swapped`: the 2D points and the depth term's directions) and keeps
-  the assignment of lower energy; when the two are within :data:`CLOSE` of each other
-  it says so (:attr:`Repair.close`), and the other assignment's pose is kept as an
-  alternative (the check-me scores compare the two).
+* **Unsure points take part, weakly** (:func:`core.photo.detect.to_constraints`,
+  ``unsure="weak"``: sigma from the confidence, a point of confidence c weighing c**2):
+  0.34 fewer corrections per render (95% interval 0.19-0.51) and 0.8 cm less 3D error
+  than dropping them, 0.13 fewer on the real photos; weighing them c**4 helped half as
+  much, a Cauchy loss on them did not help. The prior fills what they leave open.
+* **The depth term** (BlazePose's 3D limb directions) stays at sigma 0.05: 0.025 and
+  0.1 were within 0.1 correction of it; without it 0.16 more corrections per render.
+* **Left and right** (:func:`solve_detected` with ``try_swap``): the set solved again
+  with the detector's left and right points exchanged (:func:`swapped`: the 2D points
+  and the depth term's directions), the lower energy kept, a close call said
+  (:attr:`Repair.close`). Measured: 4 of 142 people swapped, 0.14 more corrections per
+  render (one close call, 0.5 apart in energy, swapped a right pose) at twice the solve
+  time, and no better check-me scores with the other assignment as an alternative; so
+  it is off by default (``posetrace solve --try-swap``).
 
-The user's own clicks are never swapped (they are the user's, not the detector's).
+Only the Solver's public API is used; the user's own clicks are never swapped.
 """
 
 from __future__ import annotations
@@ -107,7 +112,7 @@ def solve_detected(
     solver,
     cset: ConstraintSet,
     hypotheses: int = 3,
-    try_swap: bool = True,
+    try_swap: bool = False,
     **solve_kw,
 ) -> Repair:
     """Solve a set of detected points, trying the left/right swap (see the module doc)."""
