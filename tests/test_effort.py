@@ -4,6 +4,7 @@ conventions, and the command end to end on a small set."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -309,3 +310,37 @@ def test_posetrace_solve_says_when_a_detected_pose_is_unlike_a_persons(tmp_path,
     assert main(["solve", str(tmp_path / "bad.json"), "--max-seconds", "3"]) == 0
     err = capsys.readouterr().err
     assert "unlike a person's" in err and "place the figure with 4 clicks" in err
+
+
+@needs_detector
+def test_session_review_lists_the_joints_to_check_per_photo_worst_first(tmp_path, capsys, ch):
+    import shutil
+
+    from core.cli.main import main
+
+    photo = tmp_path / "kick.jpg"
+    shutil.copy(SAMPLE, photo)
+    blank = tmp_path / "blank.png"
+    import cv2
+
+    cv2.imwrite(str(blank), np.full((240, 320, 3), 128, np.uint8))
+    s = tmp_path / "s.json"
+    assert main(["session", "new", str(photo), str(blank), "-o", str(s)]) == 0
+    assert main(["session", "review", str(s)]) == 0
+    assert "no detected points" in capsys.readouterr().out
+    assert main(["session", "detect", str(s)]) == 0
+    assert main(["session", "review", str(s)]) == 0
+    assert "not solved yet" in capsys.readouterr().out
+    assert main(["session", "solve", str(s)]) == 0
+    capsys.readouterr()
+    assert main(["session", "review", str(s), "--json"]) == 0
+    rows = {r["image"]: r for r in json.loads(capsys.readouterr().out)["items"]}
+    kick = rows["kick.jpg"]
+    scores = [c["score"] for c in kick["checks"]]
+    assert scores == sorted(scores, reverse=True) and len(scores) == 14
+    assert kick["verdict"]["level"] in ("ok", "unsure")
+    assert kick["to_check"] == [c["joint"] for c in kick["checks"] if c["score"] > 0.5]
+    assert rows["blank.png"]["verdict"]["text"].startswith("no detected points")
+    assert main(["session", "review", str(s)]) == 0
+    out = capsys.readouterr().out
+    assert "items[0] kick.jpg:" in out and "joints to check on 2 photos" in out

@@ -21,16 +21,21 @@ import sys
 import threading
 from typing import Any
 
+import numpy as np
 from PySide6.QtCore import QEvent, QObject, QPointF, QRectF, QSettings, Qt, Signal
 from PySide6.QtGui import QAction, QColor, QKeySequence, QPen
 from PySide6.QtWidgets import QGraphicsItem
 
 from core.errors import PosetraceError
 from core.photo import detect as D
+from core.photo.doubt import Check, check_scores, doubtful
+from core.photo.find import Found
+from core.photo.verdict import verdict
 from core.solve.constraints import Point2D
 
 DETECTED = QColor(0, 190, 220)
 OFF = QColor(150, 150, 150)
+DOUBT = QColor(255, 140, 0)  # a joint worth checking (core.photo.doubt)
 SETTING_ON_OPEN = "detect/on_open"
 
 
@@ -59,6 +64,24 @@ class _Overlay(QGraphicsItem):
                 r = 6.0 * s
             painter.setBrush(Qt.NoBrush)
             painter.drawEllipse(QPointF(x, y), r, r)
+        checks = self.c.doubtful_joints()
+        if not checks:
+            return
+        px = self.c.window.posing.landmark_pixels()
+        for k, c in enumerate(checks):  # worst first: the worst ring the thickest
+            uv = px.get(c.joint)
+            if uv is None or not np.all(np.isfinite(uv)):
+                continue
+            current = c.joint == self.c.checking
+            painter.setPen(QPen(DOUBT, (5.0 if current else 3.0) * s, Qt.DashLine))
+            painter.setBrush(Qt.NoBrush)
+            r = (20.0 if current else 15.0) * s
+            painter.drawEllipse(QPointF(*uv), r, r)
+            font = painter.font()
+            font.setPixelSize(max(1, round(15 * s)))
+            font.setBold(True)
+            painter.setFont(font)
+            painter.drawText(QPointF(uv[0] + r, uv[1] - r), f"?{k + 1}")
 
 
 class DetectController(QObject):
@@ -73,6 +96,11 @@ class DetectController(QObject):
         self.person: dict[str, Any] = {}  # photo path -> an index or a pixel (the user's pick)
         self.chosen: dict[str, tuple[int | None, str]] = {}  # photo path -> (index, why)
         self.why: dict[str, str] = {}  # photo path -> which person was taken and why
+        self.found: dict[str, Found] = {}  # photo path -> the person taken, for the verdict
+        self.checking: str | None = None  # the joint Next joint to check selected
+        self._checks: tuple[tuple, list[Check]] = ((), [])
+        self._watched = None  # the Posing whose search results are awaited
+        self._awaiting: str | None = None  # the photo whose verdict waits for the search
         self.min_confidence = D.DEFAULT_MIN_CONFIDENCE
         self.depth = True
         self._proc: subprocess.Popen | None = None
@@ -119,6 +147,13 @@ class DetectController(QObject):
                 lambda checked=False: self.arm_pick(),
                 tip="Click on a person in the photo: the detected points are that person's",
             ),
+            "detect_check": act(
+                "Next joint to check",
+                lambda checked=False: self.next_check(),
+                "Ctrl+J",
+                "Select the next joint Detect is least sure of, worst first (they are ringed "
+                "in orange); the status says why",
+            ),
             "detect_on_open": act(
                 "Detect keypoints on opening photos",
                 lambda checked=False: self.set_on_open(checked),
@@ -133,7 +168,14 @@ class DetectController(QObject):
         w.actions.update(self.actions)
         file_menu = next(a.menu() for a in w.menuBar().actions() if a.menu() and "File" in a.text())
         before = w.actions.get("keypoints")
-        for k in ("detect", "detect_all", "detect_stop", "detect_pick", "detect_on_open"):
+        for k in (
+            "detect",
+            "detect_all",
+            "detect_stop",
+            "detect_pick",
+            "detect_check",
+            "detect_on_open",
+        ):
             file_menu.insertAction(before, self.actions[k]) if before else file_menu.addAction(
                 self.actions[k]
             )
@@ -313,8 +355,12 @@ class DetectController(QObject):
                 self.window.show_error(exc, "Not detected")
         if self._queue:
             self._next()
-        elif self._done == 1 and path in self.why:
-            self._status(f"Keypoints detected on 1 photo: {self.why[path]}", 15_000)
+        elif self._done == 1 and "error" not in reply:
+            v = self.verdict_of(path)  # nobody found: not in self.found
+            if v.ok:
+                self._status(f"Keypoints detected on 1 photo: {self.why[path]}", 15_000)
+            else:
+                self._status(v.text, 30_000)
         else:
             self._status(f"Keypoints detected on {self._done} photo(s)", 10_000)
 
@@ -334,7 +380,8 @@ class DetectController(QObject):
             return
         w = self.window
         if not people:
-            self._status(f"{path}: nobody detected", 10_000)
+            self.found.pop(path, None)
+            self._status(verdict(None).text, 30_000)
             return
         auto, why = self.chosen.get(path, (None, ""))
         if path in self.person or auto is None:
@@ -343,11 +390,13 @@ class DetectController(QObject):
         else:
             p = people[auto]
         self.why[path] = why
+        self.found[path] = Found(p, people, why)
         cons = D.to_constraints(w.character, p, "photo", self.min_confidence, self.depth)
         if i == w.index:
             cset = w.posing.cset.copy()
             D.apply_to_set(cset, cons)
             w.posing.replace_constraints(cset, "detect keypoints")
+            self._await_search(path)
             w.start_search()
         else:
             w.store_current()
@@ -357,6 +406,83 @@ class DetectController(QObject):
             w.forget_posing(i)  # rebuilt from the session when opened
             w.solve_all(only=[i])
         w.refresh_photos()
+        self.overlay.update()
+
+    # ------------------------------------------------------------------ doubts
+    def verdict_of(self, path: str, solved: bool = False):
+        """Detect's verdict on a photo (core.photo.verdict): with the prior energy of
+        the pose on screen once the search has solved it."""
+        found = self.found.get(path)
+        if found is None:
+            return verdict(None)
+        p = self.window.posing
+        energy = p.solver.prior_energy(p.x) if solved else None
+        return verdict(found, energy, p.camera.width, p.camera.height)
+
+    def _await_search(self, path: str) -> None:
+        """Say the verdict again when the search has posed the figure (a crumpled pose
+        shows only then)."""
+        p = self.window.posing
+        if self._watched is not p:
+            if self._watched is not None:
+                self._watched.changed.disconnect(self._posing_changed)
+            p.changed.connect(self._posing_changed)
+            self._watched = p
+        self._awaiting = path
+
+    def _posing_changed(self, kind: str, *args) -> None:
+        w = self.window
+        if kind != "hypotheses" or self._awaiting is None or w.index is None:
+            return
+        path, self._awaiting = self._awaiting, None
+        if str(w.session.resolve_image(w.index)) != path:
+            return
+        v = self.verdict_of(path, solved=True)
+        if not v.ok:
+            self._status(v.text, 30_000)
+        self.overlay.update()
+
+    def doubtful_joints(self) -> list[Check]:
+        """The joints of the photo on screen worth a check, worst first
+        (:func:`core.photo.doubt.check_scores` of the figure, its alternatives)."""
+        p = self.window.posing
+        if not self.detected_points():
+            return []
+        key = (id(p), p.cset.version, p.x.tobytes(), len(p.hypotheses), p.hypothesis_index)
+        if self._checks[0] != key:
+            alts = [h.x for i, h in enumerate(p.hypotheses) if i != p.hypothesis_index]
+            self._checks = (key, doubtful(check_scores(p.character, p.cset, p.x, alts)))
+        return self._checks[1]
+
+    def next_check(self) -> None:
+        """Select the next doubtful joint, worst first; the status says why."""
+        if self.window.index is None:
+            self._status("Open a photo first (Ctrl+O)", 5000)
+            return
+        checks = self.doubtful_joints()
+        if not self.detected_points():
+            self._status(
+                "Detect keypoints first (Ctrl+K): then Ctrl+J steps through the joints to check",
+                8000,
+            )
+            return
+        if not checks:
+            self.checking = None
+            self._status(
+                "Nothing left to check: the detected joints are sure and agree with the figure",
+                8000,
+            )
+            return
+        names = [c.joint for c in checks]
+        k = (names.index(self.checking) + 1) % len(names) if self.checking in names else 0
+        c = checks[k]
+        self.checking = c.joint
+        self.window.posing.select_joint(c.joint)
+        words = c.joint.replace("_", " ")
+        self._status(
+            f"Check the {words} ({k + 1} of {len(checks)} to check, worst first): {c.reason()}",
+            15_000,
+        )
         self.overlay.update()
 
     def detected_points(self) -> list[Point2D]:

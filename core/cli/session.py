@@ -109,6 +109,19 @@ def register(commands, bench) -> None:
     )
     p.set_defaults(func=cmd_solve)
 
+    p = sub.add_parser(
+        "review",
+        help="what is left to check on each detected photo, worst joints first",
+        description="For each photo with detected points and a solved pose: the joints most "
+        "likely wrong (check-me scores: the detector's confidence, how far the solve left "
+        "its point, how odd its limb's length is), those worth a look, and whether Detect "
+        "is unsure (a pose unlike a person's, most joints unsure). Reads the session only.",
+    )
+    p.add_argument("session")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.set_defaults(func=cmd_review)
+
     p = sub.add_parser("export", help="one BVH per posed item, named after its image")
     p.add_argument("session")
     p.add_argument("-o", "--output", required=True, help="output folder (made if missing)")
@@ -291,6 +304,31 @@ def cmd_solve(args: argparse.Namespace) -> int:
             bar.update(1)
     print(f"{args.session}: {len(todo) - failed} posed, {failed} failed; {s.progress()}")
     return 1 if failed else 0
+
+
+def cmd_review(args: argparse.Namespace) -> int:
+    import json
+
+    from core.annotate.review import review
+    from core.solve.solver import Solver
+
+    s = open_session(args.session, writing=False)
+    rows = review(s, Solver(s.character, load_prior_file(args.model)))
+    if args.json:
+        print(json.dumps({"session": str(args.session), "items": rows}))
+        return 0
+    for r in rows:
+        line = f"items[{r['item']}] {r['image']}: {r['verdict']['text']}"
+        if r.get("to_check"):
+            worst = [c for c in r["checks"] if c["joint"] in r["to_check"]]
+            line += ": " + ", ".join(
+                f"{c['joint'].replace('_', ' ')} {c['score']:.2f} ({c['why']})" for c in worst
+            )
+        print(line)
+    n = sum(len(r.get("to_check", ())) for r in rows)
+    unsure = sum(r["verdict"]["level"] == "unsure" for r in rows)
+    print(f"{args.session}: {n} joints to check on {len(rows)} photos; Detect unsure on {unsure}")
+    return 0
 
 
 def cmd_export(args: argparse.Namespace) -> int:

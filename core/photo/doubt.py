@@ -36,7 +36,7 @@ from core.photo.detect import DEPTH_SOURCE, SOURCE
 from core.solve.constraints import ConstraintSet, Direction3D, Point2D, resolve_point
 
 #: (confidence, residual, disagreement, limb-length oddity) weights.
-WEIGHTS = (1.0, 4.0, 4.0, 1.0)
+WEIGHTS = (1.0, 2.0, 2.0, 0.5)
 #: A joint is drawn as doubtful (and stepped through) above this score.
 DOUBTFUL = 0.5
 
