@@ -103,6 +103,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
         to_constraints,
     )
     from core.photo.find import find_person
+    from core.photo.verdict import verdict
     from core.solve.constraints import ConstraintSet
 
     if not available():
@@ -140,7 +141,10 @@ def cmd_detect(args: argparse.Namespace) -> int:
                 bar.write(f"posetrace: {exc}", file=sys.stderr)
             else:
                 on = sum(1 for c in cset if c.enabled and c.kind == "point2d")
+                said = verdict(found, None, rgb.shape[1], rgb.shape[0])
                 bar.write(f"{target}: {on} points; {found.why}")
+                if not said.ok:
+                    bar.write(f"posetrace: warning: {photo}: {said.text}", file=sys.stderr)
             bar.update(1)
     det.close()
     print(f"{out}: {len(photos) - failed} constraint sets, {failed} failed")
