@@ -344,3 +344,49 @@ def test_session_review_lists_the_joints_to_check_per_photo_worst_first(tmp_path
     assert main(["session", "review", str(s)]) == 0
     out = capsys.readouterr().out
     assert "items[0] kick.jpg:" in out and "joints to check on 2 photos" in out
+
+
+def _person_of_pose(ch, x, cam):
+    """A perfect detection of pose ``x``: each BlazePose point at its body point's
+    pixel, its 3D guess the body points in the camera's axes, everything sure."""
+    from core.photo.keypoints import nose_point
+    from core.solve.constraints import resolve_point
+
+    kp = np.zeros((33, 2))
+    world = np.zeros((33, 3))
+    names = list(D.MAPPING) + ["nose"]
+    specs = [D.body_point(n) for n in D.MAPPING] + [nose_point(ch)]
+    pts = K.compile_points(ch, [resolve_point(ch, s, n) for s, n in zip(specs, names, strict=True)])
+    P = K.point_positions(ch, x, pts)
+    for n, p3, uv in zip(names, P, cam.project(P), strict=True):
+        kp[D.INDEX[n]] = uv
+        world[D.INDEX[n]] = cam.R @ p3 + cam.t
+    lo, hi = kp[[D.INDEX[n] for n in names]].min(0), kp[[D.INDEX[n] for n in names]].max(0)
+    return D.DetectedPerson(kp, np.full(33, 0.95), world, (*lo, *(hi - lo)), 1.0)
+
+
+def test_check_me_puts_an_unsure_or_misplaced_point_first(ch):
+    from core.annotate.posing import default_camera
+    from core.photo.doubt import DOUBTFUL, check_scores, doubtful
+    from core.solve.constraints import ConstraintSet
+
+    cam = default_camera(ch, 960, 1280)
+    x = ch.neutral_pose()
+    p = _person_of_pose(ch, x, cam)
+
+    def checks(person):
+        cset = ConstraintSet(ch, cameras={"photo": cam})
+        cset.extend(D.to_constraints(ch, person, "photo"))
+        return check_scores(ch, cset, x)
+
+    calm = checks(p)
+    assert len(calm) == 14 and all(c.score < DOUBTFUL for c in calm)  # a perfect detection
+    p.confidence[D.INDEX["left_knee"]] = 0.2
+    worst = checks(p)[0]
+    assert worst.joint == "left_knee" and worst.reason() == "unsure"
+    p.confidence[D.INDEX["left_knee"]] = 0.95
+    p.keypoints[D.INDEX["right_wrist"]] += (150.0, 90.0)  # on something else: the bone is odd
+    got = checks(p)
+    assert got[0].joint == "right_wrist" and got[0].oddity > 0.3
+    assert [c.joint for c in doubtful(got)][:1] == ["right_wrist"]
+    assert got[0].to_dict()["why"] in ("its limb's length is odd", "the solve moved it")

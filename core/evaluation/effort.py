@@ -366,6 +366,13 @@ def _pct(v) -> str:
     return "" if v is None else f"{v:g}%"
 
 
+def _said(g: dict) -> str:
+    if "said_unsure_pct" not in g:
+        return ""
+    n = g.get("corrections_when_said_unsure")
+    return _pct(g["said_unsure_pct"]) + ("" if n is None else f" ({n})")
+
+
 def markdown(res: dict) -> str:
     """The groups as a table (the README's and docs/detect.md's effort table)."""
     head = (
@@ -386,6 +393,6 @@ def markdown(res: dict) -> str:
             f"| {three} | {g.get('reproj_vs_labels_px', '')} "
             f"| {g['seconds']['total_median']} / {g['seconds']['total_p95']} "
             f"| {_pct(g.get('top3_hold_pct'))} "
-            f"| {_pct(g.get('said_unsure_pct'))} ({g.get('corrections_when_said_unsure') or ''}) |"
+            f"| {_said(g)} |"
         )
     return "\n".join(lines)

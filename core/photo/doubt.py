@@ -35,9 +35,13 @@ from core.body.skeleton import PHOTO_JOINTS, Character
 from core.photo.detect import DEPTH_SOURCE, SOURCE
 from core.solve.constraints import ConstraintSet, Direction3D, Point2D, resolve_point
 
-#: (confidence, residual, disagreement, limb-length oddity) weights.
+#: (confidence, residual, disagreement, limb-length oddity) weights, chosen among 255 on
+#: the validation renders of ``posetrace eval --effort`` (seed 1, 64 renders): the top 3
+#: hold 75% of the joints still wrong after the solve (of at most 3 a person); the
+#: confidence alone 71%, the residual 66%, the disagreement 65%, the oddity 45%.
 WEIGHTS = (1.0, 2.0, 2.0, 0.5)
-#: A joint is drawn as doubtful (and stepped through) above this score.
+#: A joint is drawn as doubtful (and stepped through) above this score: 3.4 joints a
+#: person on the validation renders, 43% of them wrong, 64% of the wrong ones among them.
 DOUBTFUL = 0.5
 
 #: The detector point each photo joint is read from (the neck: none of its own).

@@ -6,10 +6,11 @@ how likely the pose is under the prior:
 
 * **nobody found**: failed; place the figure with 4 clicks (head, pelvis, both feet);
 * **the pose is unlike a person's** (its prior energy above :data:`UNLIKE`): unsure. On
-  ``posetrace eval --effort``'s 142 detected people (seed 0) the 10 above it needed 11.3
-  corrections on average, the others 1.8; 12 of 18 chibi-figurine renders are above it
-  (a figurine's short limbs under a big head crumple an adult's figure). Next step: a
-  proportions preset, or the 4 clicks;
+  ``posetrace eval --effort``'s 142 detected people (seed 0) the 13 above it needed 9.5
+  corrections on average, the others 1.8; 11 of 18 chibi-figurine renders are above it
+  with ``posetrace solve``'s figure, 9 with the window's (a figurine's short limbs under
+  a big head crumple an adult's figure). Next step: a proportions preset, or the 4
+  clicks;
 * **most points unsure** (fewer than :data:`MOST` of the 14 sure): unsure; check them
   (the next joint to check) or the 4 clicks;
 * **its limbs cannot be one body** (:func:`core.photo.find.body_oddity`): unsure; two
