@@ -67,7 +67,7 @@ def test_no_figure_on_the_empty_canvas_until_a_photo_is_open(qtbot, window):
     assert window.posing_tools.actions["camera_view"].isChecked()
     assert not window.posing_tools.camera_view.item.isVisible()
 
-    window.open_sample()  # a photo: its figure is drawn, the camera view shows
+    window.sessions.open_sample()  # a photo: its figure is drawn, the camera view shows
     view.viewport().repaint()
     assert view.photo_open and view.overlay_paints > 0 and _figure_pixels(view) > 50
     overlay = window.posing_tools.camera_view
@@ -95,7 +95,7 @@ def test_a_photo_whose_image_is_missing_keeps_its_pose_in_view(qtbot, window, tm
     photo.unlink()
     dialogs.answer("open_file", str(tmp_path / "s.json"))
     window.actions["open_session"].trigger()
-    assert "missing" in window.photos.item(0).text()
+    assert "missing" in window.photos.model().index(0).data()
     view = window.photo
     view.viewport().repaint()
     assert view.photo_open and view.overlay_paints > 0 and _figure_pixels(view) > 50

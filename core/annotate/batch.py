@@ -49,8 +49,9 @@ class SolveSettings:
 @dataclass(frozen=True)
 class DetectSettings:
     min_confidence: float = 0.5
-    person: Any = "largest"
+    person: Any = "auto"
     depth: bool = True
+    unsure: str = "weak"  # the points below min_confidence: weak constraints, or off
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class PhotoResult:
     constraints: dict | None = None  # detect: the photo's new constraint set
     nobody: bool = False  # detect: nobody found (the detected points were removed)
     added: int = 0  # detect: constraints added
+    why: str = ""  # detect: which person and why (core.photo.find.Found.why)
     warnings: tuple[str, ...] = ()
     error: str | None = None
     seconds: float = 0.0
@@ -130,7 +132,7 @@ def warm_detector(settings: DetectSettings):
     if det is None:
         from core.photo.detect import BlazePose
 
-        det = BlazePose(max_people=1 if settings.person == "largest" else None)
+        det = BlazePose()  # core.photo.find drives its region sources itself
         _DETECTORS[settings] = det
     return det
 
@@ -144,7 +146,7 @@ def detect_photo(job: PhotoJob, settings: DetectSettings) -> PhotoResult:
     t = time.perf_counter()
     try:
         det = warm_detector(settings)
-        cons, person, n = detect_constraints(
+        cons, found, n = detect_constraints(
             default_character(),
             job.constraints,
             job.data if job.data is not None else job.image,
@@ -154,6 +156,7 @@ def detect_photo(job: PhotoJob, settings: DetectSettings) -> PhotoResult:
             settings.depth,
             where=f"items[{job.index}]",
             name=job.image,
+            unsure=settings.unsure,
         )
     except PosetraceError as exc:
         return PhotoResult(job.key, job.index, job.rev, error=str(exc), seconds=_since(t))
@@ -162,8 +165,9 @@ def detect_photo(job: PhotoJob, settings: DetectSettings) -> PhotoResult:
         job.index,
         job.rev,
         constraints=cons,
-        nobody=person is None,
+        nobody=found.person is None,
         added=n,
+        why=found.why,
         seconds=_since(t),
     )
 

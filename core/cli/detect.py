@@ -17,14 +17,22 @@ def add_detect_options(p: argparse.ArgumentParser) -> None:
         "--min-confidence",
         type=fraction,
         default=DEFAULT_MIN_CONFIDENCE,
-        help="landmarks below this confidence are kept but disabled "
-        f"(default {DEFAULT_MIN_CONFIDENCE})",
+        help="landmarks below this confidence are unsure: weak (sigma from the confidence) "
+        f"or off, as --unsure says (default {DEFAULT_MIN_CONFIDENCE})",
+    )
+    p.add_argument(
+        "--unsure",
+        choices=["weak", "off"],
+        default="weak",
+        help="unsure landmarks: weak constraints (default: the solve repairs around them) "
+        "or off (disabled, as before)",
     )
     p.add_argument(
         "--person",
-        type=person_choice("largest"),
-        default="largest",
-        help="who, when several are detected: largest (default) or an index (by size)",
+        type=person_choice("auto", "largest"),
+        default="auto",
+        help="who, when several are detected: auto (default: the most complete, central and "
+        "confident person, as an annotator means), largest, or an index (by size)",
     )
     p.add_argument(
         "--no-depth",
@@ -45,6 +53,19 @@ def register(commands, bench) -> None:
     p.add_argument("-o", "--output", required=True, help="folder for the constraint sets")
     add_detect_options(p)
     p.set_defaults(func=cmd_detect)
+
+    p = bench.add_parser(
+        "detect",
+        help="detect + solve time per photo (posetrace detect + solve) against the previous path",
+        description="Times the detection (the person an annotator means) and the solve (both "
+        "left/right assignments) of every photo in a folder, against the previous release's "
+        "path (the whole photo's regions, the largest person, one solve) in the same process. "
+        "Prints JSON: medians and 95th percentiles per photo.",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON (the default output too)")
+    p.add_argument("--photos", help="a folder of photos (default: ../shared/data/photos)")
+    p.add_argument("--model", help="prior .npz (default: the shipped prior)")
+    p.set_defaults(func=cmd_bench_detect)
 
     p = commands.add_parser(
         "detect-mapping",
@@ -75,11 +96,12 @@ def cmd_detect(args: argparse.Namespace) -> int:
         BlazePose,
         DetectError,
         available,
-        choose,
         install_hint,
         read_rgb,
         to_constraints,
     )
+    from core.photo.find import find_person
+    from core.photo.verdict import verdict
     from core.solve.constraints import ConstraintSet
 
     if not available():
@@ -89,19 +111,27 @@ def cmd_detect(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     photos = [Path(p) for p in args.photos]
     names = unique_names([p.stem for p in photos])
-    det = BlazePose(max_people=1 if args.person == "largest" else None)
+    det = BlazePose()
     failed = 0
     with _bar(len(photos), "detect") as bar:
         for photo, name in zip(photos, names, strict=True):
             try:
                 rgb = read_rgb(photo)
-                people = det.detect(rgb)
-                if not people:
+                found = find_person(det, rgb, args.person)
+                if found.person is None:
                     raise DetectError(f"{photo}: nobody detected")
-                p = choose(people, args.person)
                 cam = default_camera(ch, rgb.shape[1], rgb.shape[0])
                 cset = ConstraintSet(ch, cameras={"photo": cam})
-                cset.extend(to_constraints(ch, p, "photo", args.min_confidence, not args.no_depth))
+                cset.extend(
+                    to_constraints(
+                        ch,
+                        found.person,
+                        "photo",
+                        args.min_confidence,
+                        not args.no_depth,
+                        args.unsure,
+                    )
+                )
                 target = out / f"{name}.json"
                 cset.save(target)
             except PosetraceError as exc:
@@ -109,7 +139,10 @@ def cmd_detect(args: argparse.Namespace) -> int:
                 bar.write(f"posetrace: {exc}", file=sys.stderr)
             else:
                 on = sum(1 for c in cset if c.enabled and c.kind == "point2d")
-                bar.write(f"{target}: {on} points, {len(people)} people detected")
+                said = verdict(found, None, rgb.shape[1], rgb.shape[0])
+                bar.write(f"{target}: {on} points; {found.why}")
+                if not said.ok:
+                    bar.write(f"posetrace: warning: {photo}: {said.text}", file=sys.stderr)
             bar.update(1)
     det.close()
     print(f"{out}: {len(photos) - failed} constraint sets, {failed} failed")
@@ -129,14 +162,16 @@ def cmd_session_detect(args: argparse.Namespace) -> int:
         for i in range(len(s))
         if not (args.only_todo and s.items.status(i) in ("posed", "skipped"))
     ]
-    settings = DetectSettings(args.min_confidence, args.person, not args.no_depth)
+    settings = DetectSettings(args.min_confidence, args.person, not args.no_depth, args.unsure)
     nobody: list[int] = []
     added: dict[int, int] = {}
+    why: dict[int, str] = {}
 
     def store(session, i, res) -> bool:
         ok = session.store_result(i, res.rev, constraints=res.constraints)
         if ok:
             (nobody.append(i) if res.nobody else added.__setitem__(i, res.added))
+            why[i] = res.why
         return ok
 
     # a cluster's workers may not see this machine's files: they get the photos' bytes
@@ -144,8 +179,8 @@ def cmd_session_detect(args: argparse.Namespace) -> int:
         args, s, todo, "detect", detect_photo, settings, store, warm_detector,
         with_bytes=bool(args.cluster),
     )  # fmt: skip
-    for i in nobody:
-        print(f"  items[{i}] {s.items.image(i)}: nobody detected", file=sys.stderr)
+    for i, text in sorted(why.items()):
+        print(f"  items[{i}] {s.items.image(i)}: {text}", file=sys.stderr)
     print(
         f"{args.session}: {sum(added.values())} detected constraints on {len(added)} photos, "
         f"{len(nobody)} with nobody, {len(rep.failed)} failed"
@@ -180,6 +215,56 @@ def cmd_eval_detect(args: argparse.Namespace, ch, db, prior) -> int:
     with _bar(25 + len(X), "eval --detect") as bar:
         res = run(ch, prior, photos, X, render, progress=lambda: bar.update(1))
     print(json.dumps(res) if args.json else json.dumps(res, indent=1))
+    return 0
+
+
+def cmd_bench_detect(args: argparse.Namespace) -> int:
+    import json
+
+    from core.body.skeleton import default_character
+    from core.cli.args import load_prior_file
+    from core.errors import DatasetError
+    from core.evaluation.bench_detect import bench_detect, photos_in
+    from core.photo.detect import DetectError, available, install_hint
+
+    if not available():
+        raise DetectError(install_hint())
+    folder = Path(args.photos) if args.photos else Path("..") / "shared" / "data" / "photos"
+    photos = photos_in(folder) if folder.is_dir() else []
+    if not photos:
+        raise DatasetError(f"{folder}: no .jpg or .png photos (give --photos)")
+    res = bench_detect(default_character(), load_prior_file(args.model), photos)
+    print(json.dumps(res) if args.json else json.dumps(res, indent=1))
+    return 0
+
+
+def cmd_eval_effort(args: argparse.Namespace, ch, db, prior) -> int:
+    """``posetrace eval --effort``: the hook of the eval command (core.evaluation.effort)."""
+    import json
+
+    from app.render.sample_photo import render_mannequins
+    from core.errors import DatasetError
+    from core.evaluation.effort import markdown, run
+    from core.evaluation.effort_cases import RENDER_KINDS, photo_targets, render_targets
+
+    photos = Path(args.photos) if args.photos else Path("..") / "shared" / "data" / "photos"
+    if not (photos / "annotations.json").is_file():
+        raise DatasetError(f"{photos}: no annotations.json (give --photos)")
+    targets = photo_targets(photos)
+    n = 12 if args.n_test is None else args.n_test
+
+    def render(figures, cam):
+        return render_mannequins(figures, cam, face=True)
+
+    with _bar(len(targets) + n * len(RENDER_KINDS), "eval --effort") as bar:
+        res = run(
+            ch,
+            prior,
+            targets,
+            render_targets(ch, db, render, n, args.seed),
+            progress=lambda: bar.update(1),
+        )
+    print(json.dumps(res) if args.json else markdown(res))
     return 0
 
 
