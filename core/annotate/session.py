@@ -1071,6 +1071,7 @@ def _file_stamp(path: str | os.PathLike) -> tuple[int, int] | None:
         return None
     return st.st_size, st.st_mtime_ns
 
+
 def _unlink(p: Path) -> bool:
     """Remove ``p``; whether it was there (a file already gone is not an error)."""
     try:
