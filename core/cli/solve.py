@@ -106,6 +106,26 @@ def register(commands, bench) -> None:
     p.add_argument("--quick", action="store_true", help="few test poses, one database size")
     p.add_argument("--sketch", action="store_true", help="the sketch evaluation")
     p.add_argument(
+        "--foreign",
+        action="store_true",
+        help="retargeting on synthetic skeletons of other conventions (bones along local X, "
+        "Mixamo rest orientations and elbow hinges, Z up, metres, prefixes, swapped sides, a "
+        "quadruped) made from the held-out clips: wrist, ankle and knee error per convention "
+        "and the refusals (core.evaluation.foreign_conventions, docs/mocap.md)",
+    )
+    p.add_argument(
+        "--conventions",
+        nargs="+",
+        metavar="NAME",
+        help="with --foreign: only these conventions (default: all)",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        metavar="N",
+        help="with --foreign: at most N frames of each clip (default: all)",
+    )
+    p.add_argument(
         "--detect",
         action="store_true",
         help="automatic keypoints (BlazePose): real photos and mannequins (--photos, --n-test)",
@@ -485,6 +505,26 @@ def _read_start(path: Path, n: int):
     return x
 
 
+def _eval_foreign(args: argparse.Namespace, db) -> int:
+    """``eval --foreign``: core.evaluation.foreign_conventions."""
+    from core.body.skeleton import default_character
+    from core.errors import DatasetError
+    from core.evaluation.foreign_conventions import markdown_table, run_foreign_eval
+
+    if args.max_frames is not None and args.max_frames < 2:
+        raise DatasetError(f"--max-frames must be >= 2, got {args.max_frames}")
+    res = run_foreign_eval(
+        db,
+        default_character(),
+        max_frames=args.max_frames,
+        names=args.conventions,
+        data_label=str(args.data or "../shared/data/cmu"),
+        log=None if args.json else _stderr,
+    )
+    print(json.dumps(res) if args.json else markdown_table(res), end="" if not args.json else "\n")
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from core.errors import DatasetError
     from core.evaluation.evaluate import EvalConfig, markdown, run
@@ -494,6 +534,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise DatasetError(f"--starts must be >= 1, got {args.starts}")
     db = _eval_database(args.data)
+    if args.foreign:
+        return _eval_foreign(args, db)
     _check_split(db, args)
     from core.body.skeleton import default_character
 

@@ -56,7 +56,9 @@ class Figure:
     joints: tuple[FigureJoint, ...]
     rest: str = "tpose"  # "tpose" | "apose" (arms this many degrees below level: arm_drop)
     arm_drop: float = 45.0
-    rest_in: str = "offsets"  # "offsets": the zero pose is the rest; "frame": rest = frame 0
+    #: "offsets": the zero pose is the rest; "frame": the rest is frame 0; "none": the rest
+    #: is in no frame (with ``orient``, the zero pose is then no T-pose either)
+    rest_in: str = "offsets"
     rest_turn: float = 0.0  # "frame": the zero pose's joints turned up to this (degrees)
     lying: bool = False  # the zero pose lies along +X; the hips' channels stand it up
     order: str = "ZXY"  # rotation channel order
@@ -64,6 +66,14 @@ class Figure:
     up: str = "y"
     legs: float = 1.0  # leg and pelvis proportions (x the character's)
     upper: float = 1.0  # spine, arms, head proportions
+    #: each joint's frame at the rest: "world" (world-aligned, the zero pose is the rest),
+    #: "x" or "y" (its bone along local +X, as Maya and MotionBuilder studios orient
+    #: joints, or +Y, as Blender and Mixamo's FBX do: the zero pose is then a line)
+    orient: str = "world"
+    #: "character": the figure's elbows flex about the character's axis (30 degrees from
+    #: vertical in its T-pose); "vertical": about the vertical of the figure's rest, as
+    #: Mixamo's and most rigs' elbows do (its upper arms twisted from the character's)
+    elbow_axis: str = "character"
     note: str = ""
     names: tuple[str, ...] = field(init=False, repr=False)
 
@@ -136,8 +146,14 @@ def figure_bvh(
         v = Rotation.random(len(names), random_state=int(rng.integers(1 << 31))).as_rotvec()
         v *= np.deg2rad(fig.rest_turn) * rng.uniform(0.3, 1.0, (len(names), 1)) / np.pi
         Grest = Rotation.from_rotvec(v).as_matrix()
-    elif fig.rest_in != "offsets":
-        raise ValueError(f"rest_in must be 'offsets' or 'frame', not {fig.rest_in!r}")
+    elif fig.rest_in not in ("offsets", "none"):
+        raise ValueError(f"rest_in must be 'offsets', 'frame' or 'none', not {fig.rest_in!r}")
+    if fig.orient != "world":
+        Grest = _bone_frames(fig, par, Prest, PR, WR, ch) @ Grest
+    if fig.elbow_axis == "vertical":
+        Grest = _elbow_twists(ch, fig, PR, WR) @ Grest
+    elif fig.elbow_axis != "character":
+        raise ValueError(f"elbow_axis must be 'character' or 'vertical', not {fig.elbow_axis!r}")
     if fig.lying:
         Grest = Rotation.from_euler("z", 90, degrees=True).as_matrix() @ Grest
     # world rotations per frame: as the followed character joint turned since the rest
@@ -210,6 +226,59 @@ def figure_bvh(
         elif not any(p == s for p in par):
             ends[s] = np.array([0.0, 2.0, 0.0])
     return _format(fig, names, par, offsets, ends, frames_P, frames_W, fps)
+
+
+def _bone_frames(fig: Figure, par, Prest, PR, WR, ch: Character) -> np.ndarray:
+    """Each joint's frame at the rest with its bone along local +X or +Y (``fig.orient``),
+    (J, 3, 3): the bone towards its first child (a leaf: its character bone); the next
+    axis (Z) towards the world's forward (+Z), or up (+Y) for a bone along Z (the feet)."""
+    if fig.orient not in ("x", "y"):
+        raise ValueError(f"orient must be 'world', 'x' or 'y', not {fig.orient!r}")
+    out = np.broadcast_to(np.eye(3), (len(fig.joints), 3, 3)).copy()
+    for s, j in enumerate(fig.joints):
+        if j.static:
+            continue
+        kids = [q for q in range(len(fig.joints)) if par[q] == s]
+        if kids:
+            t = Prest[kids[0]] - Prest[s]
+        else:
+            c = ch.joint_index(j.at[0])
+            t = WR[c] @ ch.joints[c].bone
+        if np.linalg.norm(t) < 1e-9:
+            continue
+        t = t / np.linalg.norm(t)
+        r = np.array([0.0, 0.0, 1.0]) if abs(t[2]) < 0.85 else np.array([0.0, 1.0, 0.0])
+        z = r - np.dot(r, t) * t
+        z /= np.linalg.norm(z)
+        if fig.orient == "x":
+            out[s] = np.column_stack([t, np.cross(z, t), z])
+        else:
+            out[s] = np.column_stack([np.cross(t, z), t, z])
+    return out
+
+
+def _elbow_twists(ch: Character, fig: Figure, PR, WR) -> np.ndarray:
+    """(J, 3, 3) world twists about each upper arm at the rest for the figure joints of
+    the arms (those following a humerus or radius), turning the character's elbow axis
+    onto the vertical (of the plane across the bone): the figure's elbows then flex
+    about its rest's vertical while its joints go where the character's go."""
+    out = np.broadcast_to(np.eye(3), (len(fig.joints), 3, 3)).copy()
+    for c in "lr":
+        hum, rad = ch.joint_index(f"{c}humerus"), ch.joint_index(f"{c}radius")
+        jr = ch.joints[rad]
+        a = WR[hum] @ jr.frame[:, "xyz".index(jr.axes)]
+        t = WR[hum] @ ch.joints[hum].bone
+        t = t / np.linalg.norm(t)
+        v = np.array([0.0, 1.0, 0.0]) - t[1] * t
+        v = v / np.linalg.norm(v)
+        if np.dot(v, a) < 0:
+            v = -v
+        phi = np.arctan2(np.dot(t, np.cross(v, a)), np.dot(v, a))
+        Tw = Rotation.from_rotvec(phi * t).as_matrix()  # takes v onto a
+        for s, j in enumerate(fig.joints):
+            if j.follows in (f"{c}humerus", f"{c}radius"):
+                out[s] = Tw
+    return out
 
 
 def _format(fig, names, par, offsets, ends, Pf, Wf, fps) -> str:
@@ -362,8 +431,9 @@ def humanoid(
     ``upperarm_seg forearm_seg thigh_seg shin_seg`` (Rigify's ``.001``: the upper arm
     and thigh segments next to the shoulder and hip turn with extra twist, the forearm
     and shin segments next to the wrist and ankle too), twist leaves ``upperarm_twist
-    forearm_twist thigh_twist calf_twist`` (Unreal), fingers ``index middle thumb``
-    and ``pelvis`` (a bone on the hips). ``root``: a static root joint on the floor
+    forearm_twist thigh_twist calf_twist`` (Unreal), fingers ``index middle thumb``,
+    ``pelvis`` (a bone on the hips) and ``hipjoint`` (a joint at the hips that the thigh
+    hangs from, as in CMU's conversions). ``root``: a static root joint on the floor
     with the hips below it (``hips_positions``: the hips carry position channels).
     Other keywords go to :class:`Figure`.
     """
@@ -449,10 +519,12 @@ def humanoid(
         if nm("pelvis"):
             J.append(FigureJoint(nm("pelvis"), hips, "root", (f"{c}hipjoint", 0.5), scale="legs"))
         tseg = nm("thigh_seg")
+        if nm("hipjoint"):  # a joint at the hips the thigh hangs from (CMU's LHipJoint)
+            J.append(FigureJoint(nm("hipjoint"), hips, None, ("root", 0.0), scale="legs"))
         J.append(
             FigureJoint(
                 nm("thigh"),
-                hips,
+                nm("hipjoint") or hips,
                 f"{c}femur",
                 (f"{c}femur", 0.0),
                 scale="legs",
