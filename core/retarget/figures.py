@@ -150,12 +150,16 @@ def figure_bvh(
         raise ValueError(f"rest_in must be 'offsets', 'frame' or 'none', not {fig.rest_in!r}")
     if fig.orient != "world":
         Grest = _bone_frames(fig, par, Prest, PR, WR, ch) @ Grest
+    # the figure's own rest (written as frame 0): its elbows flex about its vertical; the
+    # character's T-pose corresponds to it with the upper arms twisted (Grest)
+    Gframe = Grest
     if fig.elbow_axis == "vertical":
         Grest = _elbow_twists(ch, fig, PR, WR) @ Grest
     elif fig.elbow_axis != "character":
         raise ValueError(f"elbow_axis must be 'character' or 'vertical', not {fig.elbow_axis!r}")
     if fig.lying:
         Grest = Rotation.from_euler("z", 90, degrees=True).as_matrix() @ Grest
+        Gframe = Rotation.from_euler("z", 90, degrees=True).as_matrix() @ Gframe
     # world rotations per frame: as the followed character joint turned since the rest
     t = np.arange(F) / max(fps, 1e-9)
     Wf = np.zeros((F, len(names), 3, 3))
@@ -201,7 +205,7 @@ def figure_bvh(
             Pf[:, s] = Pf[:, par[s]] + Wf[:, par[s]] @ off
     frames_W, frames_P = Wf, Pf
     if fig.rest_in == "frame":  # the rest as frame 0
-        frames_W = np.concatenate([Grest[None], Wf])
+        frames_W = np.concatenate([Gframe[None], Wf])
         frames_P = np.concatenate([Prest[None], Pf])
     # up axis (a Z-up file: the same figure, every vector and rotation in Z-up
     # coordinates, so its zero pose stands along +Z) and unit
