@@ -543,7 +543,7 @@ def test_a_file_bvhio_writes_reads_without_nan(ch, tmp_path):
     X = upright_poses(ch, rng, 25, spread=0.35)
     ours = parse_bvh(figure_bvh(ch, X, fig), "ours.bvh")
     from core.mocap.bvh import bvh_world_transforms
-    from core.retarget.retarget import _zero_pose
+    from core.retarget.retarget import zero_pose as _zero_pose
 
     P, W = bvh_world_transforms(ours)
     P0 = _zero_pose(ours.skeleton)
@@ -712,6 +712,6 @@ def test_straight_limbs_calibrates_forearms_and_shins_along_the_upper_bones(ch, 
     ],
 )
 def test_the_unit_reported_is_what_the_legs_say(leg, unit):
-    from core.retarget.retarget import _unit_guess
+    from core.retarget.retarget import unit_guess as _unit_guess
 
     assert _unit_guess(leg, 0.83) == unit  # a report: the root path is scaled by the legs anyway

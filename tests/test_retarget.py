@@ -262,7 +262,7 @@ def mb2_to_amc_values(motion, asf, first: int) -> tuple[dict[str, np.ndarray], d
     """AMC values (radians, ASF units) from an MB2 BVH's local rotations A: the ASF
     rotation is R = C^T A C; returns the values and, for bones with fewer than three
     DOFs, how far R is from what those DOFs can make (max |R - R_dofs|)."""
-    from core.retarget.retarget import _dof_rotation
+    from core.retarget.retarget import dof_rotation as _dof_rotation
 
     _, Rl = bvh_local_transforms(motion)
     names = motion.skeleton.names

@@ -112,7 +112,7 @@ def tpose_rest(
     the same positions. Only rotations come from the T-pose, so ``offsets`` and ``ends``
     may be any bone lengths (a scaled character's)."""
     from core.body.kinematics import forward, forward_batch_with_rotations
-    from core.retarget.retarget import standard_tpose
+    from core.retarget.common import standard_tpose
 
     xt = standard_tpose(ch)
     fk = forward(ch, xt)

@@ -87,7 +87,7 @@ class Figure:
 def figure_rest_pose(ch: Character, fig: Figure) -> np.ndarray:
     """The character standing in the figure's rest (standard T-pose or an A-pose)."""
     from core.body.kinematics import local_rotations_batch
-    from core.retarget.retarget import project_local_rotations, standard_tpose
+    from core.retarget.common import project_local_rotations, standard_tpose
 
     x = standard_tpose(ch)
     if fig.rest == "apose":
@@ -395,7 +395,7 @@ def _chain_fraction(p: np.ndarray, cpos: np.ndarray, tc: np.ndarray) -> float:
 
 def _blend(Wc, WR, ch: Character, weights: list[tuple[str, float]]) -> np.ndarray:
     """Weighted turn (F, 3, 3) of character joints since the rest (sequential slerp)."""
-    from core.retarget.retarget import slerp_world
+    from core.retarget.common import slerp_world
 
     D, acc = None, 0.0
     for name, w in weights:

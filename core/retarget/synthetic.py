@@ -360,7 +360,7 @@ def direction_truth(
     below the root, a wrist beyond the forearm), along the direction between the two
     figure joints."""
     from core.body.kinematics import forward
-    from core.retarget.retarget import standard_tpose
+    from core.retarget.common import standard_tpose
 
     order = list(fig.names if names is None else names)
     on: dict[int, int] = {}
