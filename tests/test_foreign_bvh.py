@@ -295,37 +295,48 @@ def _move_first_frame(text: str, to: int) -> str:
     return head + "MOTION\n" + "\n".join(lines[:2] + rows) + "\n"
 
 
-def test_rest_frame_found_anywhere_or_given(ch):
+def test_a_rest_in_mid_motion_is_used_only_when_given(ch):
+    """A T-pose in the middle of the motion is not searched for (issue 27: 94 clips of a
+    studio set were calibrated on a mid-motion frame that looked like one): the rest is
+    derived from the offsets and the motion, and the frame stays motion; given with
+    --rest-frame it is checked and calibrated on."""
     fig = rigify()
     X = upright_poses(ch, np.random.default_rng(9), 20)
     text = _move_first_frame(figure_bvh(ch, X, fig), 7)  # the T-pose is frame 7 now
     motion = parse_bvh(text, "rest7.bvh")
     info: dict = {}
     Y, first = bvh_to_poses(motion, ch, info=info)
-    assert info["rest"] == "frame 7 (T-pose)" and first == 0 and len(Y) == 21
+    assert info["rest"].startswith("derived from the offsets and the motion (no T- or A-pose")
+    assert info["calibration"]["method"] == "derived" and info["warnings"] == []
+    assert first == 0 and len(Y) == 21
     keep = [i for i in range(21) if i != 7]
-    assert max_error(ch, X, Y[keep]) < 1e-4
-    Y2, _ = bvh_to_poses(motion, ch, rest_frame=7)
-    assert max_error(ch, Y, Y2) < 1e-9
+    assert max_error(ch, X, Y[keep]) < 2e-3
+    Y2, _ = bvh_to_poses(motion, ch, rest_frame=7, info=(given := {}))
+    assert given["rest"] == "frame 7 (T-pose), as given" and given["calibration"]["check"]["passed"]
+    assert max_error(ch, X, Y2[keep]) < 1e-4
     with pytest.raises(MocapFormatError, match="frames 0..20") as ei:
         bvh_to_poses(motion, ch, rest_frame=21)
     assert ei.value.source == "rest7.bvh"
 
 
-def test_no_rest_pose_anywhere_says_how_to_give_one(ch):
+def test_no_rest_pose_anywhere_is_derived_and_a_bent_frame_given_is_not_used(ch):
     fig = rigify()
     X = upright_poses(ch, np.random.default_rng(10), 10, spread=0.8)
     text = figure_bvh(ch, X, fig)
     head, motion = text.split("MOTION\n")
     rows = motion.splitlines()
     cut = head + "MOTION\n" + f"Frames: {len(rows) - 3}\n" + "\n".join([rows[1], *rows[3:]]) + "\n"
-    with pytest.raises(MocapFormatError, match="no T-pose or A-pose") as ei:
-        bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch)
-    msg = str(ei.value)
-    assert "--rest-frame N" in msg and "zero pose has" in msg and "closest frame" in msg
-    # given a frame anyway: read (calibrated on that frame), finite
-    Y, _ = bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch, rest_frame=3)
-    assert np.all(np.isfinite(Y))
+    info: dict = {}
+    Y, first = bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch, info=info)
+    assert info["rest"].startswith("derived from the offsets and the motion (no T- or A-pose")
+    assert "zero pose has" in info["rest"] and "frame 0 has" in info["rest"]
+    assert first == 0 and max_error(ch, X, Y) < 5e-3  # 10 poses anywhere in 80% of the limits
+    # a frame given that is no T- or A-pose: a warning, the rest derived, frame 0 kept
+    Y3, first3 = bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch, rest_frame=0, info=(i3 := {}))
+    assert first3 == 0 and len(Y3) == len(Y) and max_error(ch, Y, Y3) < 1e-9
+    assert len(i3["warnings"]) == 1
+    assert re.match(r"--rest-frame 0: frame 0 is no T- or A-pose \(.*degrees.*\): calibrated "
+                    r"from the offsets and the motion instead", i3["warnings"][0])  # fmt: skip
 
 
 def test_channel_orders_and_units_do_not_matter(ch):

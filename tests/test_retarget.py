@@ -189,16 +189,17 @@ def test_synthetic_daz_general_poses_within_a_few_centimetres(ch):
         )
 
 
-def test_daz_without_reference_frame_or_joints_is_refused(ch):
+def test_daz_without_reference_frame_is_read_as_any_daz_figure_and_without_joints_refused(ch):
     rng = np.random.default_rng(4)
     X = synth.random_poses(ch, rng, 3, spread=0.3)
     text = synth.daz_bvh(ch, X, rng)
     motion = parse_bvh(text, "daz.bvh")
     no_ref = parse_bvh(text, "noref.bvh")
     no_ref.frames = no_ref.frames[1:]  # frame 1 now has a rotated root: not a reference
-    with pytest.raises(MocapFormatError, match="reference frame") as ei:
-        bvh_to_poses(no_ref, ch)
-    assert ei.value.source == "noref.bvh"
+    info: dict = {}
+    Y, first = bvh_to_poses(no_ref, ch, info=info)  # not CMU's: the general path
+    assert info["scheme"] == "daz" and "not CMU's own" in info["note"]
+    assert first == 0 and Y.shape == (3, ch.n_pose) and np.all(np.isfinite(Y))
     broken = text.replace("lShin", "lCalf")
     with pytest.raises(MocapFormatError, match="lShin") as ei:
         bvh_to_poses(parse_bvh(broken, "partial.bvh"), ch)

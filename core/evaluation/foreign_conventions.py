@@ -15,9 +15,11 @@ The JSON (:func:`run_foreign_eval`), every length in cm:
   accepted convention must meet.
 * ``conventions``: one entry per convention, in order:
   ``name``, ``note`` (what it is), ``rest_frame`` (``--rest-frame`` given, or null),
-  ``expect`` (``accepted`` / ``warned``: converted with a warning, or refused /
-  ``refused``), ``result`` (``accepted``, ``warned``, ``refused`` or ``mixed``: some clips
-  one way, some another), ``clips_converted``, ``clips_refused``,
+  ``expect`` (``accepted``: every clip converted within the targets, warnings allowed /
+  ``warned``: every clip converted within them with a warning, or refused /
+  ``refused``: every clip refused), ``result`` (``accepted``: converted, ``warned``: converted, every clip with a
+  warning, ``refused``, or ``mixed``: some clips converted and some refused),
+  ``clips_converted``, ``clips_refused``, ``clips_warned``,
   ``error_cm`` (``wrist``, ``ankle``, ``knee``: each ``{"mean", "max"}`` over every
   converted frame and both sides; null when nothing converted), ``within_target``
   (wrist and ankle mean and max within ``targets_cm``; null when nothing converted),
@@ -113,7 +115,7 @@ def run_foreign_eval(
         refusals: Counter = Counter()
         warnings: Counter = Counter()
         calib: Counter = Counter()
-        converted = refused = frames = 0
+        converted = refused = warned = frames = 0
         for k, (clip, X) in enumerate(clips):
             label = f"{clip.rsplit('/', 1)[-1].split('.')[0]}.bvh"
             if conv.figure is None:
@@ -130,6 +132,7 @@ def run_foreign_eval(
                 refusals[_message(exc, label)] += 1
                 continue
             converted += 1
+            warned += bool(info.get("warnings"))
             for w in info.get("warnings", []):
                 warnings[_message(w, label)] += 1
             calib[_message(info.get("rest", "?"), label)] += 1
@@ -161,16 +164,14 @@ def run_foreign_eval(
             result = "mixed"
         elif refused:
             result = "refused"
-        elif warnings and sum(warnings.values()) >= converted:
+        elif warned == converted:
             result = "warned"
-        elif warnings:
-            result = "mixed"
         else:
             result = "accepted"
         if conv.expect == "accepted":
-            ok = result == "accepted" and bool(within)
+            ok = not refused and bool(within)
         elif conv.expect == "warned":
-            ok = result in ("warned", "refused")
+            ok = result == "refused" or (result == "warned" and bool(within))
         else:
             ok = result == "refused"
         rows.append(
@@ -182,6 +183,7 @@ def run_foreign_eval(
                 "result": result,
                 "clips_converted": converted,
                 "clips_refused": refused,
+                "clips_warned": warned,
                 "error_cm": error,
                 "within_target": within,
                 "refusals": dict(refusals.most_common()),
@@ -209,7 +211,7 @@ def run_foreign_eval(
 def markdown_table(res: dict) -> str:
     """The ``eval --foreign`` table of ``docs/mocap.md``."""
     head = (
-        "| convention | expected | result | clips converted / refused | wrist mean / max cm "
+        "| convention | expected | result | clips converted / warned / refused | wrist mean / max cm "
         "| ankle mean / max cm | knee mean / max cm | as expected |\n"
         "|---|---|---|---|---|---|---|---|\n"
     )
@@ -222,7 +224,7 @@ def markdown_table(res: dict) -> str:
 
         lines.append(
             f"| `{r['name']}` | {r['expect']} | {r['result']} | {r['clips_converted']} / "
-            f"{r['clips_refused']} | {cell('wrist')} | {cell('ankle')} | {cell('knee')} | "
+            f"{r['clips_warned']} / {r['clips_refused']} | {cell('wrist')} | {cell('ankle')} | {cell('knee')} | "
             f"{'yes' if r['as_expected'] else 'no'} |"
         )
     return head + "\n".join(lines) + "\n"

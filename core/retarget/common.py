@@ -83,12 +83,17 @@ def slerp_world(Ra: np.ndarray, Rb: np.ndarray, t: float) -> np.ndarray:
     return Ra @ Rotation.from_rotvec(rel * t).as_matrix()
 
 
-def project_world_rotations(ch: Character, Wc: np.ndarray) -> np.ndarray:
+def project_world_rotations(ch: Character, Wc: np.ndarray, hinges: str = "rotation") -> np.ndarray:
     """Poses (F, 6+D), translation zero, closest to world rotations Wc (F, J, 3, 3).
 
     Each joint's local rotation is taken against its parent as *projected* (what
     the parent's coordinates can make), so projection errors do not pile up along
-    a chain; rigid joints follow their parent."""
+    a chain; rigid joints follow their parent. ``hinges="direction"``: a hinge
+    (elbow, knee) takes the angle that points its bone closest to where Wc points it,
+    whatever Wc's twist about the bone (:func:`hinge_angle_towards`): the twist of a
+    foreign forearm or shin says nothing the character's hinge can hold."""
+    if hinges not in ("rotation", "direction"):
+        raise ValueError(f"hinges must be 'rotation' or 'direction', not {hinges!r}")
     F = Wc.shape[0]
     X = np.zeros((F, ch.n_pose))
     Wact = np.empty_like(Wc)
@@ -100,12 +105,29 @@ def project_world_rotations(ch: Character, Wc: np.ndarray) -> np.ndarray:
             A = np.einsum("fji,fjk->fik", Wact[:, jt.parent], Wc[:, j])
             sl = ch.coords_of(jt.name)
             qj = project_joint(ch, j, A)
+            if hinges == "direction" and jt.kind == "hinge":
+                qj = hinge_angle_towards(ch, j, A @ jt.bone, qj[:, 0])[:, None]
             X[:, 6 + sl.start : 6 + sl.stop] = qj
             Wact[:, j] = Wact[:, jt.parent] @ joint_rotation(ch, j, qj)
         else:
             Wact[:, j] = Wact[:, jt.parent]
     X[:, 3:6] = Rotation.from_matrix(Wc[:, 0]).as_rotvec()
     return X
+
+
+def hinge_angle_towards(ch: Character, j: int, d: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Angles (F,) of hinge joint j that turn its bone closest to directions d (F, 3) in
+    its parent's frame: the bone's and d's parts across the axis, the angle between them
+    (``fallback`` where d lies along the axis)."""
+    jt = ch.joints[j]
+    a = jt.frame[:, "xyz".index(jt.axes)]
+    b = jt.bone - np.dot(jt.bone, a) * a
+    dp = d - np.outer(d @ a, a)
+    ok = (np.linalg.norm(dp, axis=1) > 1e-9 * np.maximum(np.linalg.norm(d, axis=1), 1e-300)) & (
+        np.linalg.norm(b) > 1e-12
+    )
+    th = np.arctan2(np.cross(b, dp) @ a, dp @ b)
+    return np.where(ok, th, fallback)
 
 
 def joint_rotation(ch: Character, j: int, qj: np.ndarray) -> np.ndarray:

@@ -103,6 +103,31 @@ def unit_scale(motion, ch: Character, kind: str) -> float:
     return ratio
 
 
+#: CMU's conversions keep the ASF's limb directions (its legs splayed about 20 degrees,
+#: its arms level): within 0.07 degrees of the character's in all 24 subjects' ASF
+#: files. Another skeleton with CMU's joint names is not CMU's past this (degrees).
+CMU_LIMB_TOLERANCE_DEG = 3.0
+_CMU_LIMBS = ("LeftLeg", "LeftFoot", "RightLeg", "RightFoot", "LeftForeArm", "RightForeArm")
+
+
+def has_cmu_offsets(motion, ch: Character) -> bool:
+    """True when a file with CMU's MotionBuilder names has CMU's limbs too: the offsets
+    of the knees, ankles and elbows along the character's (any unit), so its local
+    rotations are the character's. A capture from another lab that uses CMU's names
+    (legs straight down in its rest, other local frames) is not."""
+    sk = motion.skeleton
+    by_name = {jt.bvh_name: jt for jt in ch.joints}
+    cos_tol = np.cos(np.deg2rad(CMU_LIMB_TOLERANCE_DEG))
+    for n in _CMU_LIMBS:
+        if n not in sk.names or n not in by_name:
+            return False
+        a, b = sk.offsets[sk.index(n)], by_name[n].offset
+        na, nb = np.linalg.norm(a), np.linalg.norm(b)
+        if na < 1e-12 or nb < 1e-12 or np.dot(a, b) / (na * nb) < cos_tol:
+            return False
+    return True
+
+
 def exact_bvh_to_poses(motion, ch: Character, kind: str, first: int) -> np.ndarray:
     """Character poses (F - first, 6+D) of a posetrace export (``kind`` "posetrace") or a
     CMU MotionBuilder-friendly conversion ("mb2"): the local rotations copied."""

@@ -3,6 +3,8 @@ rest is (the zero pose, a frame), and which axis is up."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from core.errors import MocapFormatError
@@ -35,6 +37,15 @@ def end_point(sk, Pref: np.ndarray, Wref: np.ndarray, j: int) -> list[np.ndarray
     out = [Pref[k] for k in sk.children(j)]
     if sk.end_sites[j] is not None:
         out.append(Pref[j] + Wref[j] @ sk.end_sites[j])
+    return out
+
+
+def end_positions(sk, P: np.ndarray, W: np.ndarray, j: int) -> list[np.ndarray]:
+    """The far ends of joint j's bone in every frame (F, 3) each, in the order of
+    :func:`end_point`: its children, then its End Site."""
+    out = [P[:, k] for k in sk.children(j)]
+    if sk.end_sites[j] is not None:
+        out.append(P[:, j] + W[:, j] @ sk.end_sites[j])
     return out
 
 
@@ -90,10 +101,39 @@ def rest_problem(m: dict[str, np.ndarray], i: int) -> str:
     return ", ".join(out) or "a T- or A-pose"
 
 
-def pick_rest(
-    motion, sm, P: np.ndarray, P0: np.ndarray, rest_frame
-) -> tuple[int | None, str, dict]:
-    """The rest: the zero pose (None) or a frame index, its description, its measures."""
+@dataclass(frozen=True)
+class Rest:
+    """Where a foreign BVH is calibrated: a checked T- or A-pose (the zero pose, or
+    ``frame``), or none (``derived``: from the offsets and the motion,
+    :mod:`core.retarget.foreign`). ``measures``: the calibration pose's (degrees; for a
+    derived rest, the zero pose's); ``passed``: whether they are within
+    :data:`REST_LIMITS`; ``warnings``: what the user asked for and did not get."""
+
+    frame: int | None
+    derived: bool
+    desc: str
+    measures: dict
+    passed: bool
+    warnings: tuple[str, ...] = ()
+
+
+def qualifies(sm, Q: np.ndarray) -> np.ndarray:
+    """Which poses Q (N, J, 3) are T- or A-poses (:data:`REST_LIMITS`), (N,) bool."""
+    roles = ["hips", "head"] + [
+        f"{s}_{p}"
+        for s in ("left", "right")
+        for p in ("thigh", "shin", "foot", "upperarm", "forearm", "hand")
+    ]
+    return rest_ok(rest_measures({r: Q[:, sm.joint(r)] for r in roles if sm.joint(r) is not None}))
+
+
+def pick_rest(motion, sm, P: np.ndarray, P0: np.ndarray, rest_frame) -> Rest:
+    """The calibration pose, checked, never searched for in the middle of the motion.
+
+    ``rest_frame``: None (the zero pose when it is a T- or A-pose, else frame 0 when it
+    is one, else derived), ``"offsets"`` (the zero pose) or a frame number. A pose given
+    that is no T- or A-pose is not calibrated on: the rest is derived instead and a
+    warning says why (a bent frame taken as the rest put every forearm 12 cm off)."""
     roles = ["hips", "head"] + [
         f"{s}_{p}"
         for s in ("left", "right")
@@ -111,7 +151,9 @@ def pick_rest(
             raise MocapFormatError(
                 f"--rest-frame {rest_frame}: the file has frames 0..{F - 1}", motion.source
             )
-    cands = np.concatenate([P0[None], P], axis=0)  # candidate 0: the zero pose
+    cands = np.concatenate([P0[None], P[:1]], axis=0)  # the zero pose, frame 0
+    if rest_frame not in (None, "offsets"):
+        cands = np.concatenate([P0[None], P[int(rest_frame)][None]], axis=0)
     K = {r: cands[:, j] for r, j in idx.items()}
     m = rest_measures(K)
     ok = rest_ok(m)
@@ -124,30 +166,33 @@ def pick_rest(
         out["arm_from_down"] = [round(float(a), 1) for a in m["arm_from_down"][:, i]]
         return out
 
+    derived = "derived from the offsets and the motion"
     if rest_frame == "offsets":
-        return None, f"the skeleton's zero pose ({kind(0) if ok[0] else 'as given'})", measures(0)
+        if ok[0]:
+            return Rest(
+                None, False, f"the skeleton's zero pose ({kind(0)}), as given", measures(0), True
+            )
+        why = f"the skeleton's zero pose is no T- or A-pose ({rest_problem(m, 0)})"
+        return Rest(None, True, f"{derived} ({why})", measures(0), False,
+                    (f"--rest-frame offsets: {why}: calibrated from the offsets and the motion instead",))  # fmt: skip
     if rest_frame is not None:
-        i = int(rest_frame) + 1
-        return (
-            int(rest_frame),
-            f"frame {int(rest_frame)} ({kind(i) if ok[i] else 'as given'})",
-            measures(i),
-        )
+        n = int(rest_frame)
+        if ok[1]:
+            return Rest(n, False, f"frame {n} ({kind(1)}), as given", measures(1), True)
+        why = f"frame {n} is no T- or A-pose ({rest_problem(m, 1)})"
+        return Rest(None, True, f"{derived} ({why})", measures(1), False,
+                    (f"--rest-frame {n}: {why}: calibrated from the offsets and the motion instead",))  # fmt: skip
     if ok[0]:
-        return None, f"the skeleton's zero pose ({kind(0)})", measures(0)
-    # the frame closest to an ideal T-pose among those that qualify
-    score = sum(v for k, v in m.items() if k != "arm_from_down")
-    score = score + 0.1 * np.abs(90.0 - m["arm_from_down"]).max(0)
-    if ok[1:].any():
-        i = int(np.argmin(np.where(ok, score, np.inf)[1:])) + 1
-        return i - 1, f"frame {i - 1} ({kind(i)})", measures(i)
-    i = int(np.argmin(score[1:])) + 1
-    raise MocapFormatError(
-        "no T-pose or A-pose to calibrate on: the skeleton's zero pose has "
-        f"{rest_problem(m, 0)}; the closest frame, {i - 1}, {rest_problem(m, i)}. Give the "
-        "frame where the figure stands in its T- or A-pose with --rest-frame N (0 is the "
-        "first frame; 'offsets' for the zero pose)",
-        motion.source,
+        return Rest(None, False, f"the skeleton's zero pose ({kind(0)})", measures(0), True)
+    if F and ok[1]:
+        return Rest(0, False, f"frame 0 ({kind(1)})", measures(1), True)
+    return Rest(
+        None,
+        True,
+        f"{derived} (no T- or A-pose: the zero pose has {rest_problem(m, 0)}"
+        + (f"; frame 0 has {rest_problem(m, 1)})" if F else ")"),
+        measures(0),
+        False,
     )
 
 

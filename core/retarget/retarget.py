@@ -36,6 +36,7 @@ from core.retarget.exact import (
     MB2_MAP,
     exact_bvh_to_poses,
     has_character_rest,
+    has_cmu_offsets,
     leading_reference_frames,
 )
 from core.retarget.foreign import (
@@ -61,6 +62,7 @@ __all__ = [
     "character_leg_length",
     "dof_rotation",
     "foreign_bvh_to_poses",
+    "has_cmu_offsets",
     "leg_scale",
     "project_joint",
     "project_local_rotations",
@@ -104,6 +106,11 @@ def bvh_to_poses(
     sk = motion.skeleton
     names = list(sk.names)
     kind = None if joint_map is not None or rest_frame is not None else cmu_conversion_kind(sk)
+    other_lab = None  # CMU's names on another skeleton: the general path
+    if kind == "mb2" and not has_cmu_offsets(motion, ch):
+        kind, other_lab = None, "CMU's MotionBuilder names with other offsets (not CMU's own)"
+    elif kind == "daz" and leading_reference_frames(motion) == 0:
+        kind, other_lab = None, "Daz names without CMU's reference frame (not CMU's own)"
     own = [jt.bvh_name for jt in ch.joints]
     if kind is None and joint_map is None and all(n in names for n in own if n):
         # posetrace's own export: exact local rotations when its rest is the character's
@@ -118,12 +125,23 @@ def bvh_to_poses(
             sm.scheme, up = "posetrace", "y"  # our own export, with another rest: Y up
         inf: dict = {} if info is None else info
         straight = joint_map.straight_limbs if joint_map is not None else False
-        X = foreign_bvh_to_poses(
-            motion, ch, sm, rest_frame=rest_frame, info=inf, up=up, straight_limbs=straight
+        sides_given = joint_map is not None and any(
+            r.startswith(("left_", "right_")) for r in joint_map.roles
         )
-        if inf.get("rest_frame") == 0 and len(X) > 1:  # a T-pose frame before the motion
-            return X[1:], 1
-        return X, 0
+        X = foreign_bvh_to_poses(
+            motion,
+            ch,
+            sm,
+            rest_frame=rest_frame,
+            info=inf,
+            up=up,
+            straight_limbs=straight,
+            sides_given=sides_given,
+        )
+        if other_lab:
+            inf["note"] = other_lab
+        first = int(inf.get("first_frame", 0))  # a calibration frame before the motion
+        return X[first:], first
     if info is not None:
         info.update(
             scheme={"posetrace": "posetrace", "mb2": "cmu-mb2", "daz": "cmu-daz"}[kind],

@@ -158,7 +158,7 @@ SCHEMES: tuple[Scheme, ...] = (
     ),  # fmt: skip
     _scheme(
         "motionbuilder",
-        "MotionBuilder / HumanIK (also Mixamo without its prefix, CMU's MotionBuilder-friendly BVH, posetrace's export)",
+        "MotionBuilder / HumanIK, its `Character1_` prefix dropped (also Mixamo without its prefix, CMU's MotionBuilder-friendly BVH, posetrace's export)",
         {
             "hips": ["Hips"],
             "spine": ["LowerBack", "Spine", *(f"Spine{i}" for i in range(1, 10))],
@@ -190,6 +190,7 @@ SCHEMES: tuple[Scheme, ...] = (
             "Reference",
             _END,
         ),
+        prefix=r"Character\d*_",
     ),  # fmt: skip
     _scheme(
         "biovision",

@@ -71,8 +71,9 @@ def swap_sides(n: str) -> str:
 class Convention:
     """One synthetic convention: how its BVH is made and what reading it must give.
 
-    ``expect``: ``"accepted"`` (converted, within the targets), ``"warned"`` (converted
-    with a warning that names the problem; refusing it is right too), ``"refused"`` (a
+    ``expect``: ``"accepted"`` (converted, within the targets; warnings allowed),
+    ``"warned"`` (converted within the targets, every clip with a warning that names
+    the problem; refusing it is right too), ``"refused"`` (a
     clear error naming the reason). ``rest_frame``: the ``--rest-frame`` given.
     """
 
@@ -171,8 +172,9 @@ def _conventions() -> tuple[Convention, ...]:
         ),
         Convention(
             "studio-localx-rest0",
-            "the studio-localx skeleton read with --rest-frame 0 (frame 0 is motion: "
-            "elbows and knees bent as the clip starts)",
+            "the studio-localx skeleton read with --rest-frame 0: frame 0 is motion, kept; "
+            "where it is no T- or A-pose (elbows and knees bent as the clip starts) a warning "
+            "says it was not calibrated on",
             "accepted",
             studio,
             rest_frame=0,
