@@ -381,3 +381,19 @@ def split_evenly(ch: Character, X: np.ndarray) -> np.ndarray:
             X[:, 6 + sl.start : 6 + sl.stop] = project_joint(ch, jj, A)
         assert np.allclose(local_rotations_batch(ch, X)[:, k], Ak, atol=1e-9)
     return X
+
+
+def smooth_motion(keys: np.ndarray, per: int) -> np.ndarray:
+    """Poses ``(len(keys) - 1) * per + 1``: key poses joined smoothly (joint coordinates
+    and the root's position linearly, its orientation by slerp), so the motion goes on
+    from frame to frame as captured motion does (random poses jump every frame)."""
+    out = []
+    for a, b in zip(keys[:-1], keys[1:], strict=True):
+        ra = Rotation.from_rotvec(a[3:6])
+        rel = (ra.inv() * Rotation.from_rotvec(b[3:6])).as_rotvec()
+        for t in np.linspace(0.0, 1.0, per, endpoint=False):
+            x = (1 - t) * a + t * b
+            x[3:6] = (ra * Rotation.from_rotvec(t * rel)).as_rotvec()
+            out.append(x)
+    out.append(keys[-1])
+    return np.array(out)

@@ -37,6 +37,14 @@ def upright_poses(ch, rng, n: int, spread: float = 0.5) -> np.ndarray:
     return X
 
 
+def upright_motion(ch, rng, n: int, spread: float = 0.5) -> np.ndarray:
+    """n poses of smooth motion through upright key poses (every 20th is one): motion
+    goes on from frame 0 as captured motion does, so a rest frame put before it stands
+    apart (random poses jump every frame)."""
+    keys = upright_poses(ch, rng, (n - 1) // 20 + 2, spread=spread)
+    return synth.smooth_motion(keys, 20)[:n]
+
+
 def share_chain(ch, X: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
     """Poses whose ``joints`` (consecutive in a chain) turn evenly, in the world, from
     the first one's parent towards the last one (which keeps its world rotation): what
@@ -229,7 +237,7 @@ def test_round_trip_through_each_naming_scheme(ch, scheme):
     make, shared, rest = SKELETONS[scheme]
     fig = make()
     rng = np.random.default_rng(sum(map(ord, scheme)))
-    X = upright_poses(ch, rng, 60)
+    X = upright_motion(ch, rng, 60)
     for chain in shared:
         X = share_chain(ch, X, chain)
     text = figure_bvh(ch, X, fig, fps=30.0, seed=1)
@@ -627,7 +635,7 @@ def test_a_file_bvhio_writes_reads_without_nan(ch, tmp_path):
 def test_the_evaluation_figures_read_back(ch, name):
     """The figures of the foreign test sets: recognised, nothing unmapped, and on their
     realistic spines the poses come back within a few centimetres."""
-    X = upright_poses(ch, np.random.default_rng(14), 40, spread=0.3)
+    X = upright_motion(ch, np.random.default_rng(14), 40, spread=0.3)
     info: dict = {}
     Y, first = bvh_to_poses(parse_bvh(figure_bvh(ch, X, FIGURES[name]), name), ch, info=info)
     d = np.linalg.norm(forward_batch(ch, X) - forward_batch(ch, Y), axis=2)

@@ -165,6 +165,7 @@ def cmd_build(args: argparse.Namespace) -> int:
                 else ""
             )
             + f"; kept {rep.frames_kept} poses at {args.fps} fps -> {args.output}"
+            + (f"; {len(rep.warnings)} warnings (above)" if rep.warnings else "")
         )
     return 0
 
@@ -223,6 +224,8 @@ def cmd_convert(args: argparse.Namespace) -> int:
     )
     if rep.get("skeleton"):
         print(_skeleton_line(rep["skeleton"]))
+        for w in rep["skeleton"].get("warnings", []):
+            print(f"posetrace: warning: {args.input}: {w}", file=sys.stderr)
     return 0
 
 
@@ -260,6 +263,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         poses=int(len(X)),
         reference_frames_skipped=int(first),
     )
+    for w in info.get("warnings", []):
+        print(f"posetrace: warning: {args.path}: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(info))
         return 0
@@ -273,7 +278,43 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         f"{z['arms_below_level_deg']} below level, root at height {z['root_height']}, "
         f"lowest point {z['lowest_point']} (file units)"
     )
+    for line in _calibration_lines(info.get("calibration")):
+        print(line)
     return 0
+
+
+def _calibration_lines(cal: dict | None) -> list[str]:
+    """The calibration chosen and its quality, in words (``data inspect``)."""
+    if not cal:
+        return []
+    out = [
+        f"calibration: {cal['method']}"
+        + (f" (frame {cal['frame']})" if cal["frame"] is not None else "")
+    ]
+    m = cal["check"]["measures_deg"]
+    what = "the calibration pose" if cal["method"] != "derived" else "the zero pose"
+    out.append(
+        f"  {what}: {'a T- or A-pose' if cal['check']['passed'] else 'no T- or A-pose'} "
+        f"(knees bent {m.get('knee_bend')}, elbows bent {m.get('elbow_bend', '-')}, legs "
+        f"{m.get('leg_from_down')} from down, arms {m.get('arm_from_down')} from down and "
+        f"{m.get('arm_from_side')} from sideways, degrees)"
+    )
+    if cal.get("frame_0_dropped"):
+        out.append("  frame 0 is a calibration frame before the motion: not a pose")
+    out.append(f"  sides: {cal['sides']}")
+    for limb, h in cal.get("hinges", {}).items():
+        if h["axis_from_motion"]:
+            twist = f", the upper bone turned {h['twist_deg']} degrees" if "twist_deg" in h else ""
+            out.append(
+                f"  {limb.replace('_', ' ')}: flexion axis from {h['bent_frames']} bent frames, "
+                f"spread {h['axis_spread_deg']} degrees{twist}"
+            )
+        else:
+            out.append(
+                f"  {limb.replace('_', ' ')}: bent in {h['bent_frames']} frames only: its axis "
+                "is the calibration's"
+            )
+    return out
 
 
 def cmd_write_foreign(args: argparse.Namespace) -> int:

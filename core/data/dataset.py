@@ -409,6 +409,9 @@ class BuildReport:
     frames_kept: int = 0  # after resampling
     frames_implausible: int = 0  # dropped: see implausible_frames
     implausible_clips: list[tuple[str, int]] = field(default_factory=list)
+    #: (clip, warning): how a clip was read that its user should know (a rest frame given
+    #: that is no T-pose, sides swapped, most frames outside the joint limits)
+    warnings: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
     skeletons: dict[str, int] = field(default_factory=dict)  # clips read per skeleton
 
@@ -422,6 +425,7 @@ class BuildReport:
             "frames_kept": self.frames_kept,
             "frames_implausible": self.frames_implausible,
             "implausible_clips": [{"clip": c, "frames": n} for c, n in self.implausible_clips],
+            "warnings": [{"clip": c, "warning": w} for c, w in self.warnings],
             "skeletons": dict(sorted(self.skeletons.items())),
             "build_seconds": round(self.seconds, 1),
         }
@@ -438,6 +442,7 @@ class ConvertedClip:
     poses: np.ndarray  # (F, 6+D) after dropping any converter reference frame
     first_frame: int  # index of poses[0] in the stored frames
     skeleton: str = ""  # what the clip's skeleton was read as (see the module docstring)
+    warnings: tuple[str, ...] = ()  # how it was read, for its user (foreign BVH)
 
 
 #: Largest local rotation (degrees) a joint can make in a real pose. Larger ones in
@@ -614,6 +619,7 @@ def _convert_bvh(
         X,
         first,
         info.get("scheme", ""),
+        tuple(info.get("warnings", ())),
     )
 
 
@@ -644,10 +650,20 @@ def build_database(
         ):
             keep = resample_indices(len(clip.poses), clip.fps, fps)
             bad = implausible_frames(ch, clip.poses[keep])
+            notes = list(clip.warnings)
             if bad.any():
                 rep.frames_implausible += int(bad.sum())
                 rep.implausible_clips.append((clip.name, int(bad.sum())))
+                if bad.mean() > 0.5:  # a skeleton read wrong, most likely
+                    notes.append(
+                        f"{int(bad.sum())} of {len(bad)} frames turn a joint past what a body "
+                        "can (dropped): is the skeleton read right? (posetrace data inspect)"
+                    )
                 keep = keep[~bad]
+            for w in notes:
+                rep.warnings.append((clip.name, w))
+                if log is not None:
+                    log(f"warning: {clip.name}: {w}")
             X = clip.poses[keep]
             c = len(names)
             names.append(clip.name)

@@ -22,7 +22,6 @@ from core.retarget.rest import (
     end_point,
     end_positions,
     pick_rest,
-    qualifies,
     up_axis,
     zero_pose,
 )
@@ -372,10 +371,8 @@ def foreign_bvh_to_poses(
     if not np.all(np.isfinite(X)):
         raise MocapFormatError("the retargeted poses are not finite", motion.source)
     # frame 0 calibrated on is a calibration frame a tool put before the motion when the
-    # motion does not go on from it: frame 1 is no T- or A-pose, or the joints jump
-    first = 0
-    if ref == 0 and F > 1 and (not qualifies(sm, P[1:2])[0] or _calibration_frame(P, sm, leg_src)):
-        first = 1
+    # motion does not go on from it (the joints jump): else it is motion, and kept
+    first = 1 if ref == 0 and F > 1 and _calibration_frame(P, sm, leg_src) else 0
     desc = rest.desc + (", a calibration frame before the motion (dropped)" if first else "")
     if ref == 0 and not first:
         desc += ", part of the motion (kept)"
@@ -458,7 +455,7 @@ def _hinge_twists(ch: Character, bases: dict, drivers: dict, hinges: dict, Wr) -
             continue
         phi = float(np.arctan2(np.dot(t, np.cross(h, n)), np.dot(h, n)))
         bases[upper] = Rotation.from_rotvec(phi * t).as_matrix() @ base
-        hinges[limb]["twist_deg"] = round(float(np.degrees(phi)), 1)
+        hinges[limb]["twist_deg"] = round(float(np.degrees(phi)), 1) + 0.0
 
 
 def _hinge_report(hinges: dict) -> dict:
@@ -486,12 +483,21 @@ def _bone_length(sk, Pr: np.ndarray, top: int, bottom: int) -> float:
 
 def _calibration_frame(P: np.ndarray, sm, leg: float) -> bool:
     """Whether frame 0 stands apart from the motion (a calibration frame a tool put
-    before it): the joints jump from frame 0 to 1 by more than 15% of the legs' length
-    and four times what they move between later frames (90th percentile)."""
+    before it, Rigify's and CMU's converters do): from frame 0 to 1 the pose (joints
+    about the hips) or the hips themselves jump more than 10% of the legs' length and
+    six times their median step between the later frames."""
+    hips = sm.joint("hips")
     js = [j for js in sm.roles.values() for j in js]
-    step = np.linalg.norm(np.diff(P[:, js], axis=0), axis=2).max(axis=1)
-    later = float(np.percentile(step[1:], 90)) if len(step) > 1 else 0.0
-    return bool(step[0] > max(0.15 * leg, 4.0 * later))
+    pose = P[:, js] - P[:, hips : hips + 1]
+    steps = (
+        np.linalg.norm(np.diff(pose, axis=0), axis=2).max(axis=1),
+        np.linalg.norm(np.diff(P[:, hips], axis=0), axis=1),
+    )
+    for step in steps:
+        later = float(np.median(step[1:])) if len(step) > 1 else 0.0
+        if step[0] > max(0.1 * leg, 6.0 * later):
+            return True
+    return False
 
 
 def _check_sides(sk, sm, P, W, sides_given: bool, warnings: list[str]):
