@@ -22,6 +22,10 @@ MAX_JSON_NUMBER = 1e15
 #: (2 px -> 0.002 px, 1 cm -> 0.01 mm): below it the normal equations are singular in
 #: double precision and energies overflow.
 MIN_SIGMA_FRACTION = 1e-3
+#: Range of a 2D click's robust ``loss_scale`` (in sigmas; the default is 3): at 1e-300
+#: its square was 0 and every robust energy infinite, with numpy's warnings printed.
+MIN_LOSS_SCALE = 1e-3
+MAX_LOSS_SCALE = 1e6
 #: Largest magnitude of a coordinate in metres (3D targets, distances) or pixels.
 MAX_COORDINATE = 1e6
 #: Largest body-point offset from its bone (metres).

@@ -69,7 +69,7 @@ MAX_LINES = 1200
 LONG_MODULES: dict[str, int] = {
     "core.solve.solver": 1851,
     "core.annotate.posing": 1495,
-    "app.window.main_window": 1576,
+    "app.window.main_window": 1566,
 }
 
 

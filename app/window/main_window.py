@@ -22,7 +22,6 @@ from PySide6.QtGui import (
     QColor,
     QIcon,
     QImage,
-    QImageReader,
     QKeySequence,
 )
 from PySide6.QtWidgets import (
@@ -44,7 +43,7 @@ from PySide6.QtWidgets import (
 
 from app.window import dialogs
 from app.window.constraints_panel import ConstraintsPanel
-from app.window.photo_view import TOOL_HINTS, PhotoView
+from app.window.photo_view import TOOL_HINTS, PhotoView, read_photo
 from app.window.posing_tools import install as install_posing_tools
 from app.window.solver_panel import TERM_WORDS, SolverPanel
 from app.window.view3d import View3D
@@ -54,7 +53,6 @@ from core.annotate.posing import Posing, SearchRequest, determined
 from core.annotate.session import Session
 from core.body.skeleton import Character
 from core.errors import ConstraintError, PosetraceError
-from core.photo.images import MAX_DECODED_MIB, image_problem
 from core.solve.feedback import Feedback
 from core.solve.sketch import rederive_sketches
 
@@ -1058,15 +1056,7 @@ class MainWindow(QMainWindow):
         """The open photo's image under the overlay (a blank canvas when it is missing:
         the pose and clicks are kept and File > Locate photo… finds it)."""
         path = self.session.resolve_image(self.index)
-        img = None
-        problem = image_problem(path)  # never a FIFO, a device, nor over 100 megapixels
-        if problem is None:
-            reader = QImageReader(str(path))
-            reader.setAutoTransform(True)  # EXIF orientation, as the session measured it
-            reader.setAllocationLimit(MAX_DECODED_MIB)  # what core.photo.images lets through
-            img = reader.read()
-            if img.isNull():
-                img = None
+        img, problem = read_photo(path)  # as every reader decodes it (EXIF orientation too)
         if img is None:
             what = "missing" if not _exists(path) else f"unreadable ({problem or 'damaged'})"
             self.say(

@@ -18,11 +18,29 @@ from PySide6.QtWidgets import QGraphicsItem, QGraphicsPixmapItem, QGraphicsScene
 
 from core.annotate.posing import NEXT_LANDMARK, Posing
 from core.body.skeleton import LANDMARKS
-from core.errors import ConstraintError
+from core.errors import ConstraintError, ImageError
 from core.photo import plot
+from core.photo.images import read_image
 from core.solve.constraints import Distance2D, Fixed, Orientation2D, Point3D
 from core.solve.feedback import never_met
 from core.util.events import switch_model
+
+
+def read_photo(path) -> tuple[QImage | None, str | None]:
+    """A photo as every reader of posetrace sees it, for the window: decoded by
+    :func:`core.photo.images.read_image` (its header checked first: never a FIFO, a
+    device, nor over 100 megapixels; EXIF orientation applied by OpenCV in every format,
+    PNG's eXIf and WebP included, where Qt's reader did not rotate and the clicks fell
+    beside a camera of the rotated size). ``(None, reason)`` when it cannot be read."""
+    try:
+        bgr = read_image(path)
+    except ImageError as exc:
+        msg, prefix = str(exc), f"{path}: "
+        return None, msg[len(prefix) :] if msg.startswith(prefix) else msg
+    rgb = np.ascontiguousarray(bgr[:, :, ::-1])
+    h, w = rgb.shape[:2]
+    return QImage(rgb.data, w, h, 3 * w, QImage.Format_RGB888).copy(), None
+
 
 # the colours of core.photo.plot's pictures and the 3D view (BGR there)
 LEFT = QColor(*reversed(plot.LEFT))

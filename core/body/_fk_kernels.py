@@ -16,6 +16,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from core.util.numba_cache import ensure_numba_cache
+
+ensure_numba_cache(__file__)  # before the kernels: numba picks its cache as it compiles
+
 
 @njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _rod(vx, vy, vz, R):

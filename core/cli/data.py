@@ -132,7 +132,9 @@ def cmd_stats(args: argparse.Namespace) -> int:
 
 def cmd_build(args: argparse.Namespace) -> int:
     from core.data.dataset import build_database
+    from core.util.fileio import refuse_overwriting_input
 
+    refuse_overwriting_input(args.output, (args.path, args.character), DatasetError, "database")
     ch = _character(args.character)
     db, rep = build_database(
         args.path,
@@ -197,7 +199,9 @@ def cmd_proportions(args: argparse.Namespace) -> int:
 
 def cmd_convert(args: argparse.Namespace) -> int:
     from core.data.convert import convert_clip
+    from core.util.fileio import refuse_overwriting_input
 
+    refuse_overwriting_input(args.output, (args.input, args.asf), DatasetError, "BVH")
     rep: dict = {}
     n = convert_clip(
         Path(args.input),

@@ -108,14 +108,14 @@ def cmd_detect(args: argparse.Namespace) -> int:
                 cset.save(target)
             except PosetraceError as exc:
                 failed += 1
-                bar.write(f"posetrace: {exc}", file=sys.stderr)
+                bar.write(f"posetrace: error: {exc}", file=sys.stderr)
             else:
                 on = sum(1 for c in cset if c.enabled and c.kind == "point2d")
                 bar.write(f"{target}: {on} points, {len(people)} people detected")
             bar.update(1)
     det.close()
     print(f"{out}: {len(photos) - failed} constraint sets, {failed} failed")
-    return 1 if failed else 0
+    return 2 if failed == len(photos) else 1 if failed else 0  # 1: some photos failed
 
 
 def cmd_session_detect(args: argparse.Namespace) -> int:

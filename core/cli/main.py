@@ -64,6 +64,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PosetraceError as exc:
         print(f"posetrace: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of our output stopped (``... | head -1``): no error
+        return _stdout_closed()
     except OSError as exc:  # a file the user named cannot be read or written
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"posetrace: error: {where}{exc.strerror or exc}", file=sys.stderr)
@@ -71,6 +73,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("posetrace: interrupted", file=sys.stderr)
         return 130
+
+
+def _stdout_closed() -> int:
+    """Quietly end as a program whose reader closed the pipe ends on Unix (status 128 +
+    SIGPIPE, no message): what is still buffered goes nowhere, not into a second error
+    at exit."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return 141
 
 
 def start_app(args: argparse.Namespace) -> int:

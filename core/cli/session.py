@@ -145,6 +145,19 @@ def _bar(total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="photo", file=sys.stderr, disable=None)
 
 
+def _check_size(s, where) -> None:
+    """Refuse, before saving, a session larger than loading accepts (``session add`` made
+    a 10,000-photo session into one nothing opens, exit 0)."""
+    from core.errors import SessionError
+    from core.limits import MAX_SESSION_ITEMS
+
+    if len(s) > MAX_SESSION_ITEMS:
+        raise SessionError(
+            f"{where}: {len(s):,} photos, more than the {MAX_SESSION_ITEMS:,} a session holds: "
+            "nothing written (split the photos into several sessions)"
+        )
+
+
 def cmd_new(args: argparse.Namespace) -> int:
     from core.annotate.session import Session, image_files
     from core.errors import SessionError
@@ -163,6 +176,7 @@ def cmd_new(args: argparse.Namespace) -> int:
     elif args.fit is not None:
         raise SessionError("--fit needs --preset (the figure whose proportions to fit)")
     added = s.add_images(files)
+    _check_size(s, out)
     s.save(out)
     dup = len(files) - len(added)
     print(f"{out}: {len(added)} photos" + (f" ({dup} duplicates skipped)" if dup else ""))
@@ -175,6 +189,7 @@ def cmd_add(args: argparse.Namespace) -> int:
     s = open_session(args.session, writing=True)
     files = image_files(args.images)
     added = s.add_images(files)
+    _check_size(s, args.session)
     s.save()
     dup = len(files) - len(added)
     print(

@@ -264,7 +264,22 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from core.retarget.export import write_character_bvh
     from core.solve.sketch import rederive_sketches
     from core.solve.solver import SolveOptions, Solver
+    from core.util.fileio import refuse_overwriting_input
 
+    if args.photo and not args.png:  # before anything is read or written
+        raise ConstraintError("--photo draws under the --png picture: give --png too")
+    for out_name, what in ((args.output, "BVH"), (args.json_out, "JSON"), (args.png, "picture")):
+        refuse_overwriting_input(
+            out_name, (args.constraints, args.start, args.photo, args.model), ConstraintError, what
+        )
+    if args.png and args.photo:  # the photo's header checked before any solve (and decode)
+        from core.errors import ImageError
+        from core.photo.images import check_image
+
+        try:
+            check_image(args.photo)
+        except ImageError as exc:
+            raise ConstraintError(f"--photo: {exc}") from None
     ch = default_character()
     cset = _load_constraints(args.constraints, ch)
     if args.preset is not None or args.fit is not None:  # the figure from the command line
@@ -320,8 +335,6 @@ def cmd_solve(args: argparse.Namespace) -> int:
             rest=args.rest,
             proportions=args.proportions,
         )
-    if args.photo and not args.png:
-        raise ConstraintError("--photo draws under the --png picture: give --png too")
     if args.png:
         _solutions_png(args.png, figure, cset, poses, res, args.photo)
     out = res.to_dict(ch)
@@ -467,16 +480,14 @@ def _read_photo(path: str, cam):
     uniform scale (a downscaled copy); other sizes are refused (the clicks would not
     fall on it)."""
     import cv2
-    import numpy as np
 
-    from core.errors import ConstraintError
+    from core.errors import ConstraintError, ImageError
+    from core.photo.images import read_image
 
-    p = Path(path)
-    if not p.is_file():
-        raise ConstraintError(f"--photo {path}: no such file")
-    img = cv2.imdecode(np.fromfile(str(p), dtype=np.uint8), cv2.IMREAD_COLOR)
-    if img is None:
-        raise ConstraintError(f"--photo {path}: not an image OpenCV can read")
+    try:  # the header checked before decoding; EXIF orientation as everywhere else
+        img = read_image(path)
+    except ImageError as exc:
+        raise ConstraintError(f"--photo: {exc}") from None
     h, w = img.shape[:2]
     if (w, h) != (cam.width, cam.height):
         if abs(w * cam.height - h * cam.width) > max(w, h):

@@ -118,7 +118,9 @@ class ClipInfo:
 
 
 _BVH_FRAMES = re.compile(rb"Frames:\s*(\d+)")
-_BVH_TIME = re.compile(rb"Frame\s+Time:\s*([0-9.eE+-]+)")
+_BVH_TIME = re.compile(rb"Frame\s+Time:\s*([0-9.eE+-]+)[^\n]*")
+_FRAME_LINE = re.compile(rb"(?m)^[ \t]*[^\s]")
+_CHANNELS = re.compile(rb"CHANNELS[ \t]+0*[1-9]")
 
 
 def bvh_flavour(text_head: bytes | str) -> str:
@@ -176,8 +178,17 @@ def _quick_info(f: SourceFile) -> ClipInfo | None:
         if not limits.MIN_FRAME_TIME <= ft <= limits.MAX_FRAME_TIME:
             ft = 0.0
             err = err or "Frame Time out of range"
-        fps = fps_override(f.relpath) or (1.0 / ft if ft > 0 else 0.0)
         head = f.data[: f.data.find(b"MOTION") if b"MOTION" in f.data[:200000] else 200000]
+        if t is not None and frames:  # the frames there are, not the number declared
+            present = sum(1 for _ in _FRAME_LINE.finditer(f.data, t.end()))
+            if not _CHANNELS.search(head):
+                present = min(frames, 1)
+                if frames > 1:
+                    err = err or f"Frames: {frames:,} declared but no joint has a channel"
+            elif present < frames:
+                err = err or f"file truncated: Frames: {frames:,} but {present:,} frame lines"
+            frames = min(frames, present)
+        fps = fps_override(f.relpath) or (1.0 / ft if ft > 0 else 0.0)
         fmt = bvh_flavour(head)
         return ClipInfo(
             f.relpath, f.label, subject_of(f.relpath, fmt), fmt, frames, fps, err,

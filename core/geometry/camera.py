@@ -70,6 +70,23 @@ def _positive(name: str, value: Any) -> float:
     return v
 
 
+#: A focal length under this fraction of the image's longer side is a field of view of
+#: 179.9 degrees or more, which no pinhole camera has (``fx=5e-324`` passed as positive
+#: and blamed every 2D click instead of the camera).
+MIN_FOCAL_FRACTION = 1e-3
+
+
+def _focal(name: str, value: Any, width: int, height: int) -> float:
+    v = _positive(name, value)
+    low = MIN_FOCAL_FRACTION * max(width, height)
+    if v < low:
+        raise CameraError(
+            f"camera field {name!r}: a focal length of {v:.3g} px is no camera's: at least "
+            f"{low:.3g} px for a {width}x{height} image (a field of view under 180 degrees)"
+        )
+    return v
+
+
 def _finite(name: str, value: Any) -> float:
     v = _float(name, value)
     if not math.isfinite(v):
@@ -162,8 +179,12 @@ class PinholeCamera:
                 f"camera fields 'width', 'height': {self.width}x{self.height} is more than "
                 f"{MAX_IMAGE_PIXELS:,} pixels"
             )
-        s(self, "fx", _positive("fx", self.fx))
-        s(self, "fy", self.fx if self.fy is None else _positive("fy", self.fy))
+        s(self, "fx", _focal("fx", self.fx, self.width, self.height))
+        s(
+            self,
+            "fy",
+            self.fx if self.fy is None else _focal("fy", self.fy, self.width, self.height),
+        )
         s(self, "cx", (self.width - 1) / 2.0 if self.cx is None else _finite("cx", self.cx))
         s(self, "cy", (self.height - 1) / 2.0 if self.cy is None else _finite("cy", self.cy))
         R = _rotation("R", self.R)

@@ -467,6 +467,12 @@ def _parse_frames(
     if n_channels == 0:
         if nonblank.size:
             raise err("frame values found but the hierarchy declares no channels", nonblank[0])
+        if n_frames > 1:  # frames that hold nothing: their number is a declaration only
+            raise err(
+                f"Frames: {n_frames:,} declared but no joint has a channel: the frames hold "
+                "nothing (a skeleton without motion has Frames: 1 or 0)",
+                -2,  # the Frames: line
+            )
         return np.zeros((n_frames, 0))
 
     declared = n_frames
@@ -930,8 +936,8 @@ def write_bvh(
     )
     from core.util.fileio import atomic_write_text
 
-    p = Path(path)
     # core.util.fileio: tmp in the same folder, fsync, rename, and the usual permissions
-    # (a bare mkstemp file is 0600: exports would be unreadable to other users and tools)
-    atomic_write_text(p, text)
-    return p
+    # (a bare mkstemp file is 0600: exports would be unreadable to other users and tools);
+    # the name as given, so that one ending in '/' is refused, not written without it
+    atomic_write_text(path, text)
+    return Path(path)

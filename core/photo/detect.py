@@ -380,7 +380,9 @@ class BlazePose:
         hog = cv2.HOGDescriptor()
         hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
         h, w = rgb.shape[:2]
-        s = max(1.0, 400 / min(h, w))
+        s = _pass_scale(w, h, 400)
+        if h * s < 128 or w * s < 64:  # smaller than HOG's window: nobody to find
+            return []
         img = cv2.resize(rgb, None, fx=s, fy=s) if s > 1 else rgb
         rects, weights = hog.detectMultiScale(img, winStride=(8, 8), padding=(16, 16), scale=1.05)
         out = []
@@ -403,7 +405,9 @@ class BlazePose:
             return []
         gray = cv2.equalizeHist(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
         h, w = gray.shape
-        s = max(1.0, 480 / min(h, w))
+        s = _pass_scale(w, h, 480)
+        if min(h, w) * s < 20:  # smaller than the cascade's smallest face
+            return []
         g = cv2.resize(gray, None, fx=s, fy=s) if s > 1 else gray
         rects = cascade.detectMultiScale(g, scaleFactor=1.1, minNeighbors=5, minSize=(20, 20))
         out = []
@@ -480,6 +484,18 @@ class BlazePose:
         return people
 
 
+#: The HOG and face passes enlarge a small photo to a few hundred pixels on its shorter
+#: side, never past this on its longer one: a legal 30000x10 PNG was enlarged to
+#: 1,200,000x400 pixels (2.4 GB, then OpenCV ran out of memory).
+PASS_MAX_SIDE = 4096
+
+
+def _pass_scale(w: int, h: int, shorter: int) -> float:
+    """The enlargement of a detector pass: the shorter side to ``shorter`` pixels, the
+    longer kept within :data:`PASS_MAX_SIDE` (never below the photo's own size)."""
+    return min(max(1.0, shorter / min(h, w)), max(1.0, PASS_MAX_SIDE / max(h, w)))
+
+
 def _checked(rgb: np.ndarray) -> np.ndarray:
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8 or min(rgb.shape[:2]) < 8:
         raise DetectError(
@@ -489,18 +505,20 @@ def _checked(rgb: np.ndarray) -> np.ndarray:
 
 
 def read_rgb(path: str | os.PathLike) -> np.ndarray:
-    """An image file as RGB uint8, EXIF orientation applied as the session's image
-    sizes are (errors name the file)."""
-    import cv2
+    """An image file as RGB uint8, read as every photo is (:func:`core.photo.images.read_image`:
+    its header checked before decoding, EXIF orientation applied as the session's image
+    sizes are); errors name the file."""
+    from core.errors import ImageError
+    from core.photo.images import read_image
 
-    p = Path(path)
     try:
-        data = np.fromfile(p, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths
-    except OSError as exc:
-        raise DetectError(f"{p}: cannot read the image ({exc.strerror or exc})") from None
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if img is None:
-        raise DetectError(f"{p}: not an image OpenCV can read")
+        img = read_image(path)
+    except ImageError as exc:
+        raise DetectError(str(exc)) from None
+    if min(img.shape[:2]) < 8:
+        raise DetectError(
+            f"{path}: a {img.shape[1]}x{img.shape[0]} photo: detection needs at least 8x8 pixels"
+        )
     return _checked(img[:, :, ::-1])
 
 

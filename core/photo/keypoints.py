@@ -321,7 +321,12 @@ def _coco_dataset(d: Mapping, src: str) -> list[KeypointImage]:
             raise SessionError(f"images[{i}].file_name: expected a file name, got {_short(fn)}")
         w, h = im.get("width"), im.get("height")
         ok = all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (w, h))
-        files[im["id"]] = (fn, (w, h) if ok else None)
+        if iid in files:  # whose keypoints would they be? (they went to the last silently)
+            raise SessionError(
+                f"images[{i}].id: {iid!r} is also the id of {files[iid][0]!r}: an id names "
+                f"one image (here {fn!r} too)"
+            )
+        files[iid] = (fn, (w, h) if ok else None)
     anns = d["annotations"]
     if not isinstance(anns, list):
         raise SessionError("annotations: expected a list")
@@ -417,7 +422,12 @@ def match(session, key: str | int) -> list[int]:
     (an integer COCO id) the stem with that number."""
     names = [session.resolve_image(i) for i in range(len(session))]
     if isinstance(key, int):
-        return [i for i, n in enumerate(names) if n.stem.isdigit() and int(n.stem) == key]
+        # ASCII digits only: '²' and '①' are "digits" to str.isdigit and not to int()
+        return [
+            i
+            for i, n in enumerate(names)
+            if n.stem.isascii() and n.stem.isdigit() and int(n.stem) == key
+        ]
     base = Path(key.replace("\\", "/")).name
     hits = [i for i, n in enumerate(names) if n.name == base]
     if hits:

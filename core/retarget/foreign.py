@@ -198,6 +198,18 @@ def foreign_bvh_to_poses(
     W = np.einsum("ab,fjbc->fjac", M, W)
     P0 = P0 @ M.T
     warnings: list[str] = []
+    still = [
+        sk.names[j]
+        for js in sm.roles.values()
+        for j in js
+        if not any(c.endswith("rotation") for c in sk.channels[j])
+    ]
+    if still:
+        warnings.append(
+            f"{len(still)} of the joints read have no rotation channels ({', '.join(still[:6])}"
+            f"{' ...' if len(still) > 6 else ''}): they keep their rest rotations, whatever "
+            "their position channels say, so the character does not follow them"
+        )
     problem = quadruped_problem(P, P0, sm)
     if problem is not None:
         raise MocapFormatError(problem, motion.source)

@@ -12,6 +12,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from core.util.numba_cache import ensure_numba_cache
+
+ensure_numba_cache(__file__)  # before the kernels: numba picks its cache as it compiles
+
 
 @njit(cache=True, error_model="numpy")
 def points2d(P, J, idx, R, t, f, c, targets, w, min_depth, jac, r, Jr):

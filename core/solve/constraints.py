@@ -293,7 +293,14 @@ class Point2D(Constraint):
             )
         if isinstance(self.loss_scale, bool):
             raise ConstraintError(f"{self.label}: field 'loss_scale': expected a number")
-        self.loss_scale = _positive(self.loss_scale, f"{self.label}: field 'loss_scale'")
+        where = f"{self.label}: field 'loss_scale'"
+        self.loss_scale = _positive(self.loss_scale, where)
+        if not limits.MIN_LOSS_SCALE <= self.loss_scale <= limits.MAX_LOSS_SCALE:
+            raise ConstraintError(
+                f"{where}: {_short(self.loss_scale)} sigmas is outside "
+                f"{limits.MIN_LOSS_SCALE:g} .. {limits.MAX_LOSS_SCALE:g} (where the robust loss "
+                "starts to flatten; the default is 3)"
+            )
 
     def _fields_to_dict(self) -> dict:
         d: dict = {"target": [float(v) for v in self.target]}

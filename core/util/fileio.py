@@ -36,20 +36,52 @@ _LEGACY_TMP = re.compile(r"[A-Za-z0-9_]{8}")
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
-    """Open a temporary sibling of ``path`` for writing; rename onto ``path`` on success."""
+    """Open a temporary sibling of ``path`` for writing; rename onto ``path`` on success.
+
+    Only a regular file (or a new name) is replaced: a symlink is followed and its
+    target written (the link stays a link); a character device or FIFO (``/dev/null``,
+    a pipe) is written directly, never replaced by a file (as root, ``--json /dev/null``
+    used to replace the system's ``/dev/null``); a read-only file (no write permission
+    bit, whoever runs: root too), a name ending in ``/`` and a folder are refused with
+    the reason, as an ``OSError`` naming ``path``."""
     if mode not in ("w", "wb"):
         raise ValueError("atomic_open supports modes 'w' and 'wb'")
-    target = Path(path)
+    raw = os.fspath(path)
+    if isinstance(raw, str) and raw.endswith(("/", os.sep)) and raw.strip("/" + os.sep):
+        raise IsADirectoryError(
+            errno.EISDIR, "ends with '/', a folder's name: give a file name", raw
+        )
+    target = Path(os.path.realpath(raw)) if os.path.islink(raw) else Path(raw)
+    try:
+        st = os.stat(target)
+    except (OSError, ValueError):
+        st = None
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            raise IsADirectoryError(errno.EISDIR, "is a folder: give a file name", raw)
+        if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+            with _open_special(target, raw, st, mode, kw) as fh:
+                yield fh
+            return
+        if not stat.S_ISREG(st.st_mode):
+            raise OSError(
+                errno.EINVAL, "not a regular file (a socket or block device): not written", raw
+            )
+        if not st.st_mode & 0o222:
+            raise PermissionError(
+                errno.EACCES,
+                f"is read-only (mode {stat.S_IMODE(st.st_mode):04o}): not replaced; make it "
+                "writable or write elsewhere",
+                raw,
+            )
     folder = target.parent if str(target.parent) else Path(".")
-    if target.is_dir():
-        raise IsADirectoryError(errno.EISDIR, "is a folder: give a file name", str(target))
     remove_stale_temporaries(target)
     try:
         fd, tmp = tempfile.mkstemp(
             prefix=f"{_tmp_prefix(target)}{os.getpid()}-", suffix=".tmp", dir=folder
         )
     except OSError as exc:  # name the file the user asked for, not our temporary one
-        raise type(exc)(exc.errno, f"cannot write here ({exc.strerror})", str(target)) from None
+        raise type(exc)(exc.errno, f"cannot write here ({exc.strerror})", raw) from None
     _ACTIVE_TMP.add(tmp)
     try:
         if "b" not in mode:
@@ -71,7 +103,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         if exc.filename is None or exc.filename == tmp:  # e.g. ENOSPC from write or fsync
-            raise OSError(exc.errno, f"cannot write ({exc.strerror or exc})", str(target)) from None
+            raise OSError(exc.errno, f"cannot write ({exc.strerror or exc})", raw) from None
         raise
     except BaseException:
         with contextlib.suppress(OSError):
@@ -79,6 +111,60 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
         raise
     finally:
         _ACTIVE_TMP.discard(tmp)
+
+
+@contextlib.contextmanager
+def _open_special(target: Path, raw: str, st: os.stat_result, mode: str, kw: dict) -> Iterator[IO]:
+    """A character device or FIFO, written in place. A FIFO nobody reads is refused at
+    once (opened without blocking) instead of waiting forever for a reader."""
+    flags = os.O_WRONLY
+    if stat.S_ISFIFO(st.st_mode):
+        flags |= os.O_NONBLOCK
+    try:
+        fd = os.open(target, flags)
+    except OSError as exc:
+        why = (
+            "a pipe no program is reading: not written"
+            if exc.errno == errno.ENXIO
+            else f"cannot write ({exc.strerror or exc})"
+        )
+        raise OSError(exc.errno, why, raw) from None
+    if flags & os.O_NONBLOCK:
+        os.set_blocking(fd, True)
+    if "b" not in mode:
+        kw.setdefault("encoding", "utf-8")
+        kw.setdefault("newline", "\n")
+    try:
+        with os.fdopen(fd, mode, **kw) as fh:
+            yield fh
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, f"cannot write ({exc.strerror or exc})", raw) from None
+        raise
+
+
+def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Whether two names are one file (symlinks and hard links included); False when
+    either does not exist."""
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def refuse_overwriting_input(
+    output: str | os.PathLike | None, inputs, error: type[Exception], what: str = "output"
+) -> None:
+    """``error`` when ``output`` is one of the files read (``inputs``, names or None): a
+    command's result must not replace what it was made from (``solve X.json --json
+    X.json`` overwrote its constraint set)."""
+    if output is None or os.fspath(output) == "-":
+        return
+    for inp in inputs:
+        if inp is not None and same_file(output, inp):
+            raise error(
+                f"{output}: is the input {inp}: the {what} would replace it; give another name"
+            )
 
 
 def remove_stale_temporaries(target: str | os.PathLike) -> list[Path]:
