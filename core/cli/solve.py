@@ -276,6 +276,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         from core.errors import ImageError
         from core.photo.images import check_image
 
+        if not Path(args.photo).exists():
+            raise ConstraintError(f"--photo {args.photo}: no such file")
         try:
             check_image(args.photo)
         except ImageError as exc:
