@@ -665,7 +665,7 @@ def test_real_cmu_conversions_through_the_general_path(ch, cmu_data, tmp_path):
     what is left is each subject's own bone directions (MotionBuilder-friendly: the
     general path matches the source's geometry, the exact path copies rotations) and
     the Daz figure's joint centres, which are not in line in its T-pose. Measured on
-    the first 6 clips of each: mean 2.2 cm (MotionBuilder), 4.3 cm (Daz) and 3.3 cm
+    the first 6 clips of each: mean 2.2 cm (MotionBuilder), 4.2 cm (Daz) and 3.3 cm
     with the Daz figure's limbs taken as straight (``straight_limbs``)."""
     from core.retarget.retarget import foreign_bvh_to_poses
 

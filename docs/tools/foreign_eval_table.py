@@ -33,12 +33,16 @@ def fill(path: Path, parts: dict[str, str]) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m docs.tools.foreign_eval_table", description=__doc__)
+    ap = argparse.ArgumentParser(
+        prog="python -m docs.tools.foreign_eval_table", description=__doc__
+    )
     ap.add_argument("before", type=Path, help="eval --foreign --json on the code before")
     ap.add_argument("after", type=Path, help="eval --foreign --json on the code after")
     ap.add_argument("--fill", type=Path, nargs="*", default=[], help="documents to fill")
     args = ap.parse_args(argv)
-    parts = {k: markdown_table(json.loads(getattr(args, k).read_text())) for k in ("before", "after")}
+    parts = {
+        k: markdown_table(json.loads(getattr(args, k).read_text())) for k in ("before", "after")
+    }
     if not args.fill:
         print(parts["before"] + "\n" + parts["after"])
     for p in args.fill:
