@@ -311,8 +311,7 @@ def foreign_bvh_to_poses(
 
     hinge_src = _hinges(sm, drivers, P, W, ends_of)
     if rest.derived:
-        bases = derived_rest(ch, sk, sm, P, W, M, drivers, ends_of, chords, hinge_src,
-                             straight_limbs, prev)  # fmt: skip
+        bases = derived_rest(ch, sk, sm, P, W, M, drivers, ends_of, chords, hinge_src, prev)
     else:
         # G: the character's T-pose turned onto the source's rest as a whole: the
         # directions from the hips to the hip joints, shoulders and head (directions, not
@@ -575,7 +574,7 @@ def _local_mean(W: np.ndarray, s: int, v: np.ndarray) -> np.ndarray:
 
 
 def derived_rest(
-    ch, sk, sm, P, W, M, drivers, ends_of, chords, hinges, straight_limbs, prev
+    ch, sk, sm, P, W, M, drivers, ends_of, chords, hinges, prev
 ) -> dict[str, np.ndarray]:
     """World rotations the character's driven bones have when the source stands in its
     zero pose, without a T-pose anywhere: each from its source bone's frame, where the

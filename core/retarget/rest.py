@@ -117,16 +117,6 @@ class Rest:
     warnings: tuple[str, ...] = ()
 
 
-def qualifies(sm, Q: np.ndarray) -> np.ndarray:
-    """Which poses Q (N, J, 3) are T- or A-poses (:data:`REST_LIMITS`), (N,) bool."""
-    roles = ["hips", "head"] + [
-        f"{s}_{p}"
-        for s in ("left", "right")
-        for p in ("thigh", "shin", "foot", "upperarm", "forearm", "hand")
-    ]
-    return rest_ok(rest_measures({r: Q[:, sm.joint(r)] for r in roles if sm.joint(r) is not None}))
-
-
 def pick_rest(motion, sm, P: np.ndarray, P0: np.ndarray, rest_frame) -> Rest:
     """The calibration pose, checked, never searched for in the middle of the motion.
 

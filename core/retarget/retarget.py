@@ -88,18 +88,20 @@ def bvh_to_poses(
     """Character poses (F', 6+D) from a BVH and the index of the first frame kept.
 
     posetrace's own exports (joint names = the character's BVH names) with the
-    character's rest offsets and CMU's MotionBuilder-friendly conversion map local
-    rotations exactly; CMU's Daz-friendly conversion goes by world rotations since
-    its T-pose frame. Every other skeleton (and posetrace exports with a T-pose rest)
-    goes through :func:`foreign_bvh_to_poses`: joints found by name
-    (:mod:`core.retarget.schemes`, or ``joint_map``, a :class:`~core.retarget.schemes.JointMap`),
-    world rotations calibrated on a rest pose (``rest_frame``: a frame index, ``"offsets"``
-    for the skeleton's zero pose, or None to find the T-/A-pose). ``info`` (a dict)
-    receives what was recognised (scheme, roles, ignored and unmapped joints, rest
-    frame, up axis, unit). A rest pose found (or given) as frame 0 is a calibration
-    frame, not motion: it is dropped, as CMU's reference frames are. A skeleton that
-    cannot be mapped raises
-    :class:`MocapFormatError` naming the file and the missing parts.
+    character's rest offsets and CMU's MotionBuilder-friendly conversion (CMU's names
+    *and* limb offsets: :func:`~core.retarget.exact.has_cmu_offsets`) map local rotations
+    exactly; CMU's Daz-friendly conversion (with its reference frame) goes by world
+    rotations since its T-pose frame. Every other skeleton (another lab's with CMU's
+    names too) goes through :func:`~core.retarget.foreign.foreign_bvh_to_poses`: joints
+    found by name (:mod:`core.retarget.schemes`, or ``joint_map``, a
+    :class:`~core.retarget.schemes.JointMap`), checked for a human body and its sides,
+    calibrated on a checked rest (``rest_frame``: a frame index, ``"offsets"`` for the
+    skeleton's zero pose, or None: the zero pose or frame 0 when either is a T- or A-pose,
+    else derived from the offsets and the motion). ``info`` (a dict) receives what was
+    recognised (scheme, roles, ignored and unmapped joints, the rest and the calibration's
+    report, up axis, unit, ``warnings``). Frame 0 calibrated on is dropped only when it is
+    a calibration frame the motion does not go on from. A skeleton that cannot be mapped
+    raises :class:`MocapFormatError` naming the file and the reason.
     """
     from core.mocap.bvh import cmu_conversion_kind
 
