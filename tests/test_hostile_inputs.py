@@ -85,12 +85,16 @@ def test_json_onto_a_fifo_writes_into_it_and_a_fifo_nobody_reads_is_refused(tmp_
     reader.join(10)
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
     assert json.loads(got[0])["pose"]
-    from core.util.fileio import atomic_write_text
+    from core.util import fileio
 
-    t0 = time.perf_counter()
-    with pytest.raises(OSError, match="a pipe no program is reading"):
-        atomic_write_text(fifo, "x")
-    assert time.perf_counter() - t0 < 2.0 and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    fileio.FIFO_WAIT_SECONDS, wait = 0.5, fileio.FIFO_WAIT_SECONDS
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(OSError, match=r"a pipe no program read within 0.5 s: not written"):
+            fileio.atomic_write_text(fifo, "x")
+        assert time.perf_counter() - t0 < 3.0 and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    finally:
+        fileio.FIFO_WAIT_SECONDS = wait
 
 
 def test_output_onto_a_symlink_writes_its_target_and_keeps_the_link(tmp_path, cset):

@@ -41,7 +41,8 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
     Only a regular file (or a new name) is replaced: a symlink is followed and its
     target written (the link stays a link); a character device or FIFO (``/dev/null``,
     a pipe) is written directly, never replaced by a file (as root, ``--json /dev/null``
-    used to replace the system's ``/dev/null``); a read-only file (no write permission
+    used to replace the system's ``/dev/null``; a FIFO nobody reads within
+    :data:`FIFO_WAIT_SECONDS` is refused); a read-only file (no write permission
     bit, whoever runs: root too), a name ending in ``/`` and a folder are refused with
     the reason, as an ``OSError`` naming ``path``."""
     if mode not in ("w", "wb"):
@@ -113,23 +114,34 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
         _ACTIVE_TMP.discard(tmp)
 
 
+#: How long a write into a FIFO waits for a program to read it (seconds) before it is
+#: refused: long enough to start the reader after the writer, never forever.
+FIFO_WAIT_SECONDS = 10.0
+
+
 @contextlib.contextmanager
 def _open_special(target: Path, raw: str, st: os.stat_result, mode: str, kw: dict) -> Iterator[IO]:
-    """A character device or FIFO, written in place. A FIFO nobody reads is refused at
-    once (opened without blocking) instead of waiting forever for a reader."""
-    flags = os.O_WRONLY
-    if stat.S_ISFIFO(st.st_mode):
-        flags |= os.O_NONBLOCK
-    try:
-        fd = os.open(target, flags)
-    except OSError as exc:
-        why = (
-            "a pipe no program is reading: not written"
-            if exc.errno == errno.ENXIO
-            else f"cannot write ({exc.strerror or exc})"
-        )
-        raise OSError(exc.errno, why, raw) from None
-    if flags & os.O_NONBLOCK:
+    """A character device or FIFO, written in place. A FIFO waits for its reader
+    :data:`FIFO_WAIT_SECONDS` at most (opened without blocking, tried again), then it is
+    refused instead of blocking forever."""
+    fifo = stat.S_ISFIFO(st.st_mode)
+    flags = os.O_WRONLY | (os.O_NONBLOCK if fifo else 0)
+    deadline = time.monotonic() + FIFO_WAIT_SECONDS
+    while True:
+        try:
+            fd = os.open(target, flags)
+            break
+        except OSError as exc:
+            if fifo and exc.errno == errno.ENXIO and time.monotonic() < deadline:
+                time.sleep(0.05)  # no reader yet
+                continue
+            why = (
+                f"a pipe no program read within {FIFO_WAIT_SECONDS:g} s: not written"
+                if exc.errno == errno.ENXIO
+                else f"cannot write ({exc.strerror or exc})"
+            )
+            raise OSError(exc.errno, why, raw) from None
+    if fifo:
         os.set_blocking(fd, True)
     if "b" not in mode:
         kw.setdefault("encoding", "utf-8")
