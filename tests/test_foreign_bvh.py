@@ -37,6 +37,14 @@ def upright_poses(ch, rng, n: int, spread: float = 0.5) -> np.ndarray:
     return X
 
 
+def upright_motion(ch, rng, n: int, spread: float = 0.5) -> np.ndarray:
+    """n poses of smooth motion through upright key poses (every 20th is one): motion
+    goes on from frame 0 as captured motion does, so a rest frame put before it stands
+    apart (random poses jump every frame)."""
+    keys = upright_poses(ch, rng, (n - 1) // 20 + 2, spread=spread)
+    return synth.smooth_motion(keys, 20)[:n]
+
+
 def share_chain(ch, X: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
     """Poses whose ``joints`` (consecutive in a chain) turn evenly, in the world, from
     the first one's parent towards the last one (which keeps its world rotation): what
@@ -229,7 +237,7 @@ def test_round_trip_through_each_naming_scheme(ch, scheme):
     make, shared, rest = SKELETONS[scheme]
     fig = make()
     rng = np.random.default_rng(sum(map(ord, scheme)))
-    X = upright_poses(ch, rng, 60)
+    X = upright_motion(ch, rng, 60)
     for chain in shared:
         X = share_chain(ch, X, chain)
     text = figure_bvh(ch, X, fig, fps=30.0, seed=1)
@@ -295,37 +303,48 @@ def _move_first_frame(text: str, to: int) -> str:
     return head + "MOTION\n" + "\n".join(lines[:2] + rows) + "\n"
 
 
-def test_rest_frame_found_anywhere_or_given(ch):
+def test_a_rest_in_mid_motion_is_used_only_when_given(ch):
+    """A T-pose in the middle of the motion is not searched for (issue 27: 94 clips of a
+    studio set were calibrated on a mid-motion frame that looked like one): the rest is
+    derived from the offsets and the motion, and the frame stays motion; given with
+    --rest-frame it is checked and calibrated on."""
     fig = rigify()
     X = upright_poses(ch, np.random.default_rng(9), 20)
     text = _move_first_frame(figure_bvh(ch, X, fig), 7)  # the T-pose is frame 7 now
     motion = parse_bvh(text, "rest7.bvh")
     info: dict = {}
     Y, first = bvh_to_poses(motion, ch, info=info)
-    assert info["rest"] == "frame 7 (T-pose)" and first == 0 and len(Y) == 21
+    assert info["rest"].startswith("derived from the offsets and the motion (no T- or A-pose")
+    assert info["calibration"]["method"] == "derived" and info["warnings"] == []
+    assert first == 0 and len(Y) == 21
     keep = [i for i in range(21) if i != 7]
-    assert max_error(ch, X, Y[keep]) < 1e-4
-    Y2, _ = bvh_to_poses(motion, ch, rest_frame=7)
-    assert max_error(ch, Y, Y2) < 1e-9
+    assert max_error(ch, X, Y[keep]) < 2e-3
+    Y2, _ = bvh_to_poses(motion, ch, rest_frame=7, info=(given := {}))
+    assert given["rest"] == "frame 7 (T-pose), as given" and given["calibration"]["check"]["passed"]
+    assert max_error(ch, X, Y2[keep]) < 1e-4
     with pytest.raises(MocapFormatError, match="frames 0..20") as ei:
         bvh_to_poses(motion, ch, rest_frame=21)
     assert ei.value.source == "rest7.bvh"
 
 
-def test_no_rest_pose_anywhere_says_how_to_give_one(ch):
+def test_no_rest_pose_anywhere_is_derived_and_a_bent_frame_given_is_not_used(ch):
     fig = rigify()
     X = upright_poses(ch, np.random.default_rng(10), 10, spread=0.8)
     text = figure_bvh(ch, X, fig)
     head, motion = text.split("MOTION\n")
     rows = motion.splitlines()
     cut = head + "MOTION\n" + f"Frames: {len(rows) - 3}\n" + "\n".join([rows[1], *rows[3:]]) + "\n"
-    with pytest.raises(MocapFormatError, match="no T-pose or A-pose") as ei:
-        bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch)
-    msg = str(ei.value)
-    assert "--rest-frame N" in msg and "zero pose has" in msg and "closest frame" in msg
-    # given a frame anyway: read (calibrated on that frame), finite
-    Y, _ = bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch, rest_frame=3)
-    assert np.all(np.isfinite(Y))
+    info: dict = {}
+    Y, first = bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch, info=info)
+    assert info["rest"].startswith("derived from the offsets and the motion (no T- or A-pose")
+    assert "zero pose has" in info["rest"] and "frame 0 has" in info["rest"]
+    assert first == 0 and max_error(ch, X, Y) < 5e-3  # 10 poses anywhere in 80% of the limits
+    # a frame given that is no T- or A-pose: a warning, the rest derived, frame 0 kept
+    Y3, first3 = bvh_to_poses(parse_bvh(cut, "norest.bvh"), ch, rest_frame=0, info=(i3 := {}))
+    assert first3 == 0 and len(Y3) == len(Y) and max_error(ch, Y, Y3) < 1e-9
+    assert len(i3["warnings"]) == 1
+    assert re.match(r"--rest-frame 0: frame 0 is no T- or A-pose \(.*degrees.*\): calibrated "
+                    r"from the offsets and the motion instead", i3["warnings"][0])  # fmt: skip
 
 
 def test_channel_orders_and_units_do_not_matter(ch):
@@ -543,7 +562,7 @@ def test_a_file_bvhio_writes_reads_without_nan(ch, tmp_path):
     X = upright_poses(ch, rng, 25, spread=0.35)
     ours = parse_bvh(figure_bvh(ch, X, fig), "ours.bvh")
     from core.mocap.bvh import bvh_world_transforms
-    from core.retarget.retarget import _zero_pose
+    from core.retarget.retarget import zero_pose as _zero_pose
 
     P, W = bvh_world_transforms(ours)
     P0 = _zero_pose(ours.skeleton)
@@ -616,7 +635,7 @@ def test_a_file_bvhio_writes_reads_without_nan(ch, tmp_path):
 def test_the_evaluation_figures_read_back(ch, name):
     """The figures of the foreign test sets: recognised, nothing unmapped, and on their
     realistic spines the poses come back within a few centimetres."""
-    X = upright_poses(ch, np.random.default_rng(14), 40, spread=0.3)
+    X = upright_motion(ch, np.random.default_rng(14), 40, spread=0.3)
     info: dict = {}
     Y, first = bvh_to_poses(parse_bvh(figure_bvh(ch, X, FIGURES[name]), name), ch, info=info)
     d = np.linalg.norm(forward_batch(ch, X) - forward_batch(ch, Y), axis=2)
@@ -646,7 +665,7 @@ def test_real_cmu_conversions_through_the_general_path(ch, cmu_data, tmp_path):
     what is left is each subject's own bone directions (MotionBuilder-friendly: the
     general path matches the source's geometry, the exact path copies rotations) and
     the Daz figure's joint centres, which are not in line in its T-pose. Measured on
-    the first 6 clips of each: mean 2.2 cm (MotionBuilder), 4.3 cm (Daz) and 3.3 cm
+    the first 6 clips of each: mean 2.2 cm (MotionBuilder), 4.2 cm (Daz) and 3.3 cm
     with the Daz figure's limbs taken as straight (``straight_limbs``)."""
     from core.retarget.retarget import foreign_bvh_to_poses
 
@@ -712,6 +731,6 @@ def test_straight_limbs_calibrates_forearms_and_shins_along_the_upper_bones(ch, 
     ],
 )
 def test_the_unit_reported_is_what_the_legs_say(leg, unit):
-    from core.retarget.retarget import _unit_guess
+    from core.retarget.retarget import unit_guess as _unit_guess
 
     assert _unit_guess(leg, 0.83) == unit  # a report: the root path is scaled by the legs anyway

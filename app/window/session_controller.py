@@ -18,18 +18,16 @@ from pathlib import Path
 from typing import Any
 
 from PySide6.QtCore import QTimer
-from PySide6.QtGui import QImageReader
 from PySide6.QtWidgets import QMenu
 
 from app.window import dialogs, settings
 from app.window.dialogs import IMAGE_FILTER, JSON_FILTER, SESSION_FILTER
-from app.window.photo_view import TOOL_HINTS
+from app.window.photo_view import TOOL_HINTS, read_photo
 from app.window.search_scheduler import SearchScheduler, plan_batch
 from core.annotate.posing import SearchRequest
 from core.annotate.session import Session
 from core.annotate.workspace import Workspace
 from core.errors import PosetraceError
-from core.photo.images import MAX_DECODED_MIB, image_problem
 
 #: Edits reach the session (the title's *, the autosave) this long after the last one:
 #: a drag's or a run of key presses' poses are copied once, when the user rests, not
@@ -148,15 +146,7 @@ class SessionController:
         """The open photo's image under the overlay (a blank canvas when it is missing:
         the pose and clicks are kept and File > Locate photo… finds it)."""
         path = self.session.resolve_image(self.workspace.index)
-        img = None
-        problem = image_problem(path)  # never a FIFO, a device, nor over 100 megapixels
-        if problem is None:
-            reader = QImageReader(str(path))
-            reader.setAutoTransform(True)  # EXIF orientation, as the session measured it
-            reader.setAllocationLimit(MAX_DECODED_MIB)  # what core.photo.images lets through
-            img = reader.read()
-            if img.isNull():
-                img = None
+        img, problem = read_photo(path)  # as every reader decodes it (EXIF orientation too)
         if img is None:
             what = "missing" if not _exists(path) else f"unreadable ({problem or 'damaged'})"
             self.say(

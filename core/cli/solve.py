@@ -120,6 +120,26 @@ def register(commands, bench) -> None:
     p.add_argument("--quick", action="store_true", help="few test poses, one database size")
     p.add_argument("--sketch", action="store_true", help="the sketch evaluation")
     p.add_argument(
+        "--foreign",
+        action="store_true",
+        help="retargeting on synthetic skeletons of other conventions (bones along local X, "
+        "Mixamo rest orientations and elbow hinges, Z up, metres, prefixes, swapped sides, a "
+        "quadruped) made from the held-out clips: wrist, ankle and knee error per convention "
+        "and the refusals (core.evaluation.foreign_conventions, docs/mocap.md)",
+    )
+    p.add_argument(
+        "--conventions",
+        nargs="+",
+        metavar="NAME",
+        help="with --foreign: only these conventions (default: all)",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        metavar="N",
+        help="with --foreign: at most N frames of each clip (default: all)",
+    )
+    p.add_argument(
         "--detect",
         action="store_true",
         help="automatic keypoints (BlazePose): real photos and mannequins (--photos, --n-test)",
@@ -269,7 +289,24 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from core.solve.options import SolveOptions
     from core.solve.sketch import rederive_sketches
     from core.solve.solver import Solver
+    from core.util.fileio import refuse_overwriting_input
 
+    if args.photo and not args.png:  # before anything is read or written
+        raise ConstraintError("--photo draws under the --png picture: give --png too")
+    for out_name, what in ((args.output, "BVH"), (args.json_out, "JSON"), (args.png, "picture")):
+        refuse_overwriting_input(
+            out_name, (args.constraints, args.start, args.photo, args.model), ConstraintError, what
+        )
+    if args.png and args.photo:  # the photo's header checked before any solve (and decode)
+        from core.errors import ImageError
+        from core.photo.images import check_image
+
+        if not Path(args.photo).exists():
+            raise ConstraintError(f"--photo {args.photo}: no such file")
+        try:
+            check_image(args.photo)
+        except ImageError as exc:
+            raise ConstraintError(f"--photo: {exc}") from None
     ch = default_character()
     cset = _load_constraints(args.constraints, ch)
     if args.preset is not None or args.fit is not None:  # the figure from the command line
@@ -335,8 +372,6 @@ def cmd_solve(args: argparse.Namespace) -> int:
             proportions=args.proportions,
             placement=args.placement,
         )
-    if args.photo and not args.png:
-        raise ConstraintError("--photo draws under the --png picture: give --png too")
     if args.png:
         _solutions_png(args.png, figure, cset, poses, res, args.photo)
     out = res.to_dict(ch)
@@ -501,16 +536,14 @@ def _read_photo(path: str, cam):
     uniform scale (a downscaled copy); other sizes are refused (the clicks would not
     fall on it)."""
     import cv2
-    import numpy as np
 
-    from core.errors import ConstraintError
+    from core.errors import ConstraintError, ImageError
+    from core.photo.images import read_image
 
-    p = Path(path)
-    if not p.is_file():
-        raise ConstraintError(f"--photo {path}: no such file")
-    img = cv2.imdecode(np.fromfile(str(p), dtype=np.uint8), cv2.IMREAD_COLOR)
-    if img is None:
-        raise ConstraintError(f"--photo {path}: not an image OpenCV can read")
+    try:  # the header checked before decoding; EXIF orientation as everywhere else
+        img = read_image(path)
+    except ImageError as exc:
+        raise ConstraintError(f"--photo: {exc}") from None
     h, w = img.shape[:2]
     if (w, h) != (cam.width, cam.height):
         if abs(w * cam.height - h * cam.width) > max(w, h):
@@ -539,6 +572,26 @@ def _read_start(path: Path, n: int):
     return x
 
 
+def _eval_foreign(args: argparse.Namespace, db) -> int:
+    """``eval --foreign``: core.evaluation.foreign_conventions."""
+    from core.body.skeleton import default_character
+    from core.errors import DatasetError
+    from core.evaluation.foreign_conventions import markdown_table, run_foreign_eval
+
+    if args.max_frames is not None and args.max_frames < 2:
+        raise DatasetError(f"--max-frames must be >= 2, got {args.max_frames}")
+    res = run_foreign_eval(
+        db,
+        default_character(),
+        max_frames=args.max_frames,
+        names=args.conventions,
+        data_label=str(args.data or "../shared/data/cmu"),
+        log=None if args.json else _stderr,
+    )
+    print(json.dumps(res) if args.json else markdown_table(res), end="" if not args.json else "\n")
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from core.errors import DatasetError
     from core.evaluation.evaluate import EvalConfig, markdown, run
@@ -548,6 +601,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise DatasetError(f"--starts must be >= 1, got {args.starts}")
     db = _eval_database(args.data)
+    if args.foreign:
+        return _eval_foreign(args, db)
     _check_split(db, args)
     from core.body.skeleton import default_character
 

@@ -118,7 +118,9 @@ class ClipInfo:
 
 
 _BVH_FRAMES = re.compile(rb"Frames:\s*(\d+)")
-_BVH_TIME = re.compile(rb"Frame\s+Time:\s*([0-9.eE+-]+)")
+_BVH_TIME = re.compile(rb"Frame\s+Time:\s*([0-9.eE+-]+)[^\n]*")
+_FRAME_LINE = re.compile(rb"(?m)^[ \t]*[^\s]")
+_CHANNELS = re.compile(rb"CHANNELS[ \t]+0*[1-9]")
 
 
 def bvh_flavour(text_head: bytes | str) -> str:
@@ -176,8 +178,17 @@ def _quick_info(f: SourceFile) -> ClipInfo | None:
         if not limits.MIN_FRAME_TIME <= ft <= limits.MAX_FRAME_TIME:
             ft = 0.0
             err = err or "Frame Time out of range"
-        fps = fps_override(f.relpath) or (1.0 / ft if ft > 0 else 0.0)
         head = f.data[: f.data.find(b"MOTION") if b"MOTION" in f.data[:200000] else 200000]
+        if t is not None and frames:  # the frames there are, not the number declared
+            present = sum(1 for _ in _FRAME_LINE.finditer(f.data, t.end()))
+            if not _CHANNELS.search(head):
+                present = min(frames, 1)
+                if frames > 1:
+                    err = err or f"Frames: {frames:,} declared but no joint has a channel"
+            elif present < frames:
+                err = err or f"file truncated: Frames: {frames:,} but {present:,} frame lines"
+            frames = min(frames, present)
+        fps = fps_override(f.relpath) or (1.0 / ft if ft > 0 else 0.0)
         fmt = bvh_flavour(head)
         return ClipInfo(
             f.relpath, f.label, subject_of(f.relpath, fmt), fmt, frames, fps, err,
@@ -409,6 +420,9 @@ class BuildReport:
     frames_kept: int = 0  # after resampling
     frames_implausible: int = 0  # dropped: see implausible_frames
     implausible_clips: list[tuple[str, int]] = field(default_factory=list)
+    #: (clip, warning): how a clip was read that its user should know (a rest frame given
+    #: that is no T-pose, sides swapped, most frames outside the joint limits)
+    warnings: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
     skeletons: dict[str, int] = field(default_factory=dict)  # clips read per skeleton
 
@@ -422,6 +436,7 @@ class BuildReport:
             "frames_kept": self.frames_kept,
             "frames_implausible": self.frames_implausible,
             "implausible_clips": [{"clip": c, "frames": n} for c, n in self.implausible_clips],
+            "warnings": [{"clip": c, "warning": w} for c, w in self.warnings],
             "skeletons": dict(sorted(self.skeletons.items())),
             "build_seconds": round(self.seconds, 1),
         }
@@ -438,6 +453,7 @@ class ConvertedClip:
     poses: np.ndarray  # (F, 6+D) after dropping any converter reference frame
     first_frame: int  # index of poses[0] in the stored frames
     skeleton: str = ""  # what the clip's skeleton was read as (see the module docstring)
+    warnings: tuple[str, ...] = ()  # how it was read, for its user (foreign BVH)
 
 
 #: Largest local rotation (degrees) a joint can make in a real pose. Larger ones in
@@ -614,6 +630,7 @@ def _convert_bvh(
         X,
         first,
         info.get("scheme", ""),
+        tuple(info.get("warnings", ())),
     )
 
 
@@ -644,10 +661,20 @@ def build_database(
         ):
             keep = resample_indices(len(clip.poses), clip.fps, fps)
             bad = implausible_frames(ch, clip.poses[keep])
+            notes = list(clip.warnings)
             if bad.any():
                 rep.frames_implausible += int(bad.sum())
                 rep.implausible_clips.append((clip.name, int(bad.sum())))
+                if bad.mean() > 0.5:  # a skeleton read wrong, most likely
+                    notes.append(
+                        f"{int(bad.sum())} of {len(bad)} frames turn a joint past what a body "
+                        "can (dropped): is the skeleton read right? (posetrace data inspect)"
+                    )
                 keep = keep[~bad]
+            for w in notes:
+                rep.warnings.append((clip.name, w))
+                if log is not None:
+                    log(f"warning: {clip.name}: {w}")
             X = clip.poses[keep]
             c = len(names)
             names.append(clip.name)

@@ -315,7 +315,12 @@ def _coco_dataset(d: Mapping, src: str) -> list[KeypointImage]:
             raise SessionError(f"images[{i}].file_name: expected a file name, got {short(fn)}")
         w, h = im.get("width"), im.get("height")
         ok = all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (w, h))
-        files[im["id"]] = (fn, (w, h) if ok else None)
+        if iid in files:  # whose keypoints would they be? (they went to the last silently)
+            raise SessionError(
+                f"images[{i}].id: {iid!r} is also the id of {files[iid][0]!r}: an id names "
+                f"one image (here {fn!r} too)"
+            )
+        files[iid] = (fn, (w, h) if ok else None)
     anns = d["annotations"]
     if not isinstance(anns, list):
         raise SessionError("annotations: expected a list")
@@ -426,7 +431,8 @@ class PhotoIndex:
             p = session.resolve_image(i)
             self.by_name.setdefault(p.name, []).append(i)
             self.by_stem.setdefault(p.stem, []).append(i)
-            if p.stem.isdigit():
+            # ASCII digits only: '²' and '①' are "digits" to str.isdigit and not to int()
+            if p.stem.isascii() and p.stem.isdigit():
                 self.by_number.setdefault(int(p.stem), []).append(i)
 
     def match(self, key: str | int) -> list[int]:
