@@ -106,6 +106,19 @@ def register(commands, bench) -> None:
     p.add_argument("--quick", action="store_true", help="few test poses, one database size")
     p.add_argument("--sketch", action="store_true", help="the sketch evaluation")
     p.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="per pose of the honest and the mismatch photo case: the truth's energy and "
+        "reprojection, the minimum warm from the truth, the search's chosen minimum "
+        "(core.evaluation.diagnose)",
+    )
+    p.add_argument(
+        "--mismatch",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also the mismatch photo case, a real body's clicks (default: on)",
+    )
+    p.add_argument(
         "--detect",
         action="store_true",
         help="automatic keypoints (BlazePose): real photos and mannequins (--photos, --n-test)",
@@ -580,6 +593,21 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
         cfg = replace(cfg, methods=tuple(dict.fromkeys(args.methods)))
     cfg = _honest_variant(cfg, args)
+    if args.diagnose:
+        from core.evaluation.diagnose import table
+        from core.evaluation.evaluate import run_diagnose
+
+        if test_poses is not None:
+            raise DatasetError("--diagnose works on --data's held-out subjects, not --test-data")
+        kinds = ("honest", "mismatch") if args.mismatch else ("honest",)
+        res = run_diagnose(cfg, ch, db, mfa, skeletons, kinds)
+        if args.json:
+            print(json.dumps(res))
+        else:
+            for key, d in res.items():
+                if key != "config":
+                    print(f"## {key}\n\n{table(d)}\n")
+        return 0
     res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses, test_subjects=test_subjects)
     if test_poses is not None:
         res["config"]["test_data"] = test_info
@@ -593,6 +621,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             "photo_ideal",
             "photo_floor_cm",
             "photo_hypotheses",
+            "photo_mismatch",
+            "photo_mismatch_floor_cm",
+            "photo_mismatch_true_pose",
+            "photo_mismatch_hypotheses",
             "mfa_ik_ratio_full",
             "nearest_training_pose_cm",
         )
@@ -624,6 +656,7 @@ def _honest_variant(cfg, args: argparse.Namespace):
     return replace(
         cfg,
         honest=h,
+        mismatch=bool(getattr(args, "mismatch", True)),
         photo_hypotheses=getattr(args, "photo_hypotheses", 3),
         upright=UprightPrior() if getattr(args, "upright", False) else None,
         ground=GroundPrior() if getattr(args, "ground", False) else None,

@@ -47,6 +47,7 @@ import numpy as np
 from core.body import kinematics as K
 from core.body.skeleton import MOCAP_PHOTO_POINTS, Character
 from core.data.dataset import TEST_SUBJECTS, PoseDatabase, cache_dir, train_test_split
+from core.evaluation.mismatch import MismatchConfig
 from core.evaluation.photo import HonestConfig
 from core.geometry.camera import PinholeCamera, look_at
 from core.geometry.metrics import mpjpe, pa_mpjpe
@@ -97,6 +98,9 @@ class EvalConfig:
     ground: object | None = None
     #: the honest case's thorough search (posetrace solve's): cold starts refined
     thorough_starts: int = 10
+    #: also the mismatch case (``"photo_mismatch"``, :mod:`core.evaluation.mismatch`)
+    mismatch: bool = True
+    mismatch_model: MismatchConfig = field(default_factory=MismatchConfig)
     validation: bool = False  # evaluate on VALIDATION_SUBJECTS (see the module doc)
     #: fit the MFA on the training poses and their left/right mirror images (a
     #: measured variant, docs/evaluation.md; the shipped prior is used unless it is refitted)
@@ -453,6 +457,30 @@ def honest_poses(
     return np.asarray(poses[idx], dtype=float), np.asarray(subjects)[idx]
 
 
+def photo_cases(
+    cfg: EvalConfig,
+    ch: Character,
+    db: PoseDatabase,
+    test: np.ndarray,
+    skeletons: dict,
+    kind: str = "honest",
+    pool: tuple[np.ndarray, np.ndarray] | None = None,
+) -> list:
+    """The cases of the honest photo case (``kind`` "honest", :mod:`core.evaluation.photo`)
+    or of the mismatch case ("mismatch", :mod:`core.evaluation.mismatch`: the same poses
+    of a person who is not the character). ``pool``: see :func:`honest_poses`."""
+    from core.evaluation import photo as EP
+
+    Xh, subj = honest_poses(cfg, db, test, skeletons, pool)
+    if len(Xh) == 0:
+        return []
+    if kind == "mismatch":
+        from core.evaluation import mismatch as MM
+
+        return MM.make_cases(ch, Xh, subj, skeletons, cfg.seed, cfg.honest, cfg.mismatch_model)
+    return EP.make_cases(ch, Xh, subj, skeletons, cfg.seed, cfg.honest)
+
+
 def honest_photo(
     cfg: EvalConfig,
     ch: Character,
@@ -462,29 +490,37 @@ def honest_photo(
     priors: dict,
     starts,
     pool: tuple[np.ndarray, np.ndarray] | None = None,
+    kind: str = "honest",
 ) -> dict:
     """The honest photo case (:mod:`core.evaluation.photo`): every method, the floor, and the
     thorough search's hypotheses with MFA. Keys as in :func:`run`'s result. ``pool``:
-    see :func:`honest_poses`."""
+    see :func:`honest_poses`. ``kind`` "mismatch": the same of the mismatch case, every
+    key ``photo_...`` as ``photo_mismatch_...``."""
     from core.evaluation import photo as EP
+    from core.evaluation.diagnose import true_pose
 
-    Xh, subj = honest_poses(cfg, db, test, skeletons, pool)
-    if len(Xh) == 0:
+    cases = photo_cases(cfg, ch, db, test, skeletons, kind, pool)
+    if not cases:
         return {}
-    cases = EP.make_cases(ch, Xh, subj, skeletons, cfg.seed, cfg.honest)
+    subj = np.array([c.subject for c in cases])
     if cfg.log:
-        cfg.log(f"honest photo case on {len(cases)} poses of subjects {sorted(set(subj))}")
+        cfg.log(f"{kind} photo case on {len(cases)} poses of subjects {sorted(set(subj))}")
     res = EP.run_methods(
         ch, cases, priors, starts, _scene(cfg, _options(cfg)), cfg.honest, cfg.prior_weight,
         cfg.log,
     )  # fmt: skip
     out: dict = {"photo": {m: v["mean_cm"] for m, v in res.items()}, "photo_details": res}
-    fl = EP.floors(ch, cases, fit=cfg.honest.fit_proportions)
+    if cfg.honest.fit_proportions:
+        fl = EP.floors(ch, cases, fit=True)
+    else:
+        tp = true_pose(ch, cases, cfg.honest)
+        fl = {"mean_cm": tp["floor_cm"], "median_cm": tp["floor_median_cm"]}
+        out["photo_true_pose"] = tp
     out["photo_floor_cm"] = fl["mean_cm"]
     out["photo_floor"] = fl
     if "MFA" in priors and cfg.photo_hypotheses > 1:
         if cfg.log:
-            cfg.log(f"honest photo case, MFA thorough search ({cfg.thorough_starts} starts)")
+            cfg.log(f"{kind} photo case, MFA thorough search ({cfg.thorough_starts} starts)")
         solve_cfg = replace(cfg.honest, fit_proportions=cfg.honest.solve_fit_proportions)
         out["photo_hypotheses"] = EP.run_hypotheses(
             ch,
@@ -529,6 +565,12 @@ def honest_photo(
         "upright": cfg.upright is not None,
         "ground": cfg.ground is not None,
     }
+    if kind == "mismatch":
+        out["photo_config"]["mismatch"] = {
+            k: (dict(v) if isinstance(v, dict) else v)
+            for k, v in cfg.mismatch_model.__dict__.items()
+        }
+        out = {k.replace("photo", "photo_mismatch", 1): v for k, v in out.items()}
     return out
 
 
@@ -598,6 +640,15 @@ def run(
                 out["details"]["photo"] = hon.pop("photo_details", {})
                 out["details"]["photo_depth_search"] = hon.pop("photo_depth_search_details", {})
                 out.update(hon)
+                if cfg.mismatch:
+                    mis = honest_photo(
+                        cfg, ch, db, test, skeletons, priors, starts, pool, kind="mismatch"
+                    )
+                    out["details"]["photo_mismatch"] = mis.pop("photo_mismatch_details", {})
+                    out["details"]["photo_mismatch_depth_search"] = mis.pop(
+                        "photo_mismatch_depth_search_details", {}
+                    )
+                    out.update(mis)
     nn = nearest_training_pose_cm(ch, db.poses[train], X[:, 6:])
     out["nearest_training_pose_cm"] = {
         "mean": round(float(nn.mean()), 3),
@@ -635,6 +686,49 @@ def run(
             else "none: no ASF skeleton of the test set's subjects"
         )
     out["seconds"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+def run_diagnose(
+    cfg: EvalConfig,
+    ch: Character,
+    db: PoseDatabase,
+    shipped_mfa,
+    skeletons: dict[str, Character],
+    kinds: tuple[str, ...] = ("honest", "mismatch"),
+) -> dict:
+    """``posetrace eval --diagnose`` (:mod:`core.evaluation.diagnose`): per photo case
+    (``"photo"``, the honest one; ``"photo_mismatch"``), every pose's truth, warm-from-truth
+    minimum and chosen minimum under ``posetrace solve``'s thorough search (MFA, the
+    honest case's click settings, Fit proportions as the search has it)."""
+    from core.errors import DatasetError
+    from core.evaluation.diagnose import diagnose
+
+    if not skeletons:
+        raise DatasetError("--diagnose needs the subjects' ASF skeletons (--asf)")
+    train, test = split_poses(cfg, db)
+    mfa = fit_priors(replace(cfg, methods=("MFA",)), ch, db, train, "full", shipped_mfa)["MFA"]
+    solve_cfg = replace(cfg.honest, fit_proportions=cfg.honest.solve_fit_proportions)
+    out: dict = {}
+    for kind in kinds:
+        cases = photo_cases(cfg, ch, db, test, skeletons, kind)
+        if cfg.log:
+            cfg.log(f"diagnosing the {kind} photo case on {len(cases)} poses")
+        key = "photo" if kind == "honest" else f"photo_{kind}"
+        out[key] = diagnose(
+            ch, cases, mfa, _scene(cfg, thorough_options(cfg)), max(2, cfg.photo_hypotheses),
+            solve_cfg, cfg.prior_weight, cfg.log,
+        )  # fmt: skip
+    out["config"] = {
+        "n_test": cfg.n_test,
+        "validation": cfg.validation,
+        "seed": cfg.seed,
+        "search": f"posetrace solve's: {cfg.thorough_starts} cold starts, depth flips, "
+        f"{max(2, cfg.photo_hypotheses)} hypotheses, Fit proportions "
+        f"{'on' if solve_cfg.fit_proportions else 'off'}",
+        "click_sigma_px": cfg.honest.sigma_px,
+        "click_loss": cfg.honest.loss,
+    }
     return out
 
 
@@ -711,4 +805,4 @@ def dumps(res: dict) -> str:
     return json.dumps(res)
 
 
-__all__ = ["EvalConfig", "run", "markdown", "pa_mpjpe", "mpjpe", "statistics"]
+__all__ = ["EvalConfig", "run", "run_diagnose", "markdown", "pa_mpjpe", "mpjpe", "statistics"]

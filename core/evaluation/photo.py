@@ -199,6 +199,14 @@ def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False)
     (the truth, similarity-aligned to the model's points, as 3D targets; IK from the
     true pose inside the joint limits; a few rounds of align-and-fit). ``fit``: the
     proportions fitted too (adult preset, its prior)."""
+    return floor_fit(ch, case, rounds, fit)[2]
+
+
+def floor_fit(
+    ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False
+) -> tuple[np.ndarray, Character, float]:
+    """:func:`floor_cm`'s pose, its figure (``ch`` unless ``fit``) and its error (cm):
+    the character's best pose of the case's truth (in the truth's place, up to scale)."""
     solver = Solver(ch, None, SolveOptions(max_iterations=300, max_seconds=5.0))
     x, body = case.x.copy(), ch
     for _ in range(rounds):
@@ -213,7 +221,7 @@ def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False)
             cs.add(Point3D(point=n, target=t, sigma=0.01))
         r = solver.solve(cs, x0=x)
         x, body = r.x, r.character(ch)
-    return score_cm(body, x, case)
+    return x, body, score_cm(body, x, case)
 
 
 # --- the protocol ------------------------------------------------------------------------
@@ -365,6 +373,7 @@ __all__ = [
     "PhotoCase",
     "clicks",
     "floor_cm",
+    "floor_fit",
     "floors",
     "make_cases",
     "photo_camera",
