@@ -158,12 +158,13 @@ def test_a_refused_sigma_is_shown_and_nothing_changes(win):
     cid = p.set_point2d("head", (480.0, 300.0))
     _type_sigma(win, cid, "abc")
     assert "not a number" in win.last_error
-    assert p.cset[cid].sigma == DEFAULT_SIGMA["point2d"]
+    assert p.cset[cid].default_sigma and p.cset[cid].sigma_value == DEFAULT_SIGMA["point2d"]
     # the value that stands
     assert win.constraints.row(cid).text(2) == f"{DEFAULT_SIGMA['point2d']:g}"
     _type_sigma(win, cid, "-4")
     assert "sigma" in win.last_error
-    assert win.posing.cset[cid].sigma == DEFAULT_SIGMA["point2d"]
+    assert win.posing.cset[cid].sigma_value == DEFAULT_SIGMA["point2d"]
+    assert win.posing.cset[cid].default_sigma
     _type_sigma(win, cid, "6")
     assert win.posing.cset[cid].sigma == 6.0
     assert win.constraints.row(cid).text(2) == "6"

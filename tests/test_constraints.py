@@ -288,3 +288,27 @@ def test_a_copy_is_independent_and_has_no_listeners(ch):
     other.set_camera("photo", PinholeCamera.for_image(800, 600))
     assert cs[cid].sigma == 2.0 and tuple(cs[cid].target) == (320.0, 100.0)
     assert cs.cameras["photo"].width == 640 and heard == []
+
+
+def test_a_click_without_a_sigma_keeps_the_default_through_files_and_edits(ch):
+    from core.solve.constraints import DEFAULT_SIGMA
+
+    cs = ConstraintSet(ch, cameras={"photo": PinholeCamera.for_image(640, 480)})
+    auto = cs.add(Point2D(point="head", target=(320, 100), camera="photo"))
+    own = cs.add(Point2D(point="neck", target=(320, 140), camera="photo", sigma=2.0))
+    assert cs[auto].default_sigma and cs[auto].sigma is None
+    assert cs[auto].sigma_value == DEFAULT_SIGMA["point2d"] == cs[own].sigma_value
+    assert not cs[own].default_sigma  # the user's 2 px is the user's, not the default
+    d = cs.to_dict()
+    by = {c["id"]: c for c in d["constraints"]}
+    assert "sigma" not in by[auto] and by[own]["sigma"] == 2.0
+    back = ConstraintSet.from_dict(json.loads(json.dumps(d)), ch)
+    assert back[auto].default_sigma and not back[own].default_sigma
+    cs.update(auto, sigma=5.0)
+    assert cs[auto].sigma == 5.0 and not cs[auto].default_sigma
+    cs.update(auto, sigma=None)
+    assert cs[auto].default_sigma
+    # the other kinds still take their default as their own value
+    assert Point3D(point="head", target=(0, 1.6, 0)).sigma == DEFAULT_SIGMA["point3d"]
+    with pytest.raises(ConstraintError, match="field 'sigma'"):
+        cs.update(own, sigma=-1.0)

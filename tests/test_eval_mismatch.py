@@ -122,7 +122,9 @@ def test_the_floor_of_the_mismatch_is_the_real_frames_one_and_the_diagnosis_runs
     mfa = load_prior(resource_path(DEFAULT_PRIOR))
     solver = Solver(ch, mfa, SolveOptions(candidates=3, max_seconds=20.0))
     row = DG.diagnose_case(ch, mis[0], solver, 2, replace(EXACT, fit_proportions=False))
-    assert row["truth"]["error_cm"] == pytest.approx(EP.floor_cm(ch, mis[0]), abs=1e-3)
+    floor = EP.floor_cm(ch, mis[0])
+    assert row["truth"]["floor_cm"] == pytest.approx(floor, abs=1e-3)
+    assert row["truth"]["error_cm"] >= floor - 0.05  # the natural pose: at most as good
     # the warm solve ends at a minimum: no higher than where it started
     assert row["warm"]["energy"] <= row["truth"]["energy"] + 1e-6
     assert row["prefers_other"] == (row["chosen_at_or_below_warm"] and not row["same_minimum"])

@@ -62,7 +62,7 @@ def test_residuals_in_their_own_units(ch, posing):
     c = next(c for c in p.cset if isinstance(c, Point2D) and c.point == "left_wrist")
     r = by["left wrist → photo point"]
     assert r.unit == "px" and r.value == pytest.approx(np.linalg.norm(px["left_wrist"] - c.target))
-    assert r.ratio == pytest.approx(r.value / c.sigma)
+    assert r.ratio == pytest.approx(r.value / c.sigma_value)
     d = by["3D distance: left ankle – right ankle"]
     gap = np.linalg.norm(p.landmark_position("left_ankle") - p.landmark_position("right_ankle"))
     assert d.unit == "cm" and d.value == pytest.approx(100 * abs(gap - 0.5))

@@ -202,7 +202,9 @@ def test_search_is_offered_and_stale_results_dropped(ch, prior, posing):
 
 def _consensus_on_screen(ch, prior):
     """The bundled sample's clicks, searched: two minima of nearly equal energy, so the
-    consensus sits between them, centimetres from either."""
+    consensus sits between them, centimetres from either. (The clicks at 2 px of their
+    own: the search at the clicks' own sigmas, whose consensus these tests were made on;
+    a click without a sigma is searched at the person's misfit, core.solve.click_sigma.)"""
     from core.body import kinematics as K
     from core.geometry.camera import PinholeCamera
     from core.resources import resource_path
@@ -212,7 +214,8 @@ def _consensus_on_screen(ch, prior):
     truth, cam = np.asarray(side["pose"]), PinholeCamera.from_dict(side["camera"])
     p = Posing.for_image(ch, prior, cam.width, cam.height)
     for n in PHOTO_JOINTS:
-        p.set_point2d(n, cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0]))
+        uv = cam.project(K.point_positions(ch, truth, K.compile_points(ch, [n]))[0])
+        p.set_point2d(n, uv, sigma=2.0)
     req = p.search_request()
     res = search(ch, prior, req)
     assert res.start == "consensus" and pose_distance(ch, res.minimum.x, res.x) > SHOWN_MINIMUM_M
@@ -521,7 +524,7 @@ def test_a_detector_keypoint_is_corrected_by_dragging_it(posing):
     posing.end_drag()
     wrist = [c for c in posing.cset if c.point == "left_wrist"]
     assert len(wrist) == 1 and wrist[0].source is None
-    assert wrist[0].sigma == DEFAULT_SIGMA["point2d"]
+    assert wrist[0].default_sigma and wrist[0].sigma_value == DEFAULT_SIGMA["point2d"]
     assert np.linalg.norm(posing.landmark_pixels()["left_wrist"] - [650, 420]) < 1.0
 
 

@@ -305,13 +305,13 @@ def test_the_search_looks_at_4_px_and_answers_for_the_users_own_clicks(ch, prior
     # 2 px clicks: the thorough search finds its minima with the clicks at 4 px
     # (SolveOptions.search_sigma_px), then each is refined on the user's own set
     from core.body.proportions import Proportions
-    from core.solve.solver import _loosened
+    from core.solve.click_sigma import loosened
 
     cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
     before = cs.to_dict()
-    loose = _loosened(cs, 4.0)
+    loose = loosened(cs, 4.0)
     assert [c.sigma for c in loose] == [4.0] * len(cs)
-    assert _loosened(cs, 2.0) is None and _loosened(cs, None) is None
+    assert loosened(cs, 2.0) is None and loosened(cs, None) is None
     for fit in (False, True):
         if fit:
             cs.set_proportions(Proportions.from_preset("adult", fit=True))
@@ -394,17 +394,25 @@ def _refit(cs, p):
 
 def test_a_detectors_points_keep_their_own_sigma_in_the_search(ch, poses):
     from core.photo.detect import SOURCE
-    from core.solve.solver import DETECT_SOURCE, _loosened
+    from core.solve.click_sigma import loosened
+    from core.solve.constraints import DETECT_SOURCE
 
     assert DETECT_SOURCE == SOURCE
     cs, _ = points2d(ch, poses[3], cam(), sigma=2.0)
     for c in list(cs)[:5]:
         cs.update(c.id, source=DETECT_SOURCE)
-    loose = _loosened(cs, 4.0)
+    loose = loosened(cs, 4.0)
     assert [c.sigma for c in loose] == [2.0] * 5 + [4.0] * (len(cs) - 5)
     for c in list(cs)[5:]:
         cs.update(c.id, source=DETECT_SOURCE)
-    assert _loosened(cs, 4.0) is None
+    assert loosened(cs, 4.0) is None
+    # nor with the search's share of the person's size: their sigma is their own
+    cs2, _ = points2d(ch, poses[3], cam(), sigma=None)
+    for c in list(cs2)[:5]:
+        cs2.update(c.id, source=DETECT_SOURCE)
+    loose = loosened(cs2, 4.0, {"photo": 9.0})
+    assert [c.sigma for c in loose][:5] == [None] * 5
+    assert [c.sigma for c in loose][5:] == [9.0] * (len(cs2) - 5)
 
 
 def test_proportions_within_rounding_of_the_standard_solve_on_the_standard_figure(ch, prior, poses):
@@ -423,3 +431,37 @@ def test_proportions_within_rounding_of_the_standard_solve_on_the_standard_figur
         e, terms = solver.energy(cs, poses[3], near)
         assert np.isfinite(e) and "point2d" in terms
         assert np.isfinite(solver.solve(cs, x0=poses[3]).energy)
+
+
+def test_clicks_without_a_sigma_are_searched_at_the_persons_misfit(ch, prior, poses):
+    # core.solve.click_sigma: a cold solve of clicks that have no sigma of their own ranks
+    # its minima with them at the misfit (a multiple of the lowest minimum's residuals,
+    # between 4 px and 3% of the person), then pulls its answer onto them; clicks with a
+    # sigma of their own (the user's 2 px) are searched as before
+    rng = np.random.default_rng(4)
+    auto, y = points2d(ch, poses[2], cam(), sigma=None)
+    for c in auto:  # a body that is not the character: every click 6 px off
+        auto.update(c.id, target=tuple(np.asarray(c.target) + rng.normal(0, 6.0, 2)))
+    own = auto.copy()
+    for c in own:
+        own.update(c.id, sigma=2.0)
+    solver = Solver(ch, prior, SolveOptions(candidates=4))
+    for n in (1, 3):
+        ra, ro = solver.solve(auto, hypotheses=n), solver.solve(own, hypotheses=n)
+        assert ro.search_sigma_px is None and "search_sigma_px" not in ro.to_dict()
+        size = np.ptp(np.array([c.target for c in auto]), axis=0).max()
+        s = ra.search_sigma_px["photo"]
+        assert 4.0 <= s <= 0.03 * size + 1e-9 and ra.to_dict()["search_sigma_px"] == {"photo": s}
+        # the answer is pulled onto the clicks (at their own 2 px) from the minimum
+        pts, T = K.compile_points(ch, list(PHOTO_JOINTS)), np.array([c.target for c in auto])
+        off = [
+            float(
+                np.median(np.linalg.norm(cam().project(K.point_positions(ch, x, pts)) - T, axis=1))
+            )
+            for x in (ra.x, ra.minimum.x)
+        ]
+        assert ra.start == "consensus" and ra.minimum.search_sigma_px == ra.search_sigma_px
+        assert off[0] < off[1] and off[0] < 8.0
+        assert ra.energy == pytest.approx(solver.energy(auto, ra.x)[0])  # scored on the set
+        if n > 1:  # the alternatives refined onto the clicks too
+            assert len(ra.hypotheses) >= 2 and ra.hypotheses[1].search_sigma_px is None

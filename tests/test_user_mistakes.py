@@ -53,7 +53,7 @@ def test_zero_sigma_is_an_error_and_a_missing_one_the_default(ch, tmp_path, caps
     assert "constraints[2]" in err and "field 'sigma'" in err and "positive" in err
     del d["constraints"][2]["sigma"]
     cs = ConstraintSet.from_dict(d, ch)
-    assert list(cs)[2].sigma == DEFAULT_SIGMA["point2d"]
+    assert list(cs)[2].default_sigma and list(cs)[2].sigma_value == DEFAULT_SIGMA["point2d"]
     with pytest.raises(ConstraintError, match="field 'sigma'"):
         ConstraintSet(ch).add(Fixed(point="head", target=(0, 1.6, 0), sigma=0.0))
 

@@ -37,8 +37,8 @@ from core.geometry.camera import PinholeCamera
 from core.geometry.metrics import mpjpe
 from core.geometry.rotations import matrix_to_rotvec, rotvec_to_matrix
 from core.solve import sketch as sk
+from core.solve.click_sigma import search_energy
 from core.solve.constraints import (
-    DEFAULT_SIGMA,
     Constraint,
     ConstraintSet,
     Distance2D,
@@ -450,7 +450,7 @@ class Posing:
             # it becomes the user's click, on the landmark the user sees (a detector's
             # point may sit a few cm off it: core.photo.detect.MAPPING)
             point = name if name in LANDMARKS else self.cset[cid].point
-            self.cset.update(cid, source=None, sigma=DEFAULT_SIGMA["point2d"], point=point)
+            self.cset.update(cid, source=None, sigma=None, point=point)
             self._touched()
             self.changed.emit("constraints")
         self._drag = (name, cid)
@@ -883,10 +883,10 @@ class Posing:
         here, terms = self.solver.energy(self.cset, self.x)
         best = hyps[0]
         gain = ADOPT_RELATIVE_GAIN * max(1.0, abs(here))
-        # a consensus first answer (SolveOptions.consensus_temperature) sits a little
-        # above the minimum it comes from and is closer to the truth than it: it replaces
-        # the pose on screen unless that one is clearly lower than its minimum
-        better = best.minimum_energy <= here + gain if best.minimum else best.energy < here - gain
+        # a consensus (SolveOptions.consensus_temperature) is a little above its minimum and closer
+        # to the truth: it replaces the pose on screen unless that is clearly lower (search energy)
+        ranked = search_energy(self.solver, self.cset, self.x, best) if best.minimum else here
+        better = best.minimum_energy <= ranked + gain if best.minimum else best.energy < here - gain
         if request.adopt and better:
             self._adopt(replace(best, hypotheses=[]))
             self._anchor = best.anchor

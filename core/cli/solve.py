@@ -177,7 +177,7 @@ def register(commands, bench) -> None:
     g.add_argument(
         "--click-sigma",
         type=positive_float,
-        help="the clicks' sigma, px (default: the window's, 2)",
+        help="the clicks' sigma, px (default: none of their own, as the window's clicks)",
     )
     g.add_argument(
         "--fit-proportions",
@@ -188,6 +188,13 @@ def register(commands, bench) -> None:
     )
     g.add_argument(
         "--click-loss", choices=["l2", "cauchy", "geman-mcclure"], help="the clicks' loss"
+    )
+    g.add_argument(
+        "--search-sigma",
+        choices=["misfit", "fixed"],
+        default="misfit",
+        help="misfit: clicks without a sigma searched at the person's misfit (default); "
+        "fixed: at 4 px, each minimum refined at the clicks' own sigma (before issue 28)",
     )
     g.add_argument("--loss-scale", type=positive_float, help="robust loss scale, sigmas (3)")
     g.add_argument("--upright", action="store_true", help="the upright prior on the root")
@@ -420,7 +427,7 @@ def _annotate(out: dict, ch, cset, res) -> None:
                     "target": [float(v) for v in c.target],
                     "solved": [float(v) for v in uv],
                     "residual_px": float(np.linalg.norm(uv - np.asarray(c.target, float))),
-                    "sigma": float(c.sigma),
+                    "sigma": c.sigma_value,
                 }
             )
 
@@ -653,9 +660,13 @@ def _honest_variant(cfg, args: argparse.Namespace):
     if getattr(args, "loss_scale", None) is not None:
         h = replace(h, loss_scale=args.loss_scale)
     h = replace(h, camera=getattr(args, "solver_camera", "default"))
+    from core.evaluation.evaluate import FIXED_SEARCH_SIGMA
+
+    fixed = getattr(args, "search_sigma", "misfit") == "fixed"
     return replace(
         cfg,
         honest=h,
+        solver=dict(FIXED_SEARCH_SIGMA) if fixed else {},
         mismatch=bool(getattr(args, "mismatch", True)),
         photo_hypotheses=getattr(args, "photo_hypotheses", 3),
         upright=UprightPrior() if getattr(args, "upright", False) else None,

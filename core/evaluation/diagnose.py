@@ -2,15 +2,20 @@
 
 For each photo case (:mod:`core.evaluation.photo`, :mod:`core.evaluation.mismatch`):
 
-* **the truth**: the character's best pose of the true joints (the floor's fit,
-  :func:`core.evaluation.photo.floor_fit`), placed in the solver's camera (its root fitted
-  to the clicks with the joints held): its energy on the clicks, its distance to them
-  (px), its error (the floor, cm);
+* **the truth**: the character's most natural pose of the true joints (fitted to them in
+  3D under the prior, :func:`core.evaluation.photo.floor_fit`), placed in the solver's
+  camera (its root fitted to the clicks with the joints held): its energy, its distance
+  to the clicks (px), its error (cm), beside the floor (the same fit without the prior);
 * **the warm-from-truth minimum**: the solve started there (as a drag would, no search):
   the minimum of the energy nearest the truth, its energy and error;
 * **the chosen minimum**: the thorough search's lowest-energy minimum (``posetrace solve``'s:
   what its first answer, the consensus, is pulled from), its energy and error, and the
   first answer's error.
+
+Energies are those the search ranks its minima by: with clicks that have no sigma of
+their own, at the search's sigmas (:mod:`core.solve.click_sigma`,
+:attr:`core.solve.solver.SolveResult.search_sigma_px`), else at the clicks' own; the warm
+solve minimises the same energy.
 
 When the chosen minimum is another minimum than the warm one (their joints more than
 :attr:`core.solve.solver.SolveOptions.distinct_mpjpe` apart on average) and its energy is at
@@ -30,6 +35,7 @@ import numpy as np
 from core.body import kinematics as K
 from core.body.skeleton import LABELLED_JOINTS, MOCAP_PHOTO_POINTS, Character
 from core.evaluation.photo import DEFAULT, HonestConfig, PhotoCase, clicks, floor_fit, score_cm
+from core.solve.click_sigma import loosened
 from core.solve.constraints import ConstraintSet, Point2D
 from core.solve.solver import SolveOptions, Solver
 
@@ -114,15 +120,22 @@ def diagnose_case(
     """One case's row (module doc). ``solver``: the thorough search's."""
     names = LABELLED_JOINTS if cfg.clicks == "labelled" else MOCAP_PHOTO_POINTS
     cs = clicks(ch, case, cfg, prior_weight)
-    xf, _, floor = floor_fit(ch, case)
-    xt, rp_t = placed(ch, case, xf, names, case.clicks)
-    e_t, _ = solver.energy(cs, xt)
-    warm = solver.solve(cs, x0=xt)
     t0 = time.perf_counter()
     res = solver.solve(cs, hypotheses=hypotheses)
     ms = (time.perf_counter() - t0) * 1e3
     first = (res.hypotheses or [res])[0]
     chosen = first.lowest
+    # the energy the search ranked its minima by (the clicks at its sigmas, when it
+    # took them so: core.solve.click_sigma); the truth and the warm solve in it too
+    floors = chosen.search_sigma_px
+    ranked = cs
+    if floors:
+        ranked = loosened(cs, solver.options.search_sigma_px, floors) or cs
+    floor = floor_fit(ch, case)[2]
+    xf, _, e_f = floor_fit(ch, case, prior=solver.prior)
+    xt, rp_t = placed(ch, case, xf, names, case.clicks)
+    e_t, _ = solver.energy(ranked, xt)
+    warm = solver.solve(ranked, x0=xt)
 
     def reproj(r) -> float:
         fig = r.character(ch)
@@ -136,7 +149,8 @@ def diagnose_case(
         "truth": {
             "energy": round(e_t, 2),
             "reprojection_px": round(rp_t, 2),
-            "error_cm": round(floor, 3),
+            "error_cm": round(e_f, 3),
+            "floor_cm": round(floor, 3),
         },
         "warm": {
             "energy": round(warm.energy, 2),
@@ -149,6 +163,7 @@ def diagnose_case(
             "reprojection_px": reproj(chosen),
         },
         "first_cm": round(score_cm(first.character(ch), first.x, case), 3),
+        "search_sigma_px": None if not floors else round(max(floors.values()), 2),
         "search_ms": round(ms, 1),
         "chosen_at_or_below_warm": bool(below),
         "same_minimum": bool(same),
@@ -175,6 +190,7 @@ def summary(rows: Sequence[dict]) -> dict:
         "same_minimum": share("same_minimum"),
         "search_missed": share("search_missed"),
         "truth_error_cm": mean("truth", "error_cm"),
+        "floor_cm": mean("truth", "floor_cm"),
         "truth_reprojection_px": mean("truth", "reprojection_px"),
         "truth_energy_median": mean("truth", "energy", f=np.median),
         "warm_error_cm": mean("warm", "error_cm"),
@@ -182,6 +198,11 @@ def summary(rows: Sequence[dict]) -> dict:
         "chosen_error_cm": mean("chosen", "error_cm"),
         "chosen_energy_median": mean("chosen", "energy", f=np.median),
         "first_cm": mean("first_cm"),
+        "search_sigma_px_median": (
+            round(float(np.median(sig)), 2)
+            if (sig := [r["search_sigma_px"] for r in rows if r["search_sigma_px"]])
+            else None
+        ),
     }
 
 
@@ -212,16 +233,17 @@ def diagnose(
 def table(d: dict) -> str:
     """A diagnosis as a markdown table (one row per pose) and its summary line."""
     lines = [
-        "| pose | subject | truth E | truth px | floor cm | warm E | warm cm | chosen E | "
-        "chosen cm | first cm | chosen E <= warm E | same minimum |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| pose | subject | truth E | truth px | truth cm | warm E | warm cm | chosen E | "
+        "chosen cm | first cm | search sigma px | chosen E <= warm E | same minimum |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for i, r in enumerate(d["poses"]):
         t, w, c = r["truth"], r["warm"], r["chosen"]
         lines.append(
             f"| {i} | {r['subject']} | {t['energy']} | {t['reprojection_px']} | {t['error_cm']} "
             f"| {w['energy']} | {w['error_cm']} | {c['energy']} | {c['error_cm']} | "
-            f"{r['first_cm']} | {'yes' if r['chosen_at_or_below_warm'] else 'no'} | "
+            f"{r['first_cm']} | {r['search_sigma_px'] or ''} | "
+            f"{'yes' if r['chosen_at_or_below_warm'] else 'no'} | "
             f"{'yes' if r['same_minimum'] else 'no'} |"
         )
     s = d["summary"]
@@ -230,7 +252,8 @@ def table(d: dict) -> str:
         f"{s['n']} poses: the chosen minimum at or below the warm-from-truth one in "
         f"{s['chosen_at_or_below_warm']:.0%} (another minimum: {s['prefers_other']:.0%}, the "
         f"same: {s['same_minimum']:.0%}); the search missed a lower minimum in "
-        f"{s['search_missed']:.0%}. Errors: floor {s['truth_error_cm']}, warm "
+        f"{s['search_missed']:.0%}. Errors: floor {s['floor_cm']}, truth (its natural pose) "
+        f"{s['truth_error_cm']}, warm "
         f"{s['warm_error_cm']}, chosen {s['chosen_error_cm']}, first {s['first_cm']} cm."
     )
     return "\n".join(lines)

@@ -100,6 +100,9 @@ class EvalConfig:
     thorough_starts: int = 10
     #: also the mismatch case (``"photo_mismatch"``, :mod:`core.evaluation.mismatch`)
     mismatch: bool = True
+    #: SolveOptions fields set in every solve of the photo cases (a measured variant:
+    #: e.g. :data:`FIXED_SEARCH_SIGMA`, the search's sigmas before issue 28)
+    solver: dict = field(default_factory=dict)
     mismatch_model: MismatchConfig = field(default_factory=MismatchConfig)
     validation: bool = False  # evaluate on VALIDATION_SUBJECTS (see the module doc)
     #: fit the MFA on the training poses and their left/right mirror images (a
@@ -259,15 +262,28 @@ def _start_poses(cfg: EvalConfig, ch: Character, mfa) -> list[np.ndarray]:
     return [np.concatenate([np.zeros(6), m[:D]]) for m in mfa.means_]
 
 
+#: The search's sigmas before issue 28 (``posetrace eval --search-sigma fixed``): every
+#: click searched at 4 px at least, each minimum refined at the clicks' own sigmas and
+#: ranked there (docs/evaluation.md, "The search at the person's misfit").
+FIXED_SEARCH_SIGMA: dict = {
+    "search_sigma_share": None,
+    "search_sigma_misfit": None,
+    "search_answer": "refine",
+}
+
+
 def thorough_options(cfg: EvalConfig) -> SolveOptions:
     """``posetrace solve``'s search (its own options: 10 cold starts, the solver's
     iteration cap), as the user gets it; the eval's time cap."""
-    return SolveOptions(max_seconds=max(cfg.max_seconds, 10.0), candidates=cfg.thorough_starts)
+    return SolveOptions(
+        max_seconds=max(cfg.max_seconds, 10.0), candidates=cfg.thorough_starts, **cfg.solver
+    )
 
 
 def _options(cfg: EvalConfig, starts: int | None = None) -> SolveOptions:
     n = cfg.starts if starts is None else starts
     return SolveOptions(
+        **cfg.solver,
         max_seconds=cfg.max_seconds,
         max_iterations=cfg.max_iterations,
         candidates=n,
@@ -564,6 +580,7 @@ def honest_photo(
         **{k: v for k, v in cfg.honest.__dict__.items()},
         "upright": cfg.upright is not None,
         "ground": cfg.ground is not None,
+        "solver": dict(cfg.solver),
     }
     if kind == "mismatch":
         out["photo_config"]["mismatch"] = {
@@ -677,6 +694,7 @@ def run(
         "max_seconds": cfg.max_seconds,
         "split": cfg.split,
         "seed": cfg.seed,
+        "solver": dict(cfg.solver),
         "joints": [j.name for j in ch.joints],
     }
     if test_poses is not None:
@@ -728,6 +746,7 @@ def run_diagnose(
         f"{'on' if solve_cfg.fit_proportions else 'off'}",
         "click_sigma_px": cfg.honest.sigma_px,
         "click_loss": cfg.honest.loss,
+        "solver": dict(cfg.solver),
     }
     return out
 

@@ -19,7 +19,8 @@ an iteration cap. Here (``"photo"``), for each held-out test pose:
 * **no camera**: the solver gets the default camera of the photo's size
   (:func:`core.annotate.posing.default_camera`, focal = image diagonal, level, in front), so
   neither the focal length nor the camera's orientation or place;
-* **the app's click sigma** (2 px, :data:`core.solve.constraints.DEFAULT_SIGMA`), and the
+* **the app's clicks** (no sigma of their own: 2 px for the answer,
+  :data:`core.solve.constraints.DEFAULT_SIGMA`, the search's for the search), and the
   figure as the user gets it: the standard adult in the window (``"photo"``), the adult
   with Fit proportions in ``posetrace solve``'s thorough search (``"photo_hypotheses"``).
 
@@ -44,7 +45,7 @@ from core.body import kinematics as K
 from core.body.skeleton import LABELLED_JOINTS, MOCAP_PHOTO_POINTS, Character
 from core.geometry.alignment import similarity_aligned
 from core.geometry.camera import PinholeCamera, look_at
-from core.solve.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D, Point3D
+from core.solve.constraints import ConstraintSet, Point2D, Point3D
 from core.solve.solver import SolveOptions, Solver
 
 #: Left/right partners among the clicked points (index pairs into LABELLED_JOINTS).
@@ -59,7 +60,10 @@ LR_PAIRS: tuple[tuple[int, int], ...] = tuple(
 class HonestConfig:
     click_noise_px: float = 3.0  # Gaussian, per axis
     swap_prob: float = 0.02  # per left/right pair
-    sigma_px: float = DEFAULT_SIGMA["point2d"]  # what the solver is told (the app's)
+    #: the clicks' sigma (px) the solver is told; None: none, the product's default (the
+    #: window's clicks: 2 px for the answer, the search's own for the search,
+    #: core.solve.click_sigma)
+    sigma_px: float | None = None
     loss: str = "l2"  # the clicks' loss (core.solve.constraints.LOSSES)
     loss_scale: float = 3.0  # in sigmas
     fov_deg: tuple[float, float] = (31.0, 71.0)  # diagonal field of view of the true camera
@@ -172,13 +176,14 @@ def clicks(
 
         cs.set_proportions(Proportions.from_preset("adult", fit=True))
     names = LABELLED_JOINTS if cfg.clicks == "labelled" else MOCAP_PHOTO_POINTS
+    sigma = cfg.sigma_px
     for n, t in zip(names, case.clicks, strict=True):
         cs.add(
             Point2D(
                 point=n,
                 target=t,
                 camera="photo",
-                sigma=cfg.sigma_px,
+                sigma=sigma,
                 loss=cfg.loss,
                 loss_scale=cfg.loss_scale,
             )
@@ -203,11 +208,14 @@ def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False)
 
 
 def floor_fit(
-    ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False
+    ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False, prior=None
 ) -> tuple[np.ndarray, Character, float]:
     """:func:`floor_cm`'s pose, its figure (``ch`` unless ``fit``) and its error (cm):
-    the character's best pose of the case's truth (in the truth's place, up to scale)."""
-    solver = Solver(ch, None, SolveOptions(max_iterations=300, max_seconds=5.0))
+    the character's best pose of the case's truth (in the truth's place, up to scale).
+    ``prior``: the fit under that prior too (weight 1): the most natural pose of the
+    truth, where the fit alone leaves the joints the 14 points do not hold (a twist, a
+    foot) wherever its iterations took them."""
+    solver = Solver(ch, prior, SolveOptions(max_iterations=300, max_seconds=5.0))
     x, body = case.x.copy(), ch
     for _ in range(rounds):
         pts = K.compile_points(body, list(MOCAP_PHOTO_POINTS))

@@ -50,7 +50,10 @@ READ_VERSIONS = (1, 2)
 #: orientation (1 - cos). Chosen so that a satisfied constraint dominates the prior
 #: (see ``posetrace eval`` for how they were picked). A click's 2 px: 4 px is 1.15 cm
 #: better on the honest photo case (docs/evaluation.md) but leaves the window's figure
-#: visibly off the clicks on real photos, so the window keeps 2 px.
+#: visibly off the clicks on real photos, so the window keeps 2 px. A 2D point given no
+#: sigma keeps ``None`` ("the default", :attr:`Constraint.default_sigma`): the answer
+#: meets it at these 2 px, while a cold solve's search takes it as uncertain as a real
+#: body's mismatch with the character (:mod:`core.solve.click_sigma`).
 DEFAULT_SIGMA = {
     "point2d": 2.0,
     "point3d": 0.01,
@@ -193,6 +196,9 @@ class Constraint:
     kind: ClassVar[str] = ""
     screen: ClassVar[bool] = False  # needs a camera
     point_fields: ClassVar[tuple[str, ...]] = ()
+    #: a sigma left unset stays None (the solve decides, see DEFAULT_SIGMA); else it
+    #: becomes the type's DEFAULT_SIGMA
+    keeps_default: ClassVar[bool] = False
 
     sigma: float | None = None  # None: DEFAULT_SIGMA of the type
     id: str = ""
@@ -203,8 +209,18 @@ class Constraint:
     def __post_init__(self) -> None:
         if not self.id:
             self.id = _new_id(self.kind)
-        if self.sigma is None:
+        if self.sigma is None and not self.keeps_default:
             self.sigma = DEFAULT_SIGMA[self.kind]
+
+    @property
+    def default_sigma(self) -> bool:
+        """No sigma was given: the type's default (:data:`DEFAULT_SIGMA`) applies."""
+        return self.sigma is None
+
+    @property
+    def sigma_value(self) -> float:
+        """The sigma in the constraint's unit: its own, or the type's default."""
+        return DEFAULT_SIGMA[self.kind] if self.sigma is None else float(self.sigma)
 
     @property
     def label(self) -> str:
@@ -224,13 +240,15 @@ class Constraint:
             )
         if self.source is not None and not isinstance(self.source, str):
             raise ConstraintError(f"{where}: field 'source': expected a sketch id or null")
-        sigma = _positive(self.sigma, f"{where}: field 'sigma'")
-        if sigma < min_sigma(self.kind):
-            raise ConstraintError(
-                f"{where}: field 'sigma': {sigma:g} is below the minimum {min_sigma(self.kind):g} "
-                f"for {self.kind} (a tighter sigma makes the solve numerically singular)"
-            )
-        self.sigma = sigma
+        if self.sigma is not None or not self.keeps_default:
+            sigma = _positive(self.sigma, f"{where}: field 'sigma'")
+            if sigma < min_sigma(self.kind):
+                raise ConstraintError(
+                    f"{where}: field 'sigma': {sigma:g} is below the minimum "
+                    f"{min_sigma(self.kind):g} for {self.kind} (a tighter sigma makes the "
+                    "solve numerically singular)"
+                )
+            self.sigma = sigma
         for f in self.point_fields:
             resolve_point(ch, getattr(self, f), f"{where}: field '{self._json_field(f)}'")
         if self.screen:
@@ -249,7 +267,9 @@ class Constraint:
         return f
 
     def to_dict(self) -> dict:
-        d: dict[str, Any] = {"type": self.kind, "id": self.id, "sigma": self.sigma}
+        d: dict[str, Any] = {"type": self.kind, "id": self.id}
+        if self.sigma is not None:  # (absent: the default, DEFAULT_SIGMA)
+            d["sigma"] = self.sigma
         if not self.enabled:
             d["enabled"] = False
         if self.source is not None:
@@ -279,6 +299,7 @@ class Point2D(Constraint):
     kind: ClassVar[str] = "point2d"
     screen: ClassVar[bool] = True
     point_fields: ClassVar[tuple[str, ...]] = ("point",)
+    keeps_default: ClassVar[bool] = True  # a click without a sigma: see DEFAULT_SIGMA
     point: Any = "pelvis"
     target: Any = (0.0, 0.0)
     loss: str = "l2"  # see LOSSES

@@ -220,7 +220,7 @@ def sketch_name(rec: dict) -> str:
 def sigma_in_units(c: Constraint) -> float:
     """A constraint's sigma in the unit its residual is shown in: px, cm, or for a
     direction the angle whose ``1 - cos`` is the sigma (0.002 -> 3.6 degrees)."""
-    s = float(c.sigma)
+    s = c.sigma_value
     if UNITS.get(c.kind) == "cm":
         return 100.0 * s
     if UNITS.get(c.kind) == "°":
@@ -331,7 +331,7 @@ class Feedback:
             value, ratio = _measure(c, P, uv, self._index[c.id])
             if value is None:  # a kind this module does not know: the solver's view
                 ratio = _solver_ratio(self.ch, c, cset, x)
-                value = ratio * float(c.sigma)
+                value = ratio * c.sigma_value
             out.append(
                 Residual(
                     c.id,
@@ -355,7 +355,7 @@ def _is_sketch(cset: ConstraintSet, source: str | None) -> bool:
 def _measure(c: Constraint, P: np.ndarray, uv, idx) -> tuple[float | None, float]:
     """(value in the user's unit, |residual| / sigma); P: the body points in 3D, uv:
     their pixels in the constraint's camera."""
-    s = float(c.sigma)
+    s = c.sigma_value
     if isinstance(c, Point2D):
         t = c.target
         d = math.hypot(uv[idx[0], 0] - t[0], uv[idx[0], 1] - t[1])

@@ -61,8 +61,8 @@ from core.geometry.camera import MIN_DEPTH, PinholeCamera
 from core.limits import MAX_COORDINATE
 from core.prior.features import features_and_jacobian, layout_for
 from core.solve import _kernels as _SK
+from core.solve import click_sigma as CS
 from core.solve.constraints import (
-    DETECT_SOURCE,
     Constraint,
     ConstraintSet,
     Direction3D,
@@ -426,7 +426,7 @@ class Problem:
                 continue
             if c.id not in derived:
                 c.validate(ch, cameras)
-            w = 1.0 / c.sigma
+            w = 1.0 / c.sigma_value
             cam = cameras.get(c.camera) if c.screen else None
             if isinstance(c, Point2D):
                 groups.setdefault(("p2", c.camera), []).append(
@@ -644,6 +644,12 @@ class SolveOptions:
     #: 4 px it ranks them by the pose. Chosen on the validation subjects' honest photo
     #: case, docs/evaluation.md
     search_sigma_px: float | None = 4.0
+    #: clicks without a sigma of their own: searched at the person's misfit, ranked there,
+    #: the answer pulled onto them (:mod:`core.solve.click_sigma`; None: not, "refine")
+    search_sigma_share: float | None = 0.01  # first: this share of the person's size
+    search_sigma_misfit: float | None = 2.4  # then: this x the lowest minimum's residuals
+    search_sigma_share_max: float = 0.03  # at most this share of the person's size
+    search_answer: str = "pull"
     #: a search for several hypotheses answers first with their consensus: the
     #: lowest-energy minimum pulled (3D points on every joint, ``consensus_sigma_m``)
     #: towards the mean of the hypotheses' joints, each weighted by exp(-(E - E_min) /
@@ -687,6 +693,9 @@ class SolveResult:
     #: keeps the pull starts where it is (the window's drags and turns: ``Posing``), while one
     #: without it settles at the nearest minimum of the set's energy
     anchor: tuple[np.ndarray, float] | None = None
+    #: per camera, the sigma (px) of the clicks without one of their own in the energy
+    #: the search ranked by (:mod:`core.solve.click_sigma`); None: their own
+    search_sigma_px: dict[str, float] | None = None
 
     @property
     def lowest(self) -> SolveResult:
@@ -716,6 +725,8 @@ class SolveResult:
         }
         if self.minimum is not None:
             d["minimum_energy"] = self.minimum.energy
+        if self.search_sigma_px is not None:
+            d["search_sigma_px"] = dict(self.search_sigma_px)
         if self.proportions is not None:
             d["proportions"] = self.proportions.to_dict()
         if self.warnings:
@@ -727,27 +738,6 @@ class SolveResult:
         if self.hypotheses:
             d["hypotheses"] = [h.to_dict(ch) for h in self.hypotheses]
         return d
-
-
-def _loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | None:
-    """A copy of ``cset`` whose enabled 2D points have sigma >= ``sigma_px``; None when
-    no point is tighter (or no floor is set). A detector's points keep theirs: their
-    sigmas already come from its confidence, and raising them moved the solved pose
-    2 px further from the labels on the shared photos (14.2 -> 16.2 px,
-    ``posetrace eval --detect``)."""
-    if not sigma_px:
-        return None
-    tight = [
-        c.id
-        for c in cset.enabled()
-        if c.kind == "point2d" and c.sigma < sigma_px and c.source != DETECT_SOURCE
-    ]
-    if not tight:
-        return None
-    loose = cset.copy()
-    for cid in tight:
-        loose.update(cid, sigma=float(sigma_px))
-    return loose
 
 
 def _the_photo_camera(cset: ConstraintSet) -> PinholeCamera | None:
@@ -1061,19 +1051,21 @@ class Solver:
         outer = self._deadline is None
         loose = None
         if outer and x0 is None:  # a cold solve
-            loose = _loosened(cset, self.options.search_sigma_px)
+            loose = CS.search_set(cset, self.options)
         if outer:  # not called from inside another solve: this one's cap starts now
             # (less the last 2%: what follows the search, the result's energies and
             # the choice of distinct hypotheses, takes at most that)
             self._deadline = time.perf_counter() + 0.98 * self.options.max_seconds
             self._notes = []
         try:
-            if loose is not None:
+            if loose is not None and CS.pulled(cset, self.options):
+                res = CS.misfit_search(self, cset, loose, hypotheses, starts)
+            elif loose is not None:
                 res = self._search_loose(cset, loose, hypotheses, starts)
             else:
                 res = self._solve_fit(cset, x0, hypotheses, starts)
-            if outer and x0 is None and hypotheses > 1:
-                res = self._consensus(cset, res)
+            if outer and x0 is None and (hypotheses > 1 or res.search_sigma_px):
+                res = CS.alternatives_on(self, cset, self._consensus(cset, res))
         finally:
             if outer:
                 self._deadline = None
@@ -1121,9 +1113,9 @@ class Solver:
         size; with :attr:`SolveOptions.consensus_depth_only`, the mean's depth on the
         minimum's ray), then scored on ``cset`` itself. ``res`` as it is with fewer than
         two hypotheses, no temperature, or past the time cap."""
-        temperature, hyps = self.options.consensus_temperature, res.hypotheses
-        t0 = time.perf_counter()
-        if not temperature or len(hyps) < 2 or self._late(t0):
+        temperature, hyps = self.options.consensus_temperature, res.hypotheses or [res]
+        t0 = time.perf_counter()  # (one minimum of a misfit search is pulled onto the clicks)
+        if not temperature or len(hyps) < 2 - bool(res.search_sigma_px) or self._late(t0):
             return res
         first = hyps[0]
         P = [K.joint_positions(h.character(self.ch), h.x) for h in hyps]
@@ -1164,10 +1156,11 @@ class Solver:
             minimum=replace(first, hypotheses=[]),
             warnings=[],
             anchor=(mean.copy(), self.options.consensus_sigma_m),
+            search_sigma_px=first.search_sigma_px,
         )
         return replace(
             c,
-            hypotheses=[c, *hyps[1:]],
+            hypotheses=[c, *hyps[1:]] if res.hypotheses else [],
             time_limited=res.time_limited or r.reason == "time limit",
             seconds=res.seconds + time.perf_counter() - t0,
         )
