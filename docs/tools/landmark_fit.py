@@ -68,7 +68,13 @@ def _summary(v: list[float]) -> dict:
 
 
 def annotation_ratios(records: Sequence[dict]) -> dict:
-    """The scale-free 2D ratios of the module doc, over the labelled people."""
+    """The scale-free 2D ratios of the module doc, over the labelled people: median,
+    its standard error and count of each."""
+    return {k: _summary(v) for k, v in ratio_values(records).items()}
+
+
+def ratio_values(records: Sequence[dict]) -> dict[str, list[float]]:
+    """Every labelled person's value of each ratio of :func:`annotation_ratios`."""
     crown, neck, width, thigh = [], [], [], []
     for r in records:
         ls, rs = _pt(r, "left_shoulder"), _pt(r, "right_shoulder")
@@ -105,10 +111,10 @@ def annotation_ratios(records: Sequence[dict]) -> dict:
         if legs:
             thigh.append(float(np.mean(legs)))
     return {
-        "crown_over_torso": _summary(crown),
-        "upper_neck_over_crown": _summary(neck),
-        "hip_width_over_shoulder_width": _summary(width),
-        "thigh_over_torso": _summary(thigh),
+        "crown_over_torso": crown,
+        "upper_neck_over_crown": neck,
+        "hip_width_over_shoulder_width": width,
+        "thigh_over_torso": thigh,
     }
 
 
