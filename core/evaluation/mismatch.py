@@ -12,7 +12,8 @@ character the way real people do, drawn per photo (each photo a person of their 
   upper neck, shoulders, elbows, wrists, hips, knees, ankles) displaced, fixed to the
   segment it belongs to (the shoulder to the clavicle, the knee to the thigh, ...), so
   it moves with the body; left and right mirror images to ``lr_correlation`` (CMU's
-  clavicle and pelvis directions correlate 0.9-1.0 between the sides across subjects).
+  clavicle and pelvis directions correlate 0.84 and 0.89 between the sides across the
+  25 subjects' ASF files).
   The girdles' centres (shoulders, hips) vary most: across the CMU subjects' ASF files the
   clavicle's direction varies 7-8 degrees (2.5 cm at the shoulder), the pelvis' 5 (1.2 cm
   at the hip), while every limb bone has one direction. Sized so that, with the
@@ -143,7 +144,7 @@ class MismatchConfig:
     )
     system_scale: float = 1.6  # tuned: the floor 3.2 cm of real frames (module doc)
     #: the arm elevation (degrees) at which the person's girdle is the character's: the
-    #: arms' median in the pose database (27 degrees), so the landmarks measured on
+    #: arms' median in the pose database (27-32 degrees), so the landmarks measured on
     #: photos of people against the rigid character keep their median places
     girdle_rest_deg: float = 30.0
     girdle_elevation: float = 0.1  # clavicle elevation per degree of arm elevation
