@@ -115,11 +115,21 @@ def test_run_reports_every_method_and_protocol(ch, tmp_path, monkeypatch):
     assert res["mfa_ik_ratio_full"] == pytest.approx(
         res["table1"]["full"]["MFA"] / res["table1"]["full"]["IK"], abs=1e-3
     )
+    # the mismatch case: the same poses of a person who is not the character
+    mis = res["photo_mismatch"]
+    assert set(mis) == {"IK", "PPCA", "MFA"} and res["details"]["photo_mismatch"]["MFA"]["n"] == 3
+    assert res["photo_mismatch_floor_cm"] > res["photo_floor_cm"]
+    tp = res["photo_mismatch_true_pose"]
+    assert tp["floor_cm"] == res["photo_mismatch_floor_cm"] and tp["reprojection_px"] > 0
+    assert tp["reprojection_exact_px"] > res["photo_true_pose"]["reprojection_exact_px"]
+    assert {"first_cm", "best_of_3_cm"} <= set(res["photo_mismatch_hypotheses"])
+    assert res["photo_mismatch_config"]["mismatch"]["system_scale"] == 1.6
     md = E.markdown(res).splitlines()
-    assert md[0].startswith("| method |") and len(md) == 2 + 3 + 1 + 2 + 3 + 3 + 1
-    table1, honest = md[: 2 + 3], md[6:]
+    assert md[0].startswith("| method |") and len(md) == 2 + 3 + 1 + 2 + 3 + 3 + 1 + 6
+    table1, honest, cases = md[: 2 + 3], md[6:15], md[16:]
     assert all(row.count("|") == table1[0].count("|") for row in table1)
     assert all(row.count("|") == honest[0].count("|") for row in honest)
+    assert [row.split("|")[1].strip() for row in cases[2:]] == ["ideal", "honest", "mismatch"]
     # without skeletons only the ideal case runs; the fitted priors are cached: a second
     # run refits nothing and gives the same numbers
     again = E.run(cfg, ch, _database(ch))
@@ -195,7 +205,8 @@ def test_the_honest_case_variants_of_the_command_line():
     from core.errors import DatasetError
 
     base = E.EvalConfig()
-    assert base.honest.sigma_px == 2.0 and not base.honest.fit_proportions
+    # the window's clicks: no sigma of their own (the answer's 2 px, the search's misfit)
+    assert base.honest.sigma_px is None and not base.honest.fit_proportions
     assert base.honest.solve_fit_proportions and base.upright is None
     a = Namespace(
         click_sigma=6.0,
@@ -213,5 +224,11 @@ def test_the_honest_case_variants_of_the_command_line():
     assert not h.fit_proportions and not h.solve_fit_proportions
     assert cfg.upright is not None and cfg.ground is None and cfg.photo_hypotheses == 1
     assert E._scene(cfg, E._options(cfg)).upright is cfg.upright
+    assert cfg.solver == {} and _honest_variant(base, Namespace(mismatch=False)).mismatch is False
+    fixed = _honest_variant(base, Namespace(search_sigma="fixed"))
+    assert (
+        fixed.solver == E.FIXED_SEARCH_SIGMA and E.thorough_options(fixed).search_answer == "refine"
+    )
+    assert E._options(fixed).search_sigma_misfit is None and E._options(cfg).search_sigma_misfit
     with pytest.raises(DatasetError, match="--photo-hypotheses"):
         _honest_variant(base, Namespace(photo_hypotheses=0))

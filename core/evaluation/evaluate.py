@@ -817,7 +817,32 @@ def markdown(res: dict) -> str:
                 f"{n} {best} | | {hy.get('floor_cm', floor)} | | | "
                 f"{hy['median_ms']} | |"
             )
+    lines += cases_side_by_side(res)
     return "\n".join(lines)
+
+
+def cases_side_by_side(res: dict) -> list[str]:
+    """The ideal, honest and mismatch photo cases in one table (markdown lines): MFA's
+    3-start solve, ``posetrace solve``'s search (first, best of 3), the floor."""
+    out = ["", "| photo case | MFA 3-start cm | search first cm | search best of 3 cm | floor cm |",
+           "|---|---|---|---|---|"]  # fmt: skip
+    ideal = res.get("photo_ideal_hypotheses", {}).get("MFA", {})
+    rows = [
+        ("ideal", res.get("photo_ideal", {}).get("MFA"), ideal.get("first_mean_cm"),
+         ideal.get("best_of_n_mean_cm"), ""),
+    ]  # fmt: skip
+    for key, name in (("photo", "honest"), ("photo_mismatch", "mismatch")):
+        hy = res.get(f"{key}_hypotheses", {})
+        best = next((v for k, v in hy.items() if k.startswith("best_of_") and k.endswith("_cm")
+                     and "median" not in k), "")  # fmt: skip
+        rows.append(
+            (name, res.get(key, {}).get("MFA"), hy.get("first_cm"), best,
+             res.get(f"{key}_floor_cm", ""))
+        )  # fmt: skip
+    for name, *v in rows:
+        if any(x not in (None, "") for x in v):
+            out.append(f"| {name} | " + " | ".join("" if x is None else f"{x}" for x in v) + " |")
+    return out
 
 
 def dumps(res: dict) -> str:
