@@ -465,3 +465,9 @@ def test_clicks_without_a_sigma_are_searched_at_the_persons_misfit(ch, prior, po
         assert ra.energy == pytest.approx(solver.energy(auto, ra.x)[0])  # scored on the set
         if n > 1:  # the alternatives refined onto the clicks too
             assert len(ra.hypotheses) >= 2 and ra.hypotheses[1].search_sigma_px is None
+    # without the consensus (posetrace solve --lowest-energy) the lowest minimum alone is
+    # pulled onto the clicks, and the alternatives stay
+    low = Solver(ch, prior, SolveOptions(candidates=4, consensus_temperature=None))
+    r = low.solve(auto, hypotheses=3)
+    assert r.minimum is not None and len(r.hypotheses) >= 2
+    assert r.energy == pytest.approx(low.energy(auto, r.x)[0])

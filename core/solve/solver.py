@@ -1115,6 +1115,8 @@ class Solver:
         two hypotheses, no temperature, or past the time cap."""
         temperature, hyps = self.options.consensus_temperature, res.hypotheses or [res]
         t0 = time.perf_counter()  # (one minimum of a misfit search is pulled onto the clicks)
+        if res.search_sigma_px and not temperature:  # no consensus: the lowest minimum alone
+            hyps, temperature = hyps[:1], 1.0
         if not temperature or len(hyps) < 2 - bool(res.search_sigma_px) or self._late(t0):
             return res
         first = hyps[0]
@@ -1160,7 +1162,7 @@ class Solver:
         )
         return replace(
             c,
-            hypotheses=[c, *hyps[1:]] if res.hypotheses else [],
+            hypotheses=[c, *res.hypotheses[1:]] if res.hypotheses else [],
             time_limited=res.time_limited or r.reason == "time limit",
             seconds=res.seconds + time.perf_counter() - t0,
         )
