@@ -142,7 +142,7 @@ def diagnose_case(
         y = case.camera.project(K.point_positions(fig, r.x, K.compile_points(fig, list(names))))
         return round(float(np.linalg.norm(y - case.clicks, axis=1).mean()), 2)
 
-    below = chosen.energy <= warm.energy * (1 + ENERGY_RTOL) + 1e-9
+    below = chosen.energy <= warm.energy + ENERGY_RTOL * max(1.0, abs(warm.energy))
     same = _same_minimum(ch, chosen, warm, solver.options)
     return {
         "subject": case.subject,
