@@ -65,8 +65,8 @@ from core.body.skeleton import LANDMARKS, Character
 from core.errors import ConstraintError
 from core.geometry.camera import PinholeCamera
 from core.solve import sketch as sk
+from core.solve.click_sigma import search_energy
 from core.solve.constraints import (
-    DEFAULT_SIGMA,
     Constraint,
     ConstraintSet,
     Distance2D,
@@ -446,9 +446,7 @@ class Posing:
             # point may sit a few cm off it: core.photo.detect.MAPPING), and in use: an
             # unsure one Detect left off is what the user drags into place
             point = name if name in LANDMARKS else self.cset[cid].point
-            self.cset.update(
-                cid, source=None, sigma=DEFAULT_SIGMA["point2d"], point=point, enabled=True
-            )
+            self.cset.update(cid, source=None, sigma=None, point=point, enabled=True)
             edited = True
         elif not self.cset[cid].enabled:  # a click the user switched off, dragged again
             self.cset.update(cid, enabled=True)
@@ -913,7 +911,9 @@ class Posing:
         hyps = result.hypotheses or [result]
         here, terms = self.solver.energy(self.cset, self.x)
         best = hyps[0]
-        if request.adopt and replaces(best, here):
+        # a consensus is ranked against the pose on screen in the energy its search ranked by
+        ranked = search_energy(self.solver, self.cset, self.x, best) if best.minimum else here
+        if request.adopt and replaces(best, ranked if best.minimum else here):
             self._adopt(replace(best, hypotheses=[]))
             self._anchor = Anchor.of(best.anchor)
             here, terms = best.energy, best.energies

@@ -140,6 +140,19 @@ def register(commands, bench) -> None:
         help="with --foreign: at most N frames of each clip (default: all)",
     )
     p.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="per pose of the honest and the mismatch photo case: the truth's energy and "
+        "reprojection, the minimum warm from the truth, the search's chosen minimum "
+        "(core.evaluation.diagnose)",
+    )
+    p.add_argument(
+        "--mismatch",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also the mismatch photo case, a real body's clicks (default: on)",
+    )
+    p.add_argument(
         "--detect",
         action="store_true",
         help="automatic keypoints (BlazePose): real photos and mannequins (--photos, --n-test)",
@@ -209,7 +222,7 @@ def register(commands, bench) -> None:
     g.add_argument(
         "--click-sigma",
         type=positive_float,
-        help="the clicks' sigma, px (default: the window's, 2)",
+        help="the clicks' sigma, px (default: none of their own, as the window's clicks)",
     )
     g.add_argument(
         "--fit-proportions",
@@ -220,6 +233,13 @@ def register(commands, bench) -> None:
     )
     g.add_argument(
         "--click-loss", choices=["l2", "cauchy", "geman-mcclure"], help="the clicks' loss"
+    )
+    g.add_argument(
+        "--search-sigma",
+        choices=["misfit", "fixed"],
+        default="misfit",
+        help="misfit: clicks without a sigma searched at the person's misfit (default); "
+        "fixed: at 4 px, each minimum refined at the clicks' own sigma (before issue 28)",
     )
     g.add_argument("--loss-scale", type=positive_float, help="robust loss scale, sigmas (3)")
     g.add_argument("--upright", action="store_true", help="the upright prior on the root")
@@ -496,7 +516,7 @@ def _annotate(out: dict, ch, cset, res) -> None:
                     "target": [float(v) for v in c.target],
                     "solved": [float(v) for v in uv],
                     "residual_px": float(np.linalg.norm(uv - np.asarray(c.target, float))),
-                    "sigma": float(c.sigma),
+                    "sigma": c.sigma_value,
                 }
             )
 
@@ -693,6 +713,21 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
         cfg = replace(cfg, methods=tuple(dict.fromkeys(args.methods)))
     cfg = _honest_variant(cfg, args)
+    if args.diagnose:
+        from core.evaluation.diagnose import table
+        from core.evaluation.evaluate import run_diagnose
+
+        if test_poses is not None:
+            raise DatasetError("--diagnose works on --data's held-out subjects, not --test-data")
+        kinds = ("honest", "mismatch") if args.mismatch else ("honest",)
+        res = run_diagnose(cfg, ch, db, mfa, skeletons, kinds)
+        if args.json:
+            print(json.dumps(res))
+        else:
+            for key, d in res.items():
+                if key != "config":
+                    print(f"## {key}\n\n{table(d)}\n")
+        return 0
     res = run(cfg, ch, db, mfa, skeletons, test_poses=test_poses, test_subjects=test_subjects)
     if test_poses is not None:
         res["config"]["test_data"] = test_info
@@ -706,6 +741,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             "photo_ideal",
             "photo_floor_cm",
             "photo_hypotheses",
+            "photo_mismatch",
+            "photo_mismatch_floor_cm",
+            "photo_mismatch_true_pose",
+            "photo_mismatch_hypotheses",
             "mfa_ik_ratio_full",
             "nearest_training_pose_cm",
         )
@@ -734,9 +773,14 @@ def _honest_variant(cfg, args: argparse.Namespace):
     if getattr(args, "loss_scale", None) is not None:
         h = replace(h, loss_scale=args.loss_scale)
     h = replace(h, camera=getattr(args, "solver_camera", "default"))
+    from core.evaluation.evaluate import FIXED_SEARCH_SIGMA
+
+    fixed = getattr(args, "search_sigma", "misfit") == "fixed"
     return replace(
         cfg,
         honest=h,
+        solver=dict(FIXED_SEARCH_SIGMA) if fixed else {},
+        mismatch=bool(getattr(args, "mismatch", True)),
         photo_hypotheses=getattr(args, "photo_hypotheses", 3),
         upright=UprightPrior() if getattr(args, "upright", False) else None,
         ground=GroundPrior() if getattr(args, "ground", False) else None,

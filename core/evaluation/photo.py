@@ -19,7 +19,8 @@ an iteration cap. Here (``"photo"``), for each held-out test pose:
 * **no camera**: the solver gets the default camera of the photo's size
   (:func:`core.annotate.posing.default_camera`, focal = image diagonal, level, in front), so
   neither the focal length nor the camera's orientation or place;
-* **the app's click sigma** (2 px, :data:`core.solve.constraints.DEFAULT_SIGMA`), and the
+* **the app's clicks** (no sigma of their own: 2 px for the answer,
+  :data:`core.solve.constraints.DEFAULT_SIGMA`, the search's for the search), and the
   figure as the user gets it: the standard adult in the window (``"photo"``), the adult
   with Fit proportions in ``posetrace solve``'s thorough search (``"photo_hypotheses"``).
 
@@ -44,7 +45,7 @@ from core.body import kinematics as K
 from core.body.skeleton import LABELLED_JOINTS, MOCAP_PHOTO_POINTS, Character
 from core.geometry.alignment import similarity_aligned
 from core.geometry.camera import PinholeCamera, look_at
-from core.solve.constraints import DEFAULT_SIGMA, ConstraintSet, Point2D, Point3D
+from core.solve.constraints import ConstraintSet, Point2D, Point3D
 from core.solve.options import SolveOptions
 from core.solve.solver import Solver
 
@@ -60,7 +61,10 @@ LR_PAIRS: tuple[tuple[int, int], ...] = tuple(
 class HonestConfig:
     click_noise_px: float = 3.0  # Gaussian, per axis
     swap_prob: float = 0.02  # per left/right pair
-    sigma_px: float = DEFAULT_SIGMA["point2d"]  # what the solver is told (the app's)
+    #: the clicks' sigma (px) the solver is told; None: none, the product's default (the
+    #: window's clicks: 2 px for the answer, the search's own for the search,
+    #: core.solve.click_sigma)
+    sigma_px: float | None = None
     loss: str = "l2"  # the clicks' loss (core.solve.constraints.LOSSES)
     loss_scale: float = 3.0  # in sigmas
     fov_deg: tuple[float, float] = (31.0, 71.0)  # diagonal field of view of the true camera
@@ -173,13 +177,14 @@ def clicks(
 
         cs.set_proportions(Proportions.from_preset("adult", fit=True))
     names = LABELLED_JOINTS if cfg.clicks == "labelled" else MOCAP_PHOTO_POINTS
+    sigma = cfg.sigma_px
     for n, t in zip(names, case.clicks, strict=True):
         cs.add(
             Point2D(
                 point=n,
                 target=t,
                 camera="photo",
-                sigma=cfg.sigma_px,
+                sigma=sigma,
                 loss=cfg.loss,
                 loss_scale=cfg.loss_scale,
             )
@@ -200,7 +205,18 @@ def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False)
     (the truth, similarity-aligned to the model's points, as 3D targets; IK from the
     true pose inside the joint limits; a few rounds of align-and-fit). ``fit``: the
     proportions fitted too (adult preset, its prior)."""
-    solver = Solver(ch, None, SolveOptions(max_iterations=300, max_seconds=5.0))
+    return floor_fit(ch, case, rounds, fit)[2]
+
+
+def floor_fit(
+    ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False, prior=None
+) -> tuple[np.ndarray, Character, float]:
+    """:func:`floor_cm`'s pose, its figure (``ch`` unless ``fit``) and its error (cm):
+    the character's best pose of the case's truth (in the truth's place, up to scale).
+    ``prior``: the fit under that prior too (weight 1): the most natural pose of the
+    truth, where the fit alone leaves the joints the 14 points do not hold (a twist, a
+    foot) wherever its iterations took them."""
+    solver = Solver(ch, prior, SolveOptions(max_iterations=300, max_seconds=5.0))
     x, body = case.x.copy(), ch
     for _ in range(rounds):
         pts = K.compile_points(body, list(MOCAP_PHOTO_POINTS))
@@ -214,7 +230,7 @@ def floor_cm(ch: Character, case: PhotoCase, rounds: int = 3, fit: bool = False)
             cs.add(Point3D(point=n, target=t, sigma=0.01))
         r = solver.solve(cs, x0=x)
         x, body = r.x, r.character(ch)
-    return score_cm(body, x, case)
+    return x, body, score_cm(body, x, case)
 
 
 # --- the protocol ------------------------------------------------------------------------
@@ -366,6 +382,7 @@ __all__ = [
     "PhotoCase",
     "clicks",
     "floor_cm",
+    "floor_fit",
     "floors",
     "make_cases",
     "photo_camera",

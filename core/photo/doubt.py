@@ -154,7 +154,7 @@ def check_parts(
         return {}
     targets = np.array([c.target for c in det.values()], dtype=float)
     size = max(float(np.linalg.norm(targets.max(0) - targets.min(0))), 1.0)
-    s0 = min(c.sigma for n, c in det.items() if n != "nose")
+    s0 = min(c.sigma_value for n, c in det.items() if n != "nose")
     specs = [det[_POINT_OF[j]].point if _POINT_OF.get(j) in det else j for j in PHOTO_JOINTS]
     shown = _pixels(ch, x, cam, specs)
     alts = [_pixels(ch, a, cam, specs) for a in alternatives]
@@ -170,7 +170,7 @@ def check_parts(
         if c is None:
             continue
         factor = 3.0 if name == "nose" else 1.0  # the nose's sigma is 3x (its mapping)
-        conf = min(1.0, s0 * factor / c.sigma) if c.enabled else 0.0
+        conf = min(1.0, s0 * factor / c.sigma_value) if c.enabled else 0.0
         resid = float(np.linalg.norm(shown[k] - np.asarray(c.target))) / size
         out[j] = (1.0 - conf, resid, moved(k), odd.get(name, 0.0))
     near = [out[n] for n in _NECK_FROM if n in out]

@@ -80,9 +80,13 @@ def consensus(
     ``cset`` itself. ``res`` as it is with fewer than two hypotheses, no temperature, or
     past the deadline."""
     opt = ctx.options
-    hyps = res.hypotheses
+    hyps = res.hypotheses or [res]
     t0 = now()
-    if not opt.consensus_temperature or len(hyps) < 2 or ctx.late():
+    if res.search_sigma_px and not opt.consensus_temperature:
+        # no consensus (solve --lowest-energy): a misfit search's lowest minimum alone is
+        # pulled onto the clicks (core.solve.click_sigma)
+        hyps, opt = hyps[:1], replace(opt, consensus_temperature=1.0)
+    if not opt.consensus_temperature or len(hyps) < 2 - bool(res.search_sigma_px) or ctx.late():
         return res
     first = hyps[0]
     cam = photo_camera(cset.enabled(), cset.cameras, sole=True)
@@ -99,10 +103,11 @@ def consensus(
         minimum=replace(first, hypotheses=[]),
         warnings=[],
         anchor=(mean.copy(), opt.consensus_sigma_m),
+        search_sigma_px=first.search_sigma_px,
     )
     return replace(
         c,
-        hypotheses=[c, *hyps[1:]],
+        hypotheses=[c, *res.hypotheses[1:]] if res.hypotheses else [],
         time_limited=res.time_limited or r.reason == "time limit",
         seconds=res.seconds + now() - t0,
     )

@@ -93,6 +93,12 @@ class SolveOptions:
     #: 4 px it ranks them by the pose. Chosen on the validation subjects' honest photo
     #: case, docs/evaluation.md
     search_sigma_px: float | None = 4.0
+    #: clicks without a sigma of their own: searched at the person's misfit, ranked there,
+    #: the answer pulled onto them (:mod:`core.solve.click_sigma`; None: not, "refine")
+    search_sigma_share: float | None = 0.01  # first: this share of the person's size
+    search_sigma_misfit: float | None = 2.4  # then: this x the lowest minimum's residuals
+    search_sigma_share_max: float = 0.03  # at most this share of the person's size
+    search_answer: str = "pull"
     #: a search for several hypotheses answers first with their consensus: the
     #: lowest-energy minimum pulled (3D points on every joint, ``consensus_sigma_m``)
     #: towards the mean of the hypotheses' joints, each weighted by exp(-(E - E_min) /
@@ -138,6 +144,9 @@ class SolveResult:
     #: keeps the pull starts where it is (the window's drags and turns: ``Posing``), while one
     #: without it settles at the nearest minimum of the set's energy
     anchor: tuple[np.ndarray, float] | None = None
+    #: per camera, the sigma (px) of the clicks without one of their own in the energy
+    #: the search ranked by (:mod:`core.solve.click_sigma`); None: their own
+    search_sigma_px: dict[str, float] | None = None
 
     @property
     def lowest(self) -> SolveResult:
@@ -167,6 +176,8 @@ class SolveResult:
         }
         if self.minimum is not None:
             d["minimum_energy"] = self.minimum.energy
+        if self.search_sigma_px is not None:
+            d["search_sigma_px"] = dict(self.search_sigma_px)
         if self.proportions is not None:
             d["proportions"] = self.proportions.to_dict()
         if self.warnings:

@@ -10,7 +10,8 @@ place, ``flip_pull_iterations``, a short release, and only the ``flip_keep`` low
 on) and returns the n best distinct local minima by energy. The search's refines stop
 at a looser relative energy decrease (``search_tol_energy``); the poses it keeps are
 refined to ``tol_energy``. A cold solve searches with the 2D points' sigmas raised to
-``search_sigma_px`` and refines each minimum on the set itself. With Fit proportions a
+``search_sigma_px`` and refines each minimum on the set itself; clicks without a sigma
+of their own are searched at the person's misfit instead (:mod:`core.solve.click_sigma`). With Fit proportions a
 cold solve runs twice: first on the preset's figure to find the figure (probed starts,
 the lowest one refined and its proportions fitted), then the whole search on the
 fitted figure, whose hypotheses are refined with their scales; the lower energy wins.
@@ -31,8 +32,9 @@ from core.body import kinematics as K
 from core.body.proportions import ScaleFit
 from core.errors import ConstraintError
 from core.limits import MAX_COORDINATE
+from core.solve import click_sigma as CS
 from core.solve.consensus import consensus
-from core.solve.constraints import DETECT_SOURCE, ConstraintSet
+from core.solve.constraints import ConstraintSet
 from core.solve.energy import Variables
 from core.solve.figure import Figure, on_figure_of
 from core.solve.options import SolveOptions, SolveResult
@@ -58,17 +60,35 @@ def solve(
 ) -> SolveResult:
     """A whole solve (:meth:`core.solve.solver.Solver.solve`) on figure ``fig`` (the
     set's proportions' figure): its own run context, capped at ``options.max_seconds``."""
-    fig = fig.of(cset.proportions)
-    loose = loosened(cset, options.search_sigma_px) if x0 is None else None
+    own, fig = fig, fig.of(cset.proportions)
+    loose = CS.search_set(cset, options) if x0 is None else None
     ctx = RunContext.start(options)
-    if loose is not None:
+    if loose is not None and CS.pulled(cset, options):
+        res = CS.misfit_search(RunningSolve(own, ctx), cset, loose, hypotheses, starts)
+    elif loose is not None:
         res = _search_loose(fig, cset, loose, hypotheses, starts, ctx)
     else:
         res = _solve_fit(fig, cset, x0, hypotheses, starts, ctx)
-    if x0 is None and hypotheses > 1:
+    if x0 is None and (hypotheses > 1 or res.search_sigma_px):
         res = consensus(fig, cset, res, ctx, _warm_solve)
+        res = CS.alternatives_on(RunningSolve(own, ctx), cset, res)
     res.warnings = list(ctx.warnings)
     return res
+
+
+class RunningSolve:
+    """The running solve as :mod:`core.solve.click_sigma` sees a solver: its solves are
+    warm or cold solves within this one's deadline (no search of their own)."""
+
+    def __init__(self, own: Figure, ctx: RunContext):
+        self.own, self.ctx = own, ctx
+        self.ch, self.options = own.ch, ctx.options
+
+    def solve(self, cset, x0=None, hypotheses: int = 1, starts=None) -> SolveResult:
+        return solve_within(self.own, cset, x0, hypotheses, starts, self.ctx)
+
+    def energy(self, cset, x, proportions=None) -> tuple[float, dict[str, float]]:
+        return self.own.energy(cset, x, self.options, proportions)
 
 
 def solve_within(
@@ -88,27 +108,6 @@ def solve_within(
 
 def _warm_solve(fig: Figure, cset: ConstraintSet, x0: np.ndarray, ctx: RunContext) -> SolveResult:
     return solve_within(fig, cset, x0, 1, None, ctx)
-
-
-def loosened(cset: ConstraintSet, sigma_px: float | None) -> ConstraintSet | None:
-    """A copy of ``cset`` whose enabled 2D points have sigma >= ``sigma_px``; None when
-    no point is tighter (or no floor is set). A detector's points keep theirs: their
-    sigmas already come from its confidence, and raising them moved the solved pose
-    2 px further from the labels on the shared photos (14.2 -> 16.2 px,
-    ``posetrace eval --detect``)."""
-    if not sigma_px:
-        return None
-    tight = [
-        c.id
-        for c in cset.enabled()
-        if c.kind == "point2d" and c.sigma < sigma_px and c.source != DETECT_SOURCE
-    ]
-    if not tight:
-        return None
-    loose = cset.copy()
-    for cid in tight:
-        loose.update(cid, sigma=float(sigma_px))
-    return loose
 
 
 def _search_loose(fig, cset, loose, hypotheses, starts, ctx: RunContext) -> SolveResult:

@@ -307,7 +307,7 @@ def builder_class(c: Constraint) -> type[Constraint] | None:
 
 
 def _weights(cons) -> list[float]:
-    return [1.0 / c.sigma for c in cons]
+    return [1.0 / c.sigma_value for c in cons]
 
 
 @builds(Point2D)
