@@ -452,6 +452,9 @@ def test_posing_drags_with_fixed_scales_and_refits_on_release(std, prior, tmp_pa
     names = list(PHOTO_JOINTS)
     for n, t in zip(names[:-1], y[:-1], strict=True):
         posing.set_point2d(n, t)
+    # from scratch, as the window's search does after the clicks (the warm solves of a
+    # click at a time, the first three with the figure held, stop 2.0 px from them)
+    posing.solve(cold=True)
     fitted = posing.proportions
     assert fitted.key() != Proportions.from_preset("chibi").key()  # fitted with the clicks
     assert posing.character is scaled_character(std, fitted)  # the views draw this body

@@ -459,7 +459,16 @@ def test_turning_a_joint_of_the_consensus_with_the_keys_keeps_the_rest(qtbot, sa
             )
         )
 
-    assert moved("lradius") > 0.02
+    def turned_deg(joint: str) -> float:
+        j = ch.joint_index(joint)
+        A, B = K.world_transforms(ch, before)[1][j], K.world_transforms(ch, p.x)[1][j]
+        return float(np.degrees(np.arccos(np.clip((np.trace(A.T @ B) - 1) / 2, -1, 1))))
+
+    # the forearm turned, the other limbs stayed. Three 5 degree steps against the 14
+    # clicks, the wrist's among them, that hold the arm: 4.5 degrees are kept (with the
+    # search at the person's misfit and before it alike; how far the bones move with them,
+    # 0.9 or 2.4 cm, depends on how the turn's axis lies to the consensus' forearm)
+    assert turned_deg("lradius") > 3.0, turned_deg("lradius")
     assert moved("rhipjoint") < 0.01 and moved("rclavicle") < 0.01
 
 

@@ -38,6 +38,14 @@ class SearchRequest:
     #: False: only offer the alternatives, never replace the pose on screen (a photo
     #: just opened shows what the user left there, maybe an alternative they chose)
     adopt: bool = True
+    #: False: the clicks searched at their own sigma (at least ``search_sigma_px``), not
+    #: at the person's misfit (core.solve.click_sigma): the search after a drag, whose
+    #: click the user put where it is
+    misfit: bool = True
+
+
+#: A search without the person's misfit (SearchRequest.misfit False).
+OWN_SIGMA_SEARCH = {"search_sigma_share": None, "search_sigma_misfit": None}
 
 
 @dataclass
@@ -65,6 +73,8 @@ def search(ch: Character, prior: Any, request: SearchRequest) -> SolveResult:
     cset = ConstraintSet.from_dict(copy.deepcopy(request.constraints), ch, "search")
     sk.rederive_sketches(cset)  # hand-written or older sketches get their constraints
     opts = SolveOptions(max_seconds=request.max_seconds, candidates=request.starts)
+    if not request.misfit:
+        opts = replace(opts, **OWN_SIGMA_SEARCH)
     return solve_or_say(Solver(ch, prior, opts), cset, None, max(request.hypotheses, 1), "search")
 
 

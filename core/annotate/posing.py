@@ -196,6 +196,7 @@ class Posing:
         self._browsing = -1  # the edit count when the alternatives were last browsed
         self._moving = False  # solving one mouse move of a drag (solve_move)
         self._searched = -1  # the edit count whose alternatives an undo brought back
+        self._dragged: str | None = None  # the click of the last drag (until another edit)
 
     @property
     def token(self) -> int:
@@ -335,6 +336,7 @@ class Posing:
         self.cset = ConstraintSet.from_dict(st.constraints, self._standard, "undo")
         self.x = st.x.copy()
         self._anchor = st.anchor
+        self._dragged = None
         self._touched()
         self.result = None
         if keep:  # they are this state's search's: no search again (it moved the pose)
@@ -378,6 +380,7 @@ class Posing:
         before = self._snapshot()
         result = self.result
         self._anchor = None  # the edit is the user's: the figure settles where it asks
+        self._dragged = None
         try:
             out = fn()
             if solve:
@@ -567,6 +570,7 @@ class Posing:
         finally:  # the drag ends whatever the solver did; its undo step is kept
             self.history.push(f"drag {self._dragged_name(drag.cid)}", drag.before)
             self._drag = None
+            self._dragged = drag.cid
             self.changed.emit(Change.CONSTRAINTS)
             self.changed.emit(Change.HISTORY)
 
@@ -898,6 +902,10 @@ class Posing:
             starts,
             max_seconds,
             adopt,
+            # after a drag the user's click is where the user put it: the search keeps
+            # the clicks at their own sigma (the person's misfit left a far-dragged ankle
+            # 17 px from its click, energy 22 -> 154)
+            misfit=self._dragged is None,
         )
 
     def offer(self, request: SearchRequest, result: SolveResult) -> bool:

@@ -748,26 +748,48 @@ def detect_item(
     """Detect on item ``i``'s photo; returns (its new constraint set, what
     :func:`core.photo.find.find_person` found, constraints added). The session is not
     changed: store the set with ``session.update_item(i, constraints=cset)``."""
+    cset = session.constraint_set(i)
+    path = session.resolve_image(i)
+    found, n = detect_into(
+        cset, read_rgb(path), session.character, detector, min_confidence, person, depth,
+        unsure, where=f"items[{i}]", label=str(path),
+    )  # fmt: skip
+    return cset, found, n
+
+
+def detect_into(
+    cset,
+    rgb: np.ndarray,
+    ch,
+    detector: BlazePose,
+    min_confidence: float = DEFAULT_MIN_CONFIDENCE,
+    person: str | int | tuple[float, float] = "auto",
+    depth: bool = True,
+    unsure: str = "weak",
+    where: str = "items[0]",
+    label: str = "the photo",
+):
+    """Detect on ``rgb`` (the photo of ``cset``'s 'photo' camera, ``label`` in errors)
+    and put the person's keypoints into ``cset`` (the previous detection's replaced;
+    removed when nobody is found). Returns what :func:`core.photo.find.find_person`
+    found and how many constraints were added."""
     from core.photo.find import find_person
 
-    cset = session.constraint_set(i)
     if "photo" not in cset.cameras:
-        raise DetectError(f"items[{i}]: no 'photo' camera to put the keypoints on")
-    path = session.resolve_image(i)
-    rgb = read_rgb(path)
+        raise DetectError(f"{where}: no 'photo' camera to put the keypoints on")
     cam = cset.cameras["photo"]
     if (rgb.shape[1], rgb.shape[0]) != (cam.width, cam.height):
         raise DetectError(
-            f"{path}: the photo is {rgb.shape[1]}x{rgb.shape[0]}, its camera in the session "
+            f"{label}: the photo is {rgb.shape[1]}x{rgb.shape[0]}, its camera in the session "
             f"is {cam.width}x{cam.height}"
         )
     found = find_person(detector, rgb, person)
     if found.person is None:
         cset.remove_source(SOURCE)
         cset.remove_source(DEPTH_SOURCE)
-        return cset, found, 0
-    cons = to_constraints(session.character, found.person, "photo", min_confidence, depth, unsure)
-    return cset, found, apply_to_set(cset, cons)
+        return found, 0
+    cons = to_constraints(ch, found.person, "photo", min_confidence, depth, unsure)
+    return found, apply_to_set(cset, cons)
 
 
 def detect_session(
@@ -833,27 +855,17 @@ def detect_constraints(
     dict, what :func:`core.photo.find.find_person` found (its ``person`` ``None``:
     nobody, the detected points removed) and how many constraints were added."""
     from core.errors import ConstraintError
-    from core.photo.find import find_person
     from core.solve.constraints import ConstraintSet
 
     try:
         cset = ConstraintSet.from_dict(constraints, ch, f"{where}.constraints")
     except ConstraintError as exc:
         raise DetectError(str(exc)) from None
-    if "photo" not in cset.cameras:
-        raise DetectError(f"{where}: no 'photo' camera to put the keypoints on")
     label = name or (str(image) if not isinstance(image, bytes) else where)
+    if "photo" not in cset.cameras:  # (before the photo is decoded)
+        raise DetectError(f"{where}: no 'photo' camera to put the keypoints on")
     rgb = decode_rgb(image, label) if isinstance(image, bytes) else read_rgb(image)
-    cam = cset.cameras["photo"]
-    if (rgb.shape[1], rgb.shape[0]) != (cam.width, cam.height):
-        raise DetectError(
-            f"{label}: the photo is {rgb.shape[1]}x{rgb.shape[0]}, its camera in the session "
-            f"is {cam.width}x{cam.height}"
-        )
-    found = find_person(detector, rgb, person)
-    if found.person is None:
-        cset.remove_source(SOURCE)
-        cset.remove_source(DEPTH_SOURCE)
-        return cset.to_dict(), found, 0
-    n = apply_to_set(cset, to_constraints(ch, found.person, "photo", min_confidence, depth, unsure))
+    found, n = detect_into(
+        cset, rgb, ch, detector, min_confidence, person, depth, unsure, where, label
+    )
     return cset.to_dict(), found, n

@@ -187,7 +187,7 @@ def misfit_search(solver, cset: ConstraintSet, loose: ConstraintSet, n: int, sta
             o.search_sigma_share_max,
         )  # fmt: skip
         at = loosened(cset, o.search_sigma_px, floors) or cset
-        hyps = [replace(solver.solve(on_figure(at, h), x0=h.x), start=h.start) for h in hyps]
+        hyps = [refined(solver, at, h) for h in hyps]
     floors = {cam: max(v, o.search_sigma_px or 0.0) for cam, v in floors.items()}
     out = [replace(h, search_sigma_px=dict(floors)) for h in hyps]
     out = distinct(solver, sorted(out, key=lambda r: r.energy), n)
@@ -206,10 +206,19 @@ def alternatives_on(solver, cset: ConstraintSet, res):
 
     if not res.search_sigma_px or len(res.hypotheses) < 2:
         return res
-    rest = [
-        replace(solver.solve(on_figure(cset, h), x0=h.x), start=h.start) for h in res.hypotheses[1:]
-    ]
+    rest = [refined(solver, cset, h) for h in res.hypotheses[1:]]
     return replace(res, hypotheses=[res.hypotheses[0], *rest])
+
+
+def refined(solver, cset: ConstraintSet, h):
+    """Minimum ``h`` refined on ``cset`` (a warm solve on its figure), or past the running
+    solve's deadline (``solver.late()``) kept as found, with ``cset``'s energy."""
+    from dataclasses import replace
+
+    if solver.late():
+        energy, terms = solver.energy(cset, h.x, h.proportions)
+        return replace(h, energy=energy, energies=terms, hypotheses=[], reason="time limit")
+    return replace(solver.solve(on_figure(cset, h), x0=h.x), start=h.start)
 
 
 def search_energy(solver, cset: ConstraintSet, x: np.ndarray, result) -> float:
@@ -227,6 +236,7 @@ __all__ = [
     "misfit_search",
     "on_figure",
     "pulled",
+    "refined",
     "search_energy",
     "search_set",
     "has_default_clicks",

@@ -85,10 +85,20 @@ class RunningSolve:
         self.ch, self.options = own.ch, ctx.options
 
     def solve(self, cset, x0=None, hypotheses: int = 1, starts=None) -> SolveResult:
-        return solve_within(self.own, cset, x0, hypotheses, starts, self.ctx)
+        """A warm solve from ``x0``; cold (the search), with :data:`LOOSE_SHARE` of the
+        time left, the rest for refining its minima."""
+        ctx = self.ctx
+        if x0 is None:
+            t0 = now()
+            ctx = ctx.until(t0 + LOOSE_SHARE * (ctx.deadline - t0))
+        return solve_within(self.own, cset, x0, hypotheses, starts, ctx)
 
     def energy(self, cset, x, proportions=None) -> tuple[float, dict[str, float]]:
         return self.own.energy(cset, x, self.options, proportions)
+
+    def late(self) -> bool:
+        """Past the running solve's deadline."""
+        return self.ctx.late()
 
 
 def solve_within(
