@@ -120,3 +120,51 @@ def test_posetrace_restores_its_size_and_docks(qtbot, tmp_path_factory, dialogs)
     w2.docks["solver"].toggleViewAction().trigger()
     assert w2.docks["solver"].isVisible()
     w2.stop_processes()
+
+
+def _whole_photo_in_view(view) -> bool:
+    shown = view.mapFromScene(view.sceneRect()).boundingRect()
+    return view.viewport().rect().contains(shown.adjusted(1, 1, -1, -1))
+
+
+def test_a_photo_opened_before_the_window_shows_is_fitted_to_the_view(qtbot, ch, prior):
+    """``posetrace open PHOTO`` opens the photo before the window is shown: it was fitted
+    to the view's size then and stayed at that zoom, its right part cut off behind a
+    scroll bar (a newcomer drive under Xvfb). It follows the view's size until the user
+    zooms; Ctrl+0 fits it again."""
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtGui import QWheelEvent
+
+    w = MainWindow(ch, prior)
+    qtbot.addWidget(w)
+    w.sessions.open_photos([str(SAMPLE)])  # as app.main.build_window: before show()
+    w.resize(1200, 800)
+    w.show()
+    qtbot.waitExposed(w)
+    _settle(qtbot, w)
+    view = w.photo
+    assert _whole_photo_in_view(view)
+    w.resize(900, 700)  # still fitted as the view resizes
+    _settle(qtbot, w)
+    assert _whole_photo_in_view(view)
+    # the user's zoom stays as it is when the window resizes
+    centre = view.viewport().rect().center()
+    wheel = QWheelEvent(
+        QPointF(centre),
+        QPointF(view.viewport().mapToGlobal(centre)),
+        QPoint(0, 0),
+        QPoint(0, 600),
+        Qt.NoButton,
+        Qt.NoModifier,
+        Qt.NoScrollPhase,
+        False,
+    )
+    view.wheelEvent(wheel)
+    zoom = view.transform().m11()
+    w.resize(1000, 760)
+    _settle(qtbot, w)
+    assert view.transform().m11() == pytest.approx(zoom)
+    w.actions["fit"].trigger()
+    _settle(qtbot, w)
+    assert _whole_photo_in_view(view)
+    w.stop_processes()

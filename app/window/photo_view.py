@@ -115,6 +115,10 @@ class PhotoView(QGraphicsView):
         self._hover: str | None = None
         self._ui_scale: float | None = None  # None: from the screen (tests set it)
         self._panning: QPointF | None = None
+        #: the whole photo is kept in view as the view is resized (a photo opened before
+        #: the window was shown was fitted to the view's size then, not its size on the
+        #: screen); the user's zoom (wheel) or pan ends it, a fit (Ctrl+0) starts it again
+        self._fitted = True
         #: (posing, pixel) for each mouse move of a drag: solved here (Posing.drag_to),
         #: or the window's DragSolver.move, which solves it in its process
         self.drag_move: Callable[[Posing, tuple[float, float]], object] = Posing.drag_to
@@ -161,10 +165,13 @@ class PhotoView(QGraphicsView):
 
     def fit(self) -> None:
         self.fitInView(self.scene().sceneRect(), Qt.KeepAspectRatio)
+        self._fitted = True
 
     def resizeEvent(self, event) -> None:
         super().resizeEvent(event)
-        if not self.photo_open:  # the empty canvas stays whole, under its invitation
+        # the empty canvas stays whole, under its invitation; a photo too until the user
+        # zoomed or panned it
+        if not self.photo_open or self._fitted:
             self.fit()
 
     def _model_changed(self, kind: Change) -> None:
@@ -207,6 +214,7 @@ class PhotoView(QGraphicsView):
             event.button() == Qt.LeftButton and event.modifiers() & Qt.AltModifier
         ):
             self._panning = event.position()
+            self._fitted = False
             return
         name = self._pick(pos)
         click = self.posing.pick_click((pos.x(), pos.y()), self.scene_radius())
@@ -323,6 +331,7 @@ class PhotoView(QGraphicsView):
     def wheelEvent(self, event) -> None:
         f = 1.0015 ** event.angleDelta().y()
         self.scale(f, f)
+        self._fitted = False
 
     # ------------------------------------------------------------------ painting
     def ui_scale(self) -> float:
