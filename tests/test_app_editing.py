@@ -243,7 +243,10 @@ def test_a_joint_dragged_far_outside_the_photo_leaves_the_body_natural(win, ch, 
     before, was = _levels(win, cid), _level_of(win, cid)
     a, b = _screen(win, start), _screen(win, far)
     assert not win.photo.viewport().rect().contains(b)  # far outside the photo on screen
+    said: list[str] = []
+    win.statusBar().messageChanged.connect(said.append)
     _drag(win, a, b, steps=20)
+    assert any("as far as its limb reaches" in m for m in said), said  # told, not silent
     assert win.searches.wait(90_000)
     p = win.posing
     seen, now = _levels(win, cid), _level_of(win, cid)

@@ -68,6 +68,9 @@ def test_exports_stand_on_the_floor_or_keep_the_photo_cameras_place(
 
     dialogs.answer("save_file", str(tmp_path / "floor.bvh"))
     w.actions["export"].trigger()
+    # the dialog offers the file beside the photo (it offered the working directory)
+    (ask,) = [a for a in dialogs.asked if a.kind == "save_file"]
+    assert ask.default == str(tmp_path / "photo.bvh")
     low, root = _lowest_and_root(tmp_path / "floor.bvh")
     assert abs(low) < 1e-4 and np.hypot(root[0], root[2]) < 1e-6
     assert "on the floor" in w.statusBar().currentMessage()

@@ -298,6 +298,8 @@ class PhotoView(QGraphicsView):
             return
         if self.posing.dragging:
             self._guard(self.posing.end_drag)
+            if self.posing.reach_note:  # the mouse went past what the limb reaches
+                self.hint.emit(self.posing.reach_note)
             self.drag_finished()
         elif self._direction is not None:
             name, start = self._direction

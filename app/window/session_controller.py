@@ -411,7 +411,15 @@ class SessionController:
         if path is None:
             index = self.workspace.index
             stem = Path(self.session.items[index].image).stem if index is not None else "pose"
-            path = dialogs.save_file(self.window, "Export BVH", f"{stem}.bvh", "BVH (*.bvh)")
+            # beside the session, else beside the photo (not wherever posetrace started)
+            if self.session.path is not None:
+                folder = Path(self.session.path).parent
+            elif index is not None:
+                folder = self.session.resolve_image(index).parent
+            else:
+                folder = Path.home()
+            suggested = str(folder / f"{stem}.bvh")
+            path = dialogs.save_file(self.window, "Export BVH", suggested, "BVH (*.bvh)")
         if not path:
             return
         placement = settings.export_placement()

@@ -197,6 +197,8 @@ class Posing:
         self._moving = False  # solving one mouse move of a drag (solve_move)
         self._searched = -1  # the edit count whose alternatives an undo brought back
         self._dragged: str | None = None  # the click of the last drag (until another edit)
+        #: what the last drag's release says when its target was beyond the limb's reach
+        self.reach_note: str | None = None
 
     @property
     def token(self) -> int:
@@ -559,10 +561,15 @@ class Posing:
         drag = self._drag
         if drag is None:
             return
+        self.reach_note = None
         try:
             self.solve()  # the whole iteration budget, once
             if drag.far:  # out of reach: the click stays where the limb got to
                 drag.far = False
+                self.reach_note = (
+                    f"the {self._dragged_name(drag.cid)} went as far as its limb reaches: its "
+                    "click is where it got to, not under the mouse (core.annotate.reach)"
+                )
                 c = self.cset[drag.cid]
                 self.cset.update(drag.cid, target=tuple(map(float, self.point_pixel(c.point))))
                 self.solve()
