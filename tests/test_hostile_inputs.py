@@ -304,10 +304,12 @@ def test_a_one_pixel_photo_is_named(tmp_path):
 
 
 def _run_cli(args: list[str], timeout: float = 120) -> tuple[subprocess.CompletedProcess, int]:
-    """The command line in a child process: its result and its peak memory (kB)."""
+    """The command line in a child process: its result and its peak memory (kB): the
+    child's own (:func:`core.util.memory.peak_rss_kb`: ``ru_maxrss`` reported the test
+    process's 1.7 GB in the full suite)."""
     code = (
-        "import resource, sys; from core.cli.main import main; rc = main(sys.argv[1:]); "
-        "print('maxrss_kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
+        "import sys; from core.cli.main import main; from core.util.memory import peak_rss_kb; "
+        "rc = main(sys.argv[1:]); print('maxrss_kb', peak_rss_kb(), file=sys.stderr); "
         "sys.exit(rc)"
     )
     env = {**os.environ, "PYTHONPATH": str(REPO)}

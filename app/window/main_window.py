@@ -612,7 +612,7 @@ class MainWindow(QMainWindow):
         keeps the document equal to it)."""
         lines = ["| key | action | menu |", "|---|---|---|"]
         for menu, text, keys in self.shortcut_rows():
-            shown = " or ".join(f"`{k.strip()}`" for k in keys.split(","))
+            shown = " or ".join(f"`{k.strip()}`" for k in keys.split(", "))
             lines.append(f"| {shown} | {text.rstrip('…')} | {menu} |")
         return "\n".join(lines) + "\n"
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import sys
 import time
 
@@ -29,6 +28,7 @@ def main(argv: list[str]) -> dict:
     from core.body.skeleton import default_character
     from core.prior import load_prior
     from core.resources import DEFAULT_PRIOR, resource_path
+    from core.util.memory import peak_rss_kb
 
     app_ = QApplication.instance() or QApplication(sys.argv[:1])
     painted: dict[str, float] = {}
@@ -60,7 +60,7 @@ def main(argv: list[str]) -> dict:
         app_.processEvents()
     app_.processEvents()  # the paint itself is done when the loop comes back
     shown = time.perf_counter()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss = peak_rss_kb() / 1024
     if len(argv) > 1:
         win.grab().save(argv[1])
     # one edit of the open photo (a click moved), then the window's autosave

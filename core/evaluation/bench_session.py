@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from core.limits import MAX_SESSION_ITEMS
+from core.util.memory import peak_rss_kb
 
 SPINE = ("lclavicle", "rclavicle", "lowerback", "upperback")
 
@@ -104,7 +104,7 @@ def measure(path: str, updates: int, seed: int = 0) -> dict:
         "update_ms_median": round(float(np.median(ms)), 3),
         "update_ms_p95": round(float(np.percentile(ms, 95)), 3),
         "open_s": round(open_s, 4),
-        "rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "rss_mb": round(peak_rss_kb() / 1024, 1),
         "file_mb": round(_file_bytes(Path(path)) / 2**20, 1),
     }
 
