@@ -59,7 +59,14 @@ import numpy as np
 
 from core.body import kinematics as K
 from core.body.skeleton import LABELLED_JOINTS, MOCAP_PHOTO_POINTS, BodyPoint, Character
-from core.evaluation.photo import DEFAULT, LR_PAIRS, HonestConfig, PhotoCase, photo_camera
+from core.evaluation.photo import (
+    DEFAULT,
+    HonestConfig,
+    PhotoCase,
+    annotated,
+    photo_camera,
+    solver_camera,
+)
 
 #: Each scored place: (its group, the segment its displacement rides on). The place on
 #: that segment is the subject's own (a joint centre is its parent bone's end).
@@ -307,7 +314,6 @@ def make_cases(
     who is not the character (module doc). The same seed draws the same cameras'
     sizes and places as the honest case only by chance: the person's body moves the
     camera's framing."""
-    from core.annotate.posing import default_camera
 
     rng = np.random.default_rng(seed + 211)
     cases = []
@@ -323,15 +329,8 @@ def make_cases(
         cam = photo_camera(rng, K.joint_positions(body, xp), cfg)
         exact = cam.project(truth)
         y = cam.project(K.point_positions(body, xp, K.compile_points(body, cp)))
-        y = y + rng.normal(scale=cfg.click_noise_px, size=y.shape)
-        swapped = []
-        for a, b in LR_PAIRS:
-            if rng.random() < cfg.swap_prob:
-                y[[a, b]] = y[[b, a]]
-                swapped.append((LABELLED_JOINTS[a], LABELLED_JOINTS[b]))
-        solver_cam = cam if cfg.camera == "true" else default_camera(ch, cam.width, cam.height)
-        if cfg.camera == "focal":
-            solver_cam = solver_cam.with_focal(cam.fx)
+        y, swapped = annotated(rng, y, cfg)
+        solver_cam = solver_camera(ch, cam, cfg)
         cases.append(
             MismatchCase(s, xp, truth, cam, solver_cam, y, swapped, body=body, exact=exact)
         )

@@ -144,8 +144,6 @@ def make_cases(
     cfg: HonestConfig = DEFAULT,
 ) -> list[PhotoCase]:
     """One :class:`PhotoCase` per pose (``subjects[i]`` has a skeleton in ``skeletons``)."""
-    from core.annotate.posing import default_camera
-
     rng = np.random.default_rng(seed + 101)
     label = LABELLED_JOINTS if cfg.clicks == "labelled" else MOCAP_PHOTO_POINTS
     cases = []
@@ -154,17 +152,33 @@ def make_cases(
         truth = K.point_positions(sch, x, K.compile_points(sch, list(MOCAP_PHOTO_POINTS)))
         cam = photo_camera(rng, K.joint_positions(sch, x), cfg)
         y = cam.project(K.point_positions(sch, x, K.compile_points(sch, list(label))))
-        y = y + rng.normal(scale=cfg.click_noise_px, size=y.shape)
-        swapped = []
-        for a, b in LR_PAIRS:
-            if rng.random() < cfg.swap_prob:
-                y[[a, b]] = y[[b, a]]
-                swapped.append((LABELLED_JOINTS[a], LABELLED_JOINTS[b]))
-        solver_cam = cam if cfg.camera == "true" else default_camera(ch, cam.width, cam.height)
-        if cfg.camera == "focal":
-            solver_cam = solver_cam.with_focal(cam.fx)
+        y, swapped = annotated(rng, y, cfg)
+        solver_cam = solver_camera(ch, cam, cfg)
         cases.append(PhotoCase(s, np.asarray(x, float), truth, cam, solver_cam, y, swapped))
     return cases
+
+
+def annotated(
+    rng: np.random.Generator, y: np.ndarray, cfg: HonestConfig
+) -> tuple[np.ndarray, list[tuple[str, str]]]:
+    """Exact clicks ``y`` as an annotator gives them: ``cfg.click_noise_px`` of noise,
+    and each left/right pair swapped with ``cfg.swap_prob``; with the pairs swapped."""
+    y = y + rng.normal(scale=cfg.click_noise_px, size=y.shape)
+    swapped = []
+    for a, b in LR_PAIRS:
+        if rng.random() < cfg.swap_prob:
+            y[[a, b]] = y[[b, a]]
+            swapped.append((LABELLED_JOINTS[a], LABELLED_JOINTS[b]))
+    return y, swapped
+
+
+def solver_camera(ch: Character, cam: PinholeCamera, cfg: HonestConfig) -> PinholeCamera:
+    """The camera the solver is given for a photo taken by ``cam`` (``cfg.camera``: the
+    true one, the photo's default camera, or that with the true focal length)."""
+    from core.annotate.standing import default_camera
+
+    solver_cam = cam if cfg.camera == "true" else default_camera(ch, cam.width, cam.height)
+    return solver_cam.with_focal(cam.fx) if cfg.camera == "focal" else solver_cam
 
 
 def clicks(
@@ -380,6 +394,7 @@ __all__ = [
     "case_image",
     "case_png",
     "PhotoCase",
+    "annotated",
     "clicks",
     "floor_cm",
     "floor_fit",
@@ -389,6 +404,7 @@ __all__ = [
     "run_hypotheses",
     "run_methods",
     "score_cm",
+    "solver_camera",
 ]
 
 

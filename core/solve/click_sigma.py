@@ -26,6 +26,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from core.solve.constraints import DETECT_SOURCE, Constraint, ConstraintSet, resolve_point
+from core.solve.figure import on_figure_of
 
 
 def _clicks(cset: ConstraintSet) -> dict[str, list[Constraint]]:
@@ -124,7 +125,7 @@ def misfit_floors(
     }
 
 
-# --- the search at the misfit (core.solve.solver.Solver, through its public API) ------------
+# --- the search at the misfit (``solver``: the running solve, core.solve.search.RunningSolve) ---
 
 
 def search_set(cset: ConstraintSet, options) -> ConstraintSet | None:
@@ -139,31 +140,6 @@ def pulled(cset: ConstraintSet, options) -> bool:
     the clicks (``search_answer`` "pull", clicks without a sigma of their own)."""
     scaled = options.search_sigma_share or options.search_sigma_misfit
     return options.search_answer == "pull" and bool(scaled) and has_default_clicks(cset)
-
-
-def on_figure(cset: ConstraintSet, h) -> ConstraintSet:
-    """``cset`` for the figure a minimum ``h`` was found on (its fitted proportions)."""
-    if h.proportions is None or cset.proportions is None:
-        return cset
-    out = cset.copy()
-    out.set_proportions(h.proportions.with_fit(cset.proportions.fit))
-    return out
-
-
-def distinct(solver, results: list, n: int) -> list:
-    """The first ``n`` of ``results`` that are distinct poses (the solver's test)."""
-    from core.body import kinematics as K
-
-    chosen, Ps = [], []
-    for r in results:
-        P = K.joint_positions(solver.ch, r.x)
-        far = solver.options.distinct_mpjpe
-        if all(np.mean(np.linalg.norm(P - Q, axis=1)) > far for Q in Ps):
-            chosen.append(r)
-            Ps.append(P)
-        if len(chosen) == n:
-            break
-    return chosen
 
 
 def misfit_search(solver, cset: ConstraintSet, loose: ConstraintSet, n: int, starts):
@@ -190,7 +166,7 @@ def misfit_search(solver, cset: ConstraintSet, loose: ConstraintSet, n: int, sta
         hyps = [refined(solver, at, h) for h in hyps]
     floors = {cam: max(v, o.search_sigma_px or 0.0) for cam, v in floors.items()}
     out = [replace(h, search_sigma_px=dict(floors)) for h in hyps]
-    out = distinct(solver, sorted(out, key=lambda r: r.energy), n)
+    out = solver.distinct(sorted(out, key=lambda r: r.energy), n)
     return replace(
         out[0],
         hypotheses=out if res.hypotheses else [],
@@ -218,7 +194,7 @@ def refined(solver, cset: ConstraintSet, h):
     if solver.late():
         energy, terms = solver.energy(cset, h.x, h.proportions)
         return replace(h, energy=energy, energies=terms, hypotheses=[], reason="time limit")
-    return replace(solver.solve(on_figure(cset, h), x0=h.x), start=h.start)
+    return replace(solver.solve(on_figure_of(cset, h), x0=h.x), start=h.start)
 
 
 def search_energy(solver, cset: ConstraintSet, x: np.ndarray, result) -> float:
@@ -232,9 +208,7 @@ def search_energy(solver, cset: ConstraintSet, x: np.ndarray, result) -> float:
 
 __all__ = [
     "alternatives_on",
-    "distinct",
     "misfit_search",
-    "on_figure",
     "pulled",
     "refined",
     "search_energy",

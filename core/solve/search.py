@@ -100,6 +100,10 @@ class RunningSolve:
         """Past the running solve's deadline."""
         return self.ctx.late()
 
+    def distinct(self, results: list[SolveResult], n: int) -> list[SolveResult]:
+        """The first ``n`` distinct poses of ``results`` (:func:`distinct`)."""
+        return distinct(self.own, results, n, self.options)
+
 
 def solve_within(
     fig: Figure,
