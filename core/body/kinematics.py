@@ -23,12 +23,36 @@ from __future__ import annotations
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from core.body import _fk_kernels as _kern
 from core.body.skeleton import BodyPoint, Character
 from core.geometry.rotations import left_jacobian, rotvec_to_matrix
+from core.util.aot import Kernels
+
+
+def _jit_kernels():
+    from core.body import _fk_kernels
+
+    return _fk_kernels
+
+
+# the model's arrays as the kernels take them: pose, parents, offsets, kind, cstart,
+# frames, zeros, ax1, ax2 (all C-contiguous, float64 or int64)
+_MODEL_SIG = (
+    "f8[::1], i8[::1], f8[:,::1], i8[::1], i8[::1], f8[:,:,::1], f8[:,:,::1], f8[:,::1], f8[:,::1]"
+)
+#: The single-pose kernels (core.body._fk_kernels), ahead of time where they can be
+#: (core.util.aot: a one-photo process then never imports numba); fk_batch is numba's.
+_kern = Kernels(
+    Path(__file__).with_name("_fk_kernels.py"),
+    _jit_kernels,
+    {
+        "fk_single": f"void({_MODEL_SIG}, f8[:,:,::1], f8[:,::1])",
+        "points_jacobian": f"void({_MODEL_SIG}, i8[::1], f8[:,::1], f8[:,::1], f8[:,::1], f8[:,:,::1])",
+    },
+)
 
 
 @dataclass
@@ -233,7 +257,7 @@ def compile_points(ch: Character, points: Sequence[BodyPoint | str | tuple]) -> 
     bps = [ch.body_point(p) for p in points]
     joints = np.array([b.joint for b in bps], dtype=int)
     offsets = np.array([b.offset for b in bps], dtype=float).reshape(-1, 3)
-    mask = m.ancestors[m.rot_coord_joint][:, joints].T.astype(float)
+    mask = np.ascontiguousarray(m.ancestors[m.rot_coord_joint][:, joints].T, dtype=float)
     return PointSet(joints, offsets, mask)
 
 

@@ -9,7 +9,6 @@ call, twice or more per Levenberg-Marquardt iteration). The numpy path in
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from core.util.numba_cache import ensure_numba_cache
@@ -56,15 +55,3 @@ def points2d(P, J, idx, R, t, f, c, targets, w, min_depth, jac, r, Jr):
             j0, j1, j2 = J[k, 0, j], J[k, 1, j], J[k, 2, j]
             Jr[2 * i, j] = a0 * j0 + a1 * j1 + a2 * j2
             Jr[2 * i + 1, j] = b0 * j0 + b1 * j1 + b2 * j2
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) before a solve starts its clock."""
-    P = np.zeros((1, 3))
-    P[0, 2] = 1.0
-    J = np.zeros((1, 3, 1))
-    r, Jr = np.empty(2), np.empty((2, 1))
-    points2d(
-        P, J, np.zeros(1, np.int64), np.eye(3), np.zeros(3), np.ones(2), np.zeros(2),
-        np.zeros((1, 2)), np.ones(1), 1e-6, True, r, Jr,
-    )  # fmt: skip

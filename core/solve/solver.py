@@ -32,7 +32,6 @@ import numpy as np
 from core.body import kinematics as K
 from core.body.proportions import Proportions
 from core.body.skeleton import Character
-from core.solve import _kernels as _SK
 from core.solve import search
 from core.solve.constraints import ConstraintSet
 from core.solve.energy import ZERO_ENERGY
@@ -42,7 +41,7 @@ from core.solve.problem import Problem
 from core.solve.run import NUMERICAL_ERRORS
 from core.solve.scene import scene_terms
 from core.solve.starts import align_root, depth_flip_targets, start_poses
-from core.solve.terms import FRAME_ARM, robust_kernel
+from core.solve.terms import FRAME_ARM, robust_kernel, warm_up_points2d
 
 __all__ = [
     "FRAME_ARM",
@@ -144,5 +143,5 @@ def _compile_kernels(ch: Character) -> None:
     x = ch.neutral_pose()
     K.joint_positions(ch, x)
     K.point_jacobian(ch, x, K.compile_points(ch, [ch.names[0]]))
-    _SK.warm_up()
+    warm_up_points2d()
     _COMPILED = True

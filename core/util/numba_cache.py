@@ -85,3 +85,25 @@ def ensure_numba_cache(source: str | os.PathLike) -> str | None:
 
         config.CACHE_DIR = _CHOSEN
     return _CHOSEN
+
+
+def kernel_cache_folder(source: str | os.PathLike) -> str:
+    """Where the ahead-of-time kernels of the module file ``source`` live
+    (:mod:`core.util.aot`): the folder the user named (``NUMBA_CACHE_DIR``), else the
+    module's ``__pycache__``, else the user's cache folder (``~/.cache/posetrace``),
+    else the user's own temporary folder, the places numba's kernels take. Found
+    without importing numba."""
+    named = os.environ.get("NUMBA_CACHE_DIR")
+    if named and _writable(Path(named)):
+        return named
+    here = Path(source).resolve().parent / "__pycache__"
+    if _writable(here):
+        return str(here)
+    home = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    mine = Path(home) / "posetrace"
+    if _writable(mine):
+        return str(mine)
+    global _CHOSEN
+    if _CHOSEN is None:
+        _CHOSEN = _temporary_cache()
+    return _CHOSEN
