@@ -1,12 +1,9 @@
 """The single-pose kernels compiled ahead of time (core.util.aot): the same numbers as
-numba's, a one-photo solve that never imports numba, and the fallbacks."""
+numba's, and the fallbacks (tests/test_startup.py: a one-photo solve without numba)."""
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -74,30 +71,6 @@ def test_the_ahead_of_time_2d_points_give_numbas_numbers():
         fn(P, J, idx, R, t, f, c, tg, w, 1e-3, True, r, Jr)
     assert np.allclose(out[0][0], out[1][0], atol=1e-9)
     assert np.allclose(out[0][1], out[1][1], atol=1e-9)
-
-
-@needs_compiler
-def test_a_one_photo_solve_never_imports_numba(tmp_path):
-    """What the start-up target rests on (posetrace bench startup): with the library
-    built, ``posetrace solve`` of one photo loads neither numba nor its compiler."""
-    from core.evaluation.bench_startup import constraint_file
-
-    assert K._kern.library() is not None and terms._SK.library() is not None
-    cons = constraint_file(tmp_path / "c.json")
-    code = (
-        "import sys\n"
-        "from core.cli.main import main\n"
-        f"code = main(['solve', {str(cons)!r}, '--json', {str(tmp_path / 'r.json')!r}])\n"
-        "assert code == 0, code\n"
-        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'llvmlite')))\n"
-    )
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip() == "[]"
-    assert (tmp_path / "r.json").exists()
 
 
 def _copy_of_the_kernels(tmp_path) -> Path:

@@ -1,6 +1,6 @@
 """What a ``posetrace`` process loads: the argument parser every command builds needs no
-numpy, and a one-photo ``posetrace solve`` no Qt, MediaPipe, pyrender or scipy.spatial
-(OpenCV it does load: the solver's root alignment is its PnP) (``posetrace bench
+numpy, and a one-photo ``posetrace solve`` no Qt, MediaPipe, pyrender, scipy.spatial or
+numba (OpenCV it does load: the solver's root alignment is its PnP) (``posetrace bench
 startup`` measures the time this saves)."""
 
 from __future__ import annotations
@@ -32,14 +32,20 @@ def test_the_parser_and_version_load_nothing_heavy():
     assert [m for m in HEAVY if m in mods] == []
 
 
-def test_a_one_photo_solve_loads_no_gui_detector_or_renderer(tmp_path):
+def test_a_one_photo_solve_loads_no_gui_detector_renderer_or_numba(tmp_path):
+    from core.body import kinematics as K
     from core.evaluation.bench_startup import constraint_file
+    from core.solve import terms
 
+    # the single-pose kernels compiled ahead of time (core.util.aot; built here if this
+    # checkout has none yet, as the first solve would): numba is not needed to solve
+    assert K._kern.library() is not None, K._kern.failure
+    assert terms._SK.library() is not None, terms._SK.failure
     c = constraint_file(tmp_path / "c.json")
     mods = _loaded(
         "from core.cli.main import main\n"
         f"assert main(['solve', {str(c)!r}, '--json', {str(tmp_path / 'r.json')!r}]) == 0"
     )
-    assert "numba" in mods  # the solver's kernels (cached: loaded, not compiled)
     unwanted = ("PySide6", "mediapipe", "pyrender", "scipy.spatial", "distributed", "tqdm")
+    unwanted += ("numba", "llvmlite")
     assert [m for m in unwanted if m in mods] == []
