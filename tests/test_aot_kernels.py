@@ -13,7 +13,7 @@ from core.body import _fk_kernels as jit_fk
 from core.body import kinematics as K
 from core.body.skeleton import default_character
 from core.solve import _kernels as jit_2d
-from core.solve import terms
+from core.solve.kernels import KERNELS
 from core.util.aot import Kernels
 
 REPO = Path(__file__).resolve().parent.parent
@@ -55,8 +55,8 @@ def test_the_ahead_of_time_kernels_give_numbas_numbers():
 
 @needs_compiler
 def test_the_ahead_of_time_2d_points_give_numbas_numbers():
-    lib = terms._SK.library()
-    assert lib is not None, terms._SK.failure
+    lib = KERNELS.library()
+    assert lib is not None, KERNELS.failure
     rng = np.random.default_rng(0)
     P = rng.normal(size=(6, 3)) * 0.5
     P[:, 2] += 4.0
@@ -71,6 +71,32 @@ def test_the_ahead_of_time_2d_points_give_numbas_numbers():
         fn(P, J, idx, R, t, f, c, tg, w, 1e-3, True, r, Jr)
     assert np.allclose(out[0][0], out[1][0], atol=1e-9)
     assert np.allclose(out[0][1], out[1][1], atol=1e-9)
+
+
+@needs_compiler
+def test_the_ahead_of_time_cholesky_solves_as_lapack_does():
+    from scipy.linalg.lapack import dpotrf, dpotrs
+
+    lib = KERNELS.library()
+    assert lib is not None, KERNELS.failure
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 44, 70):
+        M = rng.normal(size=(n, n))
+        A, g = M @ M.T + 0.1 * np.eye(n), rng.normal(size=n)
+        C, info = dpotrf(A, lower=False, clean=False)
+        ref, _ = dpotrs(C, g, lower=False)
+        for fn in (lib.cholesky_solve, jit_2d.cholesky_solve):
+            x = np.empty(n)
+            assert fn(A.copy(), g, x) == 0
+            assert np.allclose(x, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    # not positive definite: the order of the failing minor, as dpotrf's info
+    for bad, k in (([[1.0, 2.0], [2.0, 1.0]], 2), ([[-1.0, 0.0], [0.0, 1.0]], 1)):
+        B = np.array(bad)
+        assert dpotrf(B.copy())[1] == k
+        for fn in (lib.cholesky_solve, jit_2d.cholesky_solve):
+            assert fn(B.copy(), np.ones(2), np.empty(2)) == k
+    nan = np.array([[np.nan, 0.0], [0.0, 1.0]])
+    assert lib.cholesky_solve(nan, np.ones(2), np.empty(2)) == 1
 
 
 def _copy_of_the_kernels(tmp_path) -> Path:

@@ -35,12 +35,12 @@ def test_the_parser_and_version_load_nothing_heavy():
 def test_a_one_photo_solve_loads_no_gui_detector_renderer_or_numba(tmp_path):
     from core.body import kinematics as K
     from core.evaluation.bench_startup import constraint_file
-    from core.solve import terms
+    from core.solve.kernels import KERNELS
 
     # the single-pose kernels compiled ahead of time (core.util.aot; built here if this
     # checkout has none yet, as the first solve would): numba is not needed to solve
     assert K._kern.library() is not None, K._kern.failure
-    assert terms._SK.library() is not None, terms._SK.failure
+    assert KERNELS.library() is not None, KERNELS.failure
     c = constraint_file(tmp_path / "c.json")
     mods = _loaded(
         "from core.cli.main import main\n"

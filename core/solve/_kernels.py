@@ -9,6 +9,7 @@ call, twice or more per Levenberg-Marquardt iteration). The numpy path in
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from core.util.numba_cache import ensure_numba_cache
@@ -55,3 +56,41 @@ def points2d(P, J, idx, R, t, f, c, targets, w, min_depth, jac, r, Jr):
             j0, j1, j2 = J[k, 0, j], J[k, 1, j], J[k, 2, j]
             Jr[2 * i, j] = a0 * j0 + a1 * j1 + a2 * j2
             Jr[2 * i + 1, j] = b0 * j0 + b1 * j1 + b2 * j2
+
+
+@njit(cache=True, error_model="numpy")
+def cholesky_solve(A, g, x):
+    """``x = A^-1 g`` for a symmetric positive definite ``A`` by Cholesky, ``A``'s lower
+    triangle overwritten by the factor; returns 0, or ``k + 1`` where the leading
+    minor of order ``k + 1`` is not positive (LAPACK's ``dpotrf`` convention; ``x`` is
+    then undefined).
+
+    The Levenberg-Marquardt step's solve (:func:`core.solve.lm.damped_step`). It was
+    LAPACK's ``dpotrf``/``dpotrs`` through ``scipy.linalg``, whose import is 0.13 to
+    0.2 s of a one-photo ``posetrace solve``; this loop takes the same time on the
+    solver's matrices (44 to 70 variables)."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if not s > 0.0:  # also NaN
+            return j + 1
+        d = np.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= A[i, k] * A[j, k]
+            A[i, j] = t / d
+    for i in range(n):  # L y = g
+        t = g[i]
+        for k in range(i):
+            t -= A[i, k] * x[k]
+        x[i] = t / A[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= A[k, i] * x[k]
+        x[i] = t / A[i, i]
+    return 0

@@ -17,10 +17,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _potrf
-from scipy.linalg.lapack import dpotrs as _potrs
 
 from core.solve.energy import Objective
+from core.solve.kernels import KERNELS
 from core.solve.run import NUMERICAL_ERRORS, now
 
 #: (lower, upper) bounds of the variables, or None: unbounded
@@ -105,13 +104,12 @@ def damping_scale(H: np.ndarray) -> np.ndarray:
 def damped_step(H: np.ndarray, g: np.ndarray, lam: float, diag: np.ndarray) -> np.ndarray:
     """``-(H + lam diag) \\ g`` by Cholesky; LinAlgError where the damped matrix is not
     positive definite."""
-    A = H.copy()
+    A = np.array(H, dtype=float, order="C")
     A.flat[:: len(diag) + 1] += lam * diag
-    C, info = _potrf(A, lower=False, clean=False)
-    if info != 0:
+    x = np.empty(len(diag))
+    if KERNELS.cholesky_solve(A, np.ascontiguousarray(g, dtype=float), x) != 0:
         raise np.linalg.LinAlgError("the damped normal matrix is not positive definite")
-    df, _ = _potrs(C, g, lower=False)
-    return -df
+    return -x
 
 
 def _finite(E, g, H) -> bool:

@@ -32,7 +32,7 @@ import numpy as np
 from core.body import kinematics as K
 from core.body.proportions import Proportions
 from core.body.skeleton import Character
-from core.solve import search
+from core.solve import kernels, search
 from core.solve.constraints import ConstraintSet
 from core.solve.energy import ZERO_ENERGY
 from core.solve.figure import Figure, Figures
@@ -41,7 +41,7 @@ from core.solve.problem import Problem
 from core.solve.run import NUMERICAL_ERRORS
 from core.solve.scene import scene_terms
 from core.solve.starts import align_root, depth_flip_targets, start_poses
-from core.solve.terms import FRAME_ARM, robust_kernel, warm_up_points2d
+from core.solve.terms import FRAME_ARM, robust_kernel
 
 __all__ = [
     "FRAME_ARM",
@@ -143,5 +143,5 @@ def _compile_kernels(ch: Character) -> None:
     x = ch.neutral_pose()
     K.joint_positions(ch, x)
     K.point_jacobian(ch, x, K.compile_points(ch, [ch.names[0]]))
-    warm_up_points2d()
+    kernels.warm_up()
     _COMPILED = True

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from core.body.skeleton import Character
 from core.geometry.camera import MIN_DEPTH, PinholeCamera
+from core.solve import kernels as _SK
 from core.solve.constraints import (
     Constraint,
     Direction3D,
@@ -31,43 +31,12 @@ from core.solve.constraints import (
     Point2D,
     Point3D,
 )
-from core.util.aot import Kernels
 
 #: Length (m) of the arms along a joint frame's axes whose ends an orientation3d term
 #: follows (any length gives the same residual; this one keeps the numbers of order 1).
 FRAME_ARM = 0.1
 
 _EPS_LEN = 1e-9
-
-
-def _jit_points2d():
-    from core.solve import _kernels
-
-    return _kernels
-
-
-#: The 2D points' kernel (core.solve._kernels), ahead of time where it can be
-#: (core.util.aot); the camera's small arrays in any layout.
-_SK = Kernels(
-    Path(__file__).with_name("_kernels.py"),
-    _jit_points2d,
-    {
-        "points2d": "void(f8[:,::1], f8[:,:,::1], i8[::1], f8[:,:], f8[:], f8[:], f8[:], "
-        "f8[:,::1], f8[::1], f8, b1, f8[::1], f8[:,::1])"
-    },
-)
-
-
-def warm_up_points2d() -> None:
-    """Load (or compile) the 2D points' kernel before a solve starts its clock."""
-    P = np.zeros((1, 3))
-    P[0, 2] = 1.0
-    J = np.zeros((1, 3, 1))
-    r, Jr = np.empty(2), np.empty((2, 1))
-    _SK.points2d(
-        P, J, np.zeros(1, np.int64), np.eye(3), np.zeros(3), np.ones(2), np.zeros(2),
-        np.zeros((1, 2)), np.ones(1), 1e-6, True, r, Jr,
-    )  # fmt: skip
 
 
 _LOSS_CODE = {"l2": 0, "cauchy": 1, "geman-mcclure": 2}
@@ -166,7 +135,7 @@ class Points2DTerm(Term):
             cam = self.cam
             r = np.empty(self.rows)
             Jr = np.empty((self.rows, J.shape[2])) if jac else _NO_ROWS
-            _SK.points2d(
+            _SK.KERNELS.points2d(
                 P, J, self.idx, cam.R, cam.t, cam.focal_xy, cam.principal_point, self.targets, self.w,
                 MIN_DEPTH, jac, r, Jr,
             )  # fmt: skip

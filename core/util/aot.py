@@ -67,7 +67,7 @@ class Kernels:
 
         h = hashlib.sha256(self.source.read_bytes())
         h.update(repr(sorted(self.exports.items())).encode())
-        h.update(f"{np.__version__} {sys.version} {sys.platform}".encode())
+        h.update(f"{np.__version__} {sys.version} {sys.platform} {_cpu()}".encode())
         return f"{self.source.stem.lstrip('_')}_aot_{h.hexdigest()[:16]}"
 
     def path(self) -> Path:
@@ -123,6 +123,7 @@ class Kernels:
             cc = CC(self.name())
             cc.output_dir = tmp
             cc.verbose = False
+            cc.target_cpu = "host"  # this machine's (the name's hash has its CPU flags)
             for fname, sig in self.exports.items():
                 cc.export(fname, sig)(getattr(jit, fname).py_func)
             with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
@@ -131,6 +132,19 @@ class Kernels:
             if not built.exists():
                 raise RuntimeError(f"numba.pycc wrote no {path.name}")
             os.replace(built, path)
+
+
+def _cpu() -> str:
+    """What the library's machine code was compiled for: the processor's instruction
+    set extensions (the library is built for this machine's, as numba's own kernels
+    are; a cache folder shared with another machine gets its own library)."""
+    import platform
+
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text(errors="replace").splitlines():
+            if line.startswith(("flags", "Features")):
+                return hashlib.sha256(line.encode()).hexdigest()[:12]
+    return f"{platform.machine()} {platform.processor()}"
 
 
 @contextlib.contextmanager
