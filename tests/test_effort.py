@@ -390,3 +390,62 @@ def test_check_me_puts_an_unsure_or_misplaced_point_first(ch):
     assert got[0].joint == "right_wrist" and got[0].oddity > 0.3
     assert [c.joint for c in doubtful(got)][:1] == ["right_wrist"]
     assert got[0].to_dict()["why"] in ("its limb's length is odd", "the solve moved it")
+
+
+def _with_torso(p, cx, cy, length=150.0):
+    """``p`` with its shoulders and hips placed: the torso centred at (cx, cy)."""
+    for n, (dx, dy) in {
+        "left_shoulder": (40, -0.5), "right_shoulder": (-40, -0.5),
+        "left_hip": (30, 0.5), "right_hip": (-30, 0.5),
+    }.items():  # fmt: skip
+        p.keypoints[D.INDEX[n]] = (cx + dx, cy + dy * length)
+    return p
+
+
+class _FakeDetector:
+    """The landmark model of a photo with ``hidden`` in it: a region around it finds
+    it; the calls are kept."""
+
+    def __init__(self, hidden):
+        import threading
+
+        self.lock = threading.Lock()
+        self.hidden, self.rois = hidden, []
+
+    def landmarks(self, rgb, score, roi):
+        self.rois.append(roi)
+        return self.hidden if roi[2] >= 400 else None
+
+
+def test_a_click_on_someone_every_source_missed_finds_them_around_the_click():
+    """In a crowd the person detector's regions hold several people and the landmark
+    model reads the nearest; a click on a missed person's torso (eval --effort: the
+    user's pick) now looks there instead of taking whoever is nearest."""
+    from core.photo import find as F
+
+    rgb = np.zeros((960, 1280, 3), np.uint8)
+    found = _with_torso(_body(400, 480, 500), 400, 480)
+    missed = _with_torso(_body(800, 470, 480), 800, 470)
+    det = _FakeDetector(missed)
+    assert F.person_at(det, rgb, (405, 490), [found]) is found and det.rois == []
+    assert D.choose([found], (800, 470)) is found  # what a pick took before: the wrong one
+    assert F.person_at(det, rgb, (800, 470), [found]) is missed
+    sides = sorted(r[2] for r in det.rois)
+    assert sides == sorted([0.3 * 960, 0.5 * 960, 0.8 * 960, 1.3 * max(found.box[2:])])
+    assert all(r[:2] == (800.0, 470.0) and r[3] == 0.0 for r in det.rois)
+    assert F.torso_distance(missed, 800, 470) < F.AT_CLICK
+    # a result whose torso is elsewhere (the neighbour read again) is not taken: the
+    # click falls back to the people found (the box holding it, else the nearest)
+    assert F.person_at(_FakeDetector(found), rgb, (800, 470), [found]) is found
+    assert F.person_at(_FakeDetector(found), rgb, (800, 470), []) is None
+    # of two people whose torsos are at the click, the nearer (not the more visible,
+    # though their boxes overlap)
+    behind = _with_torso(_body(440, 500, 500, conf=0.5), 440, 540)
+    assert D.iou(behind.box, found.box) > 0.5
+    assert F.torso_distance(found, 435, 530) < F.AT_CLICK
+    assert F.person_at(det, rgb, (435, 530), [found, behind]) is behind
+    got = F.at_pixel(det, rgb, (800, 470), F.Found(found, [found], "one person found"))
+    assert got.person is missed and set(map(id, got.people)) == {id(found), id(missed)}
+    assert got.why == "the person picked, found around the click"
+    none = F.at_pixel(_FakeDetector(found), rgb, (800, 470), F.Found(None, [], "nobody found"))
+    assert none.person is None and none.why == "nobody found at the click"

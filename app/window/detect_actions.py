@@ -30,7 +30,7 @@ from core.annotate.changes import Change
 from core.errors import PosetraceError
 from core.photo import detect as D
 from core.photo.doubt import Check, check_scores, doubtful
-from core.photo.find import Found
+from core.photo.find import AT_CLICK, Found, torso_distance
 from core.photo.verdict import verdict
 from core.solve.constraints import Point2D
 
@@ -112,6 +112,7 @@ class DetectController(QObject):
         self._total = 0
         self._done = 0
         self._picking = False
+        self._at: dict[str, tuple[float, float]] = {}  # a click to find the person at
         self._reply.connect(self._on_reply)
         self._build_actions()
         self.overlay = _Overlay(self)
@@ -313,9 +314,13 @@ class DetectController(QObject):
         path = self._queue.pop(0)
         self._busy = path
         self._status(f"Detecting keypoints: {self._done + 1} of {self._total} ({path})…")
+        req: dict[str, Any] = {"id": path, "path": path}
+        if path in self._at:  # a pick: the person at the click, among those known or not
+            req["at"] = list(self._at[path])
+            req["people"] = [p.to_dict() for p in self.people.get(path) or []]
         try:
             proc = self._start()
-            proc.stdin.write(json.dumps({"id": path, "path": path}) + "\n")
+            proc.stdin.write(json.dumps(req) + "\n")
             proc.stdin.flush()
         except OSError as exc:
             self._busy = None
@@ -350,7 +355,18 @@ class DetectController(QObject):
         else:
             try:
                 self.people[path] = [D.person_from_dict(d) for d in reply["people"]]
-                self.chosen[path] = (reply.get("chosen"), reply.get("why", ""))
+                if "at" in reply:  # a pick's answer: the person at the click, if any
+                    self._at.pop(path, None)
+                    if reply.get("chosen") is None:
+                        self._status(
+                            "Nobody found at the click: click on the person's chest or "
+                            "belly, or drag their joints in by hand",
+                            15_000,
+                        )
+                        return self._next()
+                    self.person[path] = int(reply["chosen"])
+                else:
+                    self.chosen[path] = (reply.get("chosen"), reply.get("why", ""))
                 self.apply(path)
             except PosetraceError as exc:
                 self.window.show_error(exc, "Not detected")
@@ -501,10 +517,25 @@ class DetectController(QObject):
         self._status("Click on the person whose joints you want", 15_000)
 
     def pick_at(self, x: float, y: float) -> None:
-        """The detected person at this pixel of the open photo becomes its points."""
+        """The person at this pixel of the open photo becomes its points: one of the
+        people detected when their torso is at the click, else the detection process
+        looks around the click for the person it had missed
+        (:func:`core.photo.find.person_at`)."""
         path = str(self.window.session.resolve_image(self.window.index))
-        self.person[path] = (float(x), float(y))
-        self.apply(path)
+        people = self.people.get(path) or []
+        near = [k for k, p in enumerate(people) if torso_distance(p, x, y) <= AT_CLICK]
+        if near:
+            self.person[path] = max(near, key=lambda k: D.quality(people[k]))
+            self.apply(path)
+            return
+        if self._busy == path:
+            self._status("Still detecting this photo: pick again when it is done", 8000)
+            return
+        self._at[path] = (float(x), float(y))
+        self._status("Looking for the person at the click…")
+        item = self._item_of(path)
+        if item is not None:
+            self.enqueue([item])
 
     def eventFilter(self, obj, event) -> bool:
         if event.type() == QEvent.MouseButtonPress and event.button() == Qt.LeftButton:

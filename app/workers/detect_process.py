@@ -3,7 +3,10 @@ request per line on stdin (``{"id": ..., "path": ...}``), detects every person i
 photo with :class:`core.photo.detect.BlazePose` and writes one JSON line per request on stdout
 (``{"id", "people": [...], "chosen": index or null, "why": text}`` or ``{"id", "error":
 message}``): every person (for Pick the detected person), the one an annotator means
-(:func:`core.photo.find.find_person`) and why. A separate process so
+(:func:`core.photo.find.find_person`) and why. A pick (``"at": [x, y]`` and the
+``"people"`` found before) answers the person at that pixel
+(:func:`core.photo.find.person_at`), added to the people when they were missed, with
+``"at"`` repeated. A separate process so
 that MediaPipe (1-2 s to import, 0.3-3 s per photo) never holds the GUI thread."""
 
 from __future__ import annotations
@@ -18,21 +21,26 @@ def main() -> int:
     out = sys.stdout
     sys.stdout = sys.stderr  # anything MediaPipe prints stays off the reply channel
     from core.errors import PosetraceError
-    from core.photo.detect import BlazePose, read_rgb
-    from core.photo.find import find_person
+    from core.photo.detect import BlazePose, person_from_dict, read_rgb
+    from core.photo.find import Found, at_pixel, find_person
 
     det = BlazePose()
     for line in sys.stdin:
         try:
             req = json.loads(line)
-            found = find_person(det, read_rgb(req["path"]), every=True)
+            rgb = read_rgb(req["path"])
+            if "at" in req:  # a pick: the person at the click (the people found sent back)
+                known = [person_from_dict(d) for d in req.get("people", [])]
+                found = at_pixel(det, rgb, tuple(req["at"]), Found(None, known, ""))
+            else:
+                found = find_person(det, rgb, every=True)
             chosen = next((k for k, p in enumerate(found.people) if p is found.person), None)
             reply = {
                 "id": req["id"],
                 "people": [p.to_dict() for p in found.people],
                 "chosen": chosen,
                 "why": found.why,
-            }
+            } | ({"at": req["at"]} if "at" in req else {})
         except PosetraceError as exc:
             reply = {"id": req.get("id"), "error": str(exc)}
         except Exception as exc:  # keep serving: one bad photo is not the end

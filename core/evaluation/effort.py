@@ -68,7 +68,7 @@ def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipelin
     """``posetrace detect`` + ``posetrace solve`` as they ship: the person an annotator
     means (:func:`core.photo.find.find_person`), a pick among every person found (the
     window's), the solve of ``posetrace solve`` (the adult, its proportions fitted)."""
-    from core.photo.find import find_person
+    from core.photo.find import find_person, person_at
     from core.photo.repair import detected_set, solve_detected
     from core.solve.solver import SolveOptions, Solver
 
@@ -84,7 +84,7 @@ def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipelin
     def pick(rgb, pixel):
         if seen.get("image") is not rgb:
             seen.update(image=rgb, people=find_person(det, rgb, every=True).people)
-        return D.choose(seen["people"], pixel) if seen["people"] else None
+        return person_at(det, rgb, pixel, seen["people"])
 
     def solve(person, cam):
         cset = detected_set(ch, person, cam)

@@ -262,6 +262,67 @@ def _best(people: list[DetectedPerson]) -> float:
     return max((quality(p) for p in people if body_oddity(p) <= ODD), default=0.0)
 
 
+#: A person is at a click when the click is this many torso lengths (the shoulders'
+#: midpoint to the hips') from its torso's centre, at most.
+AT_CLICK = 0.6
+#: Sides of the regions the landmark model reads around a click, as fractions of the
+#: photo's shorter side (with the sizes of the people found: a crowd's are alike).
+CLICK_SIDES = (0.3, 0.5, 0.8)
+_TORSO = [INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_hip", "right_hip")]
+
+
+def torso_distance(p: DetectedPerson, x: float, y: float) -> float:
+    """How far the pixel is from the person's torso centre, in torso lengths."""
+    k = p.keypoints[_TORSO]
+    centre = k.mean(0)
+    length = float(np.linalg.norm(k[:2].mean(0) - k[2:].mean(0)))
+    return float(np.linalg.norm(centre - (x, y))) / max(length, 1.0)
+
+
+def person_at(
+    det: BlazePose, rgb: np.ndarray, pixel: tuple[float, float], people: list[DetectedPerson]
+) -> DetectedPerson | None:
+    """The person a click on a torso means. Of the people found, the one whose torso is
+    nearest the click when it is at it (:data:`AT_CLICK`); else the landmark model on
+    regions centred on the click (:data:`CLICK_SIDES` and the people's own sizes), the
+    result whose torso is nearest, when at it: the people every region source missed
+    (a crowd, a person behind another). Else, as before, the person whose box holds
+    the click (:func:`core.photo.detect.choose`); None when nobody was found at all.
+
+    In a crowd the person detector gives one region for people standing close, and a
+    click on one torso lies in several boxes: the most visible of them was often
+    another person (``eval --effort``, docs/detect.md)."""
+    x, y = (float(v) for v in pixel)
+    near = _nearest_at(people, x, y)
+    if near is not None:
+        return near
+    h, w = rgb.shape[:2]
+    sides = [f * min(w, h) for f in CLICK_SIDES]
+    if people:
+        sides.append(1.3 * float(np.median([max(p.box[2], p.box[3]) for p in people])))
+    found = []
+    with det.lock:
+        for side in sorted(sides):
+            p = det.landmarks(rgb, 0.0, (x, y, side, 0.0))
+            if p is not None:
+                found.append(p)
+    near = _nearest_at(found, x, y)
+    if near is not None:
+        return near
+    return choose(people, (x, y)) if people else None
+
+
+def _nearest_at(people: list[DetectedPerson], x: float, y: float) -> DetectedPerson | None:
+    """Of the people whose torso is at (x, y), the nearest; None if nobody's is. Not
+    the most visible: a click on a half-hidden torso means that person, not the one
+    in front, and their boxes overlap as much as two views of one person's do
+    (``eval --effort``'s picks on the shared photos: the nearest 3.45 corrections a
+    person after the solve, the most visible of the views whose torsos coincide
+    3.46, whose boxes overlap 3.61; docs/detect.md)."""
+    at = [p for p in people if torso_distance(p, x, y) <= AT_CLICK]
+    return min(at, key=lambda p: torso_distance(p, x, y)) if at else None
+
+
 def find_person(
     det: BlazePose,
     rgb: np.ndarray,
@@ -273,11 +334,28 @@ def find_person(
     choice), "largest", an index into the people (largest first) or a pixel."""
     h, w = rgb.shape[:2]
     tried: list[str] = []
+    pixel = not isinstance(person, (str, int, np.integer))
     with det.lock:
-        upright = _search(det, rgb, 0, every, tried)
-        return decide(
-            upright, lambda deg: _search(det, rgb, deg, False, tried), w, h, person, tried, turns
-        )
+        upright = _search(det, rgb, 0, every or pixel, tried)
+        found = decide(
+            upright,
+            lambda deg: _search(det, rgb, deg, False, tried),
+            w, h, "auto" if pixel else person, tried, turns,
+        )  # fmt: skip
+    return at_pixel(det, rgb, person, found) if pixel else found
+
+
+def at_pixel(det: BlazePose, rgb: np.ndarray, pixel, found: Found) -> Found:
+    """``found`` with the person at the clicked ``pixel`` chosen (:func:`person_at`),
+    added to its people when the search had missed them."""
+    p = person_at(det, rgb, pixel, found.people)
+    if p is None:
+        return Found(None, found.people, "nobody found at the click", 0, found.sources)
+    known = any(q is p for q in found.people)
+    people = found.people if known else sorted([*found.people, p], key=lambda q: -q.area)
+    why = "the person picked" + ("" if known else ", found around the click")
+    deg = found.turned if p is found.person else 0
+    return Found(p, people, why, deg, found.sources, quality(p) < ACCEPT, body_oddity(p) > ODD)
 
 
 def decide(
