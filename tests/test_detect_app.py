@@ -172,10 +172,57 @@ def test_pick_the_detected_person_by_clicking_on_them(qtbot, ch, prior, tmp_path
         _menu_action(w, "Pick the detected person…").trigger()
         at = w.photo.mapFromScene(QPointF(cx, cy))
         QTest.mouseClick(w.photo.viewport(), Qt.LeftButton, Qt.NoModifier, at)
+        assert w.detect.wait(120_000)  # a click off every known torso asks the detector
         now = {c.id: tuple(c.target) for c in w.detect.detected_points()}
         assert now and now != first
         xs = [t[0] for t in now.values()]
         assert other.box[0] - 20 <= sum(xs) / len(xs) <= other.box[0] + other.box[2] + 20
+    finally:
+        w.detect.close()
+        w.searches.wait()
+
+
+@needs_detector
+@pytest.mark.skipif(
+    not (PHOTOS / "annotations.json").is_file(),
+    reason=f"real labelled photos not found at {PHOTOS}",
+)
+def test_a_click_on_someone_detect_missed_finds_them(qtbot, ch, prior, tmp_path):
+    """Two people close together (MHP): Detect finds one of them; Pick and a click on
+    the other's torso looks around the click (the detection process,
+    core.photo.find.person_at) and makes that person's points the photo's (before, the
+    click took the person Detect had found, whose box held it)."""
+    from core.evaluation.effort import is_target
+    from core.evaluation.effort_cases import photo_targets
+
+    name = "mhp/10084.jpg#1"
+    target = next(t for t in photo_targets(PHOTOS) if t.name == name)
+    photo = tmp_path / "two.jpg"
+    shutil.copy(target.path, photo)
+    w = MainWindow(ch, prior)
+    qtbot.addWidget(w)
+    w.resize(1400, 900)
+    w.show()
+    qtbot.waitExposed(w)
+    try:
+        w.sessions.open_photos([str(photo)])
+        _menu_action(w, "Detect keypoints").trigger()
+        assert w.detect.wait(180_000)
+        before = list(w.detect.people[str(photo)])
+        assert not any(is_target(p, target) for p in before)  # Detect missed this one
+        _menu_action(w, "Pick the detected person…").trigger()
+        at = w.photo.mapFromScene(QPointF(*target.pick))
+        QTest.mouseClick(w.photo.viewport(), Qt.LeftButton, Qt.NoModifier, at)
+        assert "Looking for the person at the click" in w.statusBar().currentMessage()
+        assert w.detect.wait(120_000)
+        people = w.detect.people[str(photo)]
+        assert len(people) == len(before) + 1
+        chosen = w.detect.found[str(photo)].person
+        assert is_target(chosen, target) and "found around the click" in w.detect.why[str(photo)]
+        pts = [c.target for c in w.detect.detected_points() if c.enabled]
+        x0, y0, bw, bh = target.box
+        inside = [x0 <= x <= x0 + bw and y0 <= y <= y0 + bh for x, y in pts]
+        assert len(pts) >= 8 and sum(inside) >= 0.8 * len(pts)
     finally:
         w.detect.close()
         w.searches.wait()

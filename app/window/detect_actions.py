@@ -313,11 +313,13 @@ class DetectController(QObject):
             return
         path = self._queue.pop(0)
         self._busy = path
-        self._status(f"Detecting keypoints: {self._done + 1} of {self._total} ({path})…")
         req: dict[str, Any] = {"id": path, "path": path}
         if path in self._at:  # a pick: the person at the click, among those known or not
             req["at"] = list(self._at[path])
             req["people"] = [p.to_dict() for p in self.people.get(path) or []]
+            self._status("Looking for the person at the click…")
+        else:
+            self._status(f"Detecting keypoints: {self._done + 1} of {self._total} ({path})…")
         try:
             proc = self._start()
             proc.stdin.write(json.dumps(req) + "\n")
@@ -350,13 +352,13 @@ class DetectController(QObject):
             return
         path, self._busy = reply.get("id"), None
         self._done += 1
+        self._at.pop(path, None)  # a pick is answered (or failed) with this reply
         if "error" in reply:
             self.window.show_error(PosetraceError(reply["error"]), "Not detected")
         else:
             try:
                 self.people[path] = [D.person_from_dict(d) for d in reply["people"]]
                 if "at" in reply:  # a pick's answer: the person at the click, if any
-                    self._at.pop(path, None)
                     if reply.get("chosen") is None:
                         self._status(
                             "Nobody found at the click: click on the person's chest or "
@@ -364,9 +366,8 @@ class DetectController(QObject):
                             15_000,
                         )
                         return self._next()
-                    self.person[path] = int(reply["chosen"])
-                else:
-                    self.chosen[path] = (reply.get("chosen"), reply.get("why", ""))
+                    self.person.pop(path, None)  # the pick's person, and its why
+                self.chosen[path] = (reply.get("chosen"), reply.get("why", ""))
                 self.apply(path)
             except PosetraceError as exc:
                 self.window.show_error(exc, "Not detected")
@@ -532,7 +533,6 @@ class DetectController(QObject):
             self._status("Still detecting this photo: pick again when it is done", 8000)
             return
         self._at[path] = (float(x), float(y))
-        self._status("Looking for the person at the click…")
         item = self._item_of(path)
         if item is not None:
             self.enqueue([item])
