@@ -3,6 +3,7 @@ worker processes on this machine (loopback only), one worker killed mid-run."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
@@ -69,3 +70,18 @@ def test_an_unreachable_scheduler_is_a_one_line_error(ch, tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert code == 2 and "cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'" in err, err
+
+
+def test_bench_batch_interleaves_its_rounds_and_reports_medians(capsys):
+    """``posetrace bench batch``: every run in each of the rounds (1 worker, 2, the
+    cluster), the rates their medians and each speedup the median of its rounds'
+    ratios, in the JSON keys the issue names."""
+    from core.cli.main import main
+
+    argv = ["bench", "batch", "--workers", "1,2", "--photos", "6", "--repeats", "2"]
+    assert main([*argv, "--max-seconds", "0.3", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["repeats"] == 2 and d["photos"] == 6
+    assert set(d["photos_per_s"]) == {"1", "2"} and all(v > 0 for v in d["photos_per_s"].values())
+    assert set(d["speedup"]) == {"2"} and set(d["cluster_speedup"]) == {"2"}
+    assert d["cluster_photos_per_s"]["2"] > 0

@@ -172,8 +172,9 @@ def run_batch(
     t0 = time.perf_counter()
     rep = BatchReport()
     n = workers or default_workers()
+    chunk = 1
     if cluster:
-        pool, window = _ClusterPool(cluster), 64
+        pool, window, chunk = _ClusterPool(cluster), 64, CLUSTER_CHUNK
     elif n == 1:
         pool, window = _InlinePool(), 1  # each result written before the next job
     else:
@@ -181,7 +182,7 @@ def run_batch(
     todo: Iterator[int] = iter(list(indices))
     retry: list[PhotoJob] = []
     tries: dict[int, int] = {}
-    pending: dict[Future, PhotoJob] = {}
+    pending: dict[Future, list[PhotoJob]] = {}
 
     def next_job() -> PhotoJob | None:
         if retry:
@@ -191,11 +192,16 @@ def run_batch(
         return None
 
     def fill() -> None:
-        while len(pending) < window:
-            job = next_job()
-            if job is None:
+        while sum(map(len, pending.values())) < window:
+            jobs = []
+            while len(jobs) < chunk and (job := next_job()) is not None:
+                jobs.append(job)
+            if not jobs:
                 return
-            pending[pool.submit(work, job, settings)] = job
+            if chunk == 1:
+                pending[pool.submit(work, jobs[0], settings)] = jobs
+            else:
+                pending[pool.submit(run_chunk, work, jobs, settings)] = jobs
 
     def again(job: PhotoJob) -> bool:
         """Queue ``job`` again from the item as it is now; False when it is gone."""
@@ -211,22 +217,22 @@ def run_batch(
             done, _ = wait(list(pending), timeout=1.0, return_when=FIRST_COMPLETED)
             broken = False
             for f in done:
-                job = pending.pop(f)
+                jobs = pending.pop(f)
                 try:
-                    res = f.result()
+                    got = f.result()
+                    results = got if chunk > 1 else [got]
                 except BrokenProcessPool:
                     broken = True
-                    retry.append(job)
+                    retry.extend(jobs)
                     continue
                 except Exception as exc:  # the job died where it ran (cluster: KilledWorker)
-                    res = PhotoResult(
-                        job.key, job.index, job.rev, error=f"{type(exc).__name__}: {exc}"
-                    )
-                _write(session, job, res, store, rep, tries, again, on_result)
+                    results = [_failed(job, exc) for job in jobs]
+                for job, res in zip(jobs, results, strict=True):
+                    _write(session, job, res, store, rep, tries, again, on_result)
             if broken:  # a local worker died: its photos (and those queued) go to a new pool
                 if rep.restarts >= POOL_RESTARTS:
                     raise RuntimeError(f"the worker processes died {rep.restarts + 1} times")
-                retry.extend(pending.values())
+                retry.extend(j for jobs in pending.values() for j in jobs)
                 pending.clear()
                 pool.restart()
                 rep.restarts += 1
@@ -238,6 +244,28 @@ def run_batch(
         pool.close(now=False)
     rep.seconds = time.perf_counter() - t0
     return rep
+
+
+#: Photos a cluster task solves one after another: each task costs the client, the
+#: scheduler and the worker a few milliseconds besides its work, as much as a fifth of a
+#: 0.1 s photo on a 2-core machine that runs all three (docs/sessions.md).
+CLUSTER_CHUNK = 4
+
+
+def run_chunk(work, jobs: list[PhotoJob], settings) -> list[PhotoResult]:
+    """``work`` on each of ``jobs`` in turn (one cluster task); a photo whose work
+    raised gets its error, as a job of its own would."""
+    out = []
+    for job in jobs:
+        try:
+            out.append(work(job, settings))
+        except Exception as exc:
+            out.append(_failed(job, exc))
+    return out
+
+
+def _failed(job: PhotoJob, exc: BaseException) -> PhotoResult:
+    return PhotoResult(job.key, job.index, job.rev, error=f"{type(exc).__name__}: {exc}")
 
 
 def _write(session, job, res, store, rep, tries, again, on_result) -> None:

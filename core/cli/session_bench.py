@@ -44,6 +44,9 @@ def register(commands, bench) -> None:
     p.add_argument("--no-cluster", action="store_true", help="skip the LocalCluster runs")
     p.add_argument("--max-seconds", type=float, default=10.0, help="each photo's search cap")
     p.add_argument(
+        "--repeats", type=int, default=1, help="rounds of every run, interleaved (medians)"
+    )
+    p.add_argument(
         "--baseline",
         metavar="DIR",
         help="an older posetrace source tree: its one-process session solve, timed in the same run",
@@ -100,6 +103,7 @@ def cmd_bench_batch(args: argparse.Namespace) -> int:
         max_seconds=args.max_seconds,
         baseline=args.baseline,
         log=_log,
+        repeats=args.repeats,
     )
     return _print(res, args.json)
 

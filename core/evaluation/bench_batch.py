@@ -117,11 +117,16 @@ def run(
     max_seconds: float = 10.0,
     baseline: str | None = None,
     log=None,
+    repeats: int = 1,
 ) -> dict:
     """The bench's JSON (see the module doc). ``baseline``: a posetrace source tree whose
     one-process ``session solve`` (on the session saved as JSON, the format it reads) is
-    timed in the same run as ``baseline_photos_per_s``."""
+    timed in the same run as ``baseline_photos_per_s``. ``repeats``: rounds of every
+    run, interleaved (1 worker, 2, ..., the cluster, then again), so that a machine
+    whose speed drifts over minutes weighs on all alike: the rates are the rounds'
+    medians, each speedup the median of the rounds' own ratios."""
     out: dict = {"photos": photos, "photos_per_s": {}, "wall_s": {}, "speedup": {}}
+    rounds: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         folder = Path(tmp)
         t = time.perf_counter()
@@ -138,34 +143,53 @@ def run(
             return photos / r["wall_s"], r["wall_s"]
 
         known = _options()
-        for n in workers:
-            if "--workers" not in known:  # a posetrace before parallel workers
-                if n != 1:
-                    out["photos_per_s"][str(n)] = None
-                    continue
-                rate, wall = one("w1", [])
-            else:
-                rate, wall = one(f"w{n}", ["--workers", str(n)])
-            out["photos_per_s"][str(n)] = round(rate, 3)
-            out["wall_s"][str(n)] = wall
-        base = out["photos_per_s"].get("1")
+        json_copy = None
         if baseline:
-            js = folder / "baseline.json"
             from core.annotate.session import Session
 
+            json_copy = folder / "baseline.json"
             old = Session.load(master)
-            old.save(js)
+            old.save(json_copy)
             old.close()
-            r = timed_solve(js, [], max_seconds, code=baseline)
-            if log is not None:
-                log(f"baseline: {r}")
-            out["baseline_photos_per_s"] = round(photos / r["wall_s"], 3)
-            out["baseline_wall_s"] = r["wall_s"]
-        for n in workers:
-            if n != 1 and base and out["photos_per_s"][str(n)]:
-                out["speedup"][str(n)] = round(out["photos_per_s"][str(n)] / base, 2)
-        if cluster and "--cluster" in known:
-            out.update(_cluster_runs(one, [n for n in workers if n > 1], base))
+        for _ in range(max(1, repeats)):
+            rnd: dict = {"rate": {}, "wall": {}}
+            for n in workers:
+                if "--workers" not in known:  # a posetrace before parallel workers
+                    if n != 1:
+                        rnd["rate"][str(n)] = None
+                        continue
+                    rate, wall = one("w1", [])
+                else:
+                    rate, wall = one(f"w{n}", ["--workers", str(n)])
+                rnd["rate"][str(n)], rnd["wall"][str(n)] = rate, wall
+            if json_copy is not None:
+                r = timed_solve(json_copy, [], max_seconds, code=baseline)
+                if log is not None:
+                    log(f"baseline: {r}")
+                rnd["baseline"] = photos / r["wall_s"]
+            if cluster and "--cluster" in known:
+                rnd["cluster"] = _cluster_runs(one, [n for n in workers if n > 1])
+            rounds.append(rnd)
+    med = lambda v: round(float(np.median(v)), 3)  # noqa: E731
+    for n in workers:
+        rates = [r["rate"][str(n)] for r in rounds]
+        out["photos_per_s"][str(n)] = None if None in rates else med(rates)
+        if None not in rates:
+            out["wall_s"][str(n)] = med([r["wall"][str(n)] for r in rounds])
+        if n != 1 and None not in rates and "1" in rounds[0]["rate"]:
+            out["speedup"][str(n)] = round(
+                med([r["rate"][str(n)] / r["rate"]["1"] for r in rounds]), 2
+            )
+    if json_copy is not None:
+        out["baseline_photos_per_s"] = med([r["baseline"] for r in rounds])
+    if rounds and "cluster" in rounds[0]:
+        out["cluster_photos_per_s"], out["cluster_speedup"] = {}, {}
+        for k in rounds[0]["cluster"]:
+            out["cluster_photos_per_s"][k] = med([r["cluster"][k] for r in rounds])
+            if "1" in rounds[0]["rate"]:
+                ratios = [r["cluster"][k] / r["rate"]["1"] for r in rounds]
+                out["cluster_speedup"][k] = round(med(ratios), 2)
+    out["repeats"] = max(1, repeats)
     out["conditions"] = {
         "cores": os.cpu_count(),
         "load_avg": [round(v, 2) for v in os.getloadavg()],
@@ -181,21 +205,20 @@ def _options() -> str:
     return subprocess.run(cmd, capture_output=True, text=True, check=False).stdout
 
 
-def _cluster_runs(one, sizes: list[int], base: float | None) -> dict:
+def _cluster_runs(one, sizes: list[int]) -> dict[str, float]:
     """The same solve on a local Dask cluster of ``n`` single-threaded worker processes
-    (loopback only), started here as a user's cluster would be already running."""
+    (loopback only), started here as a user's cluster would be already running:
+    photos per second for each ``n``."""
     from distributed import LocalCluster
 
-    res: dict = {"cluster_photos_per_s": {}, "cluster_speedup": {}}
+    res: dict[str, float] = {}
     for n in sizes:
         with LocalCluster(
             n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address=None,
         ) as lc:  # fmt: skip
             rate, _ = one(f"c{n}", ["--cluster", lc.scheduler_address])
-        res["cluster_photos_per_s"][str(n)] = round(rate, 3)
-        if base:
-            res["cluster_speedup"][str(n)] = round(rate / base, 2)
+        res[str(n)] = rate
     return res
 
 
