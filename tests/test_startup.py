@@ -47,5 +47,5 @@ def test_a_one_photo_solve_loads_no_gui_detector_renderer_or_numba(tmp_path):
         f"assert main(['solve', {str(c)!r}, '--json', {str(tmp_path / 'r.json')!r}]) == 0"
     )
     unwanted = ("PySide6", "mediapipe", "pyrender", "scipy.spatial", "distributed", "tqdm")
-    unwanted += ("numba", "llvmlite")
+    unwanted += ("numba", "llvmlite", "scipy.linalg")
     assert [m for m in unwanted if m in mods] == []
