@@ -444,6 +444,13 @@ def test_a_click_on_someone_every_source_missed_finds_them_around_the_click():
     assert D.iou(behind.box, found.box) > 0.5
     assert F.torso_distance(found, 435, 530) < F.AT_CLICK
     assert F.person_at(det, rgb, (435, 530), [found, behind]) is behind
+    # a pick replaces the person the photo has: of two torsos at the click, the other
+    assert F.known_person_at([found, behind], (435, 530), current=behind) is found
+    assert F.person_at(det, rgb, (435, 530), [found, behind], current=behind) is found
+    # the photo's person alone at the click, nobody else around it: it stays
+    alone = _FakeDetector(found)
+    assert F.person_at(alone, rgb, (405, 490), [found], current=found) is found
+    assert alone.rois  # it looked around first
     got = F.at_pixel(det, rgb, (800, 470), F.Found(found, [found], "one person found"))
     assert got.person is missed and set(map(id, got.people)) == {id(found), id(missed)}
     assert got.why == "the person picked, found around the click"

@@ -30,7 +30,7 @@ from core.annotate.changes import Change
 from core.errors import PosetraceError
 from core.photo import detect as D
 from core.photo.doubt import Check, check_scores, doubtful
-from core.photo.find import AT_CLICK, Found, torso_distance
+from core.photo.find import Found, known_person_at
 from core.photo.verdict import verdict
 from core.solve.constraints import Point2D
 
@@ -316,7 +316,10 @@ class DetectController(QObject):
         req: dict[str, Any] = {"id": path, "path": path}
         if path in self._at:  # a pick: the person at the click, among those known or not
             req["at"] = list(self._at[path])
-            req["people"] = [p.to_dict() for p in self.people.get(path) or []]
+            people = self.people.get(path) or []
+            req["people"] = [p.to_dict() for p in people]
+            current = self.found[path].person if path in self.found else None
+            req["current"] = next((k for k, p in enumerate(people) if p is current), None)
             self._status("Looking for the person at the click…")
         else:
             self._status(f"Detecting keypoints: {self._done + 1} of {self._total} ({path})…")
@@ -524,9 +527,10 @@ class DetectController(QObject):
         (:func:`core.photo.find.person_at`)."""
         path = str(self.window.session.resolve_image(self.window.index))
         people = self.people.get(path) or []
-        near = [k for k, p in enumerate(people) if torso_distance(p, x, y) <= AT_CLICK]
-        if near:
-            self.person[path] = max(near, key=lambda k: D.quality(people[k]))
+        current = self.found[path].person if path in self.found else None
+        known = known_person_at(people, (x, y), current)
+        if known is not None:
+            self.person[path] = next(k for k, p in enumerate(people) if p is known)
             self.apply(path)
             return
         if self._busy == path:

@@ -5,8 +5,9 @@ photo with :class:`core.photo.detect.BlazePose` and writes one JSON line per req
 message}``): every person (for Pick the detected person), the one an annotator means
 (:func:`core.photo.find.find_person`) and why. A pick (``"at": [x, y]`` and the
 ``"people"`` found before) answers the person at that pixel
-(:func:`core.photo.find.person_at`), added to the people when they were missed, with
-``"at"`` repeated. A separate process so
+(:func:`core.photo.find.person_at`; ``"current"``: the index of the person the photo has,
+whom the pick replaces), added to the people when they were missed, with ``"at"``
+repeated. A separate process so
 that MediaPipe (1-2 s to import, 0.3-3 s per photo) never holds the GUI thread."""
 
 from __future__ import annotations
@@ -31,7 +32,9 @@ def main() -> int:
             rgb = read_rgb(req["path"])
             if "at" in req:  # a pick: the person at the click (the people found sent back)
                 known = [person_from_dict(d) for d in req.get("people", [])]
-                found = at_pixel(det, rgb, tuple(req["at"]), Found(None, known, ""))
+                k = req.get("current")
+                current = known[k] if isinstance(k, int) and 0 <= k < len(known) else None
+                found = at_pixel(det, rgb, tuple(req["at"]), Found(None, known, ""), current)
             else:
                 found = find_person(det, rgb, every=True)
             chosen = next((k for k, p in enumerate(found.people) if p is found.person), None)

@@ -81,10 +81,10 @@ def shipped_pipeline(ch: Character, prior, max_seconds: float = 10.0) -> Pipelin
 
     seen: dict = {}  # the last image's people (its targets are picked one by one)
 
-    def pick(rgb, pixel):
+    def pick(rgb, pixel, current=None):
         if seen.get("image") is not rgb:
             seen.update(image=rgb, people=find_person(det, rgb, every=True).people)
-        return person_at(det, rgb, pixel, seen["people"])
+        return person_at(det, rgb, pixel, seen["people"], current)
 
     def solve(person, cam):
         cset = detected_set(ch, person, cam)
@@ -203,7 +203,7 @@ def score_target(ch: Character, pipe: Pipeline, target: Target, rgb: np.ndarray)
     row["wrong_person"] = person is not None and not right
     row["picks"] = 0
     if not right:
-        person = pipe.pick(rgb, target.pick)
+        person = pipe.pick(rgb, target.pick, person)
         row["picks"] = 1
         if not is_target(person, target):
             person = None

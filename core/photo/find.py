@@ -280,20 +280,27 @@ def torso_distance(p: DetectedPerson, x: float, y: float) -> float:
 
 
 def person_at(
-    det: BlazePose, rgb: np.ndarray, pixel: tuple[float, float], people: list[DetectedPerson]
+    det: BlazePose,
+    rgb: np.ndarray,
+    pixel: tuple[float, float],
+    people: list[DetectedPerson],
+    current: DetectedPerson | None = None,
 ) -> DetectedPerson | None:
-    """The person a click on a torso means. Of the people found, the one whose torso is
-    nearest the click when it is at it (:data:`AT_CLICK`); else the landmark model on
+    """The person a click on a torso means. Of the people found (but ``current``, the
+    person a pick replaces: the user picks because it is not the one they mean, and
+    in a crowd two torsos lie at one click), the one whose torso is nearest the click
+    when it is at it (:data:`AT_CLICK`); else the landmark model on
     regions centred on the click (:data:`CLICK_SIDES` and the people's own sizes), the
     result whose torso is nearest, when at it: the people every region source missed
-    (a crowd, a person behind another). Else, as before, the person whose box holds
-    the click (:func:`core.photo.detect.choose`); None when nobody was found at all.
+    (a crowd, a person behind another; not ``current`` again). Else ``current`` when
+    its torso is at the click, else, as before, the person whose box holds the click
+    (:func:`core.photo.detect.choose`); None when nobody was found at all.
 
     In a crowd the person detector gives one region for people standing close, and a
     click on one torso lies in several boxes: the most visible of them was often
     another person (``eval --effort``, docs/detect.md)."""
     x, y = (float(v) for v in pixel)
-    near = _nearest_at(people, x, y)
+    near = known_person_at(people, (x, y), current)
     if near is not None:
         return near
     h, w = rgb.shape[:2]
@@ -304,12 +311,28 @@ def person_at(
     with det.lock:
         for side in sorted(sides):
             p = det.landmarks(rgb, 0.0, (x, y, side, 0.0))
-            if p is not None:
+            if p is not None and not _is(p, current):
                 found.append(p)
     near = _nearest_at(found, x, y)
     if near is not None:
         return near
+    if current is not None and torso_distance(current, x, y) <= AT_CLICK:
+        return current
     return choose(people, (x, y)) if people else None
+
+
+def known_person_at(
+    people: list[DetectedPerson], pixel: tuple[float, float], current: DetectedPerson | None = None
+) -> DetectedPerson | None:
+    """The first step of :func:`person_at`, which needs no detector: of the people found
+    (other than ``current``, the person the photo has, whom a pick means to replace),
+    the one whose torso is nearest the click, when at it; None otherwise."""
+    x, y = (float(v) for v in pixel)
+    return _nearest_at([p for p in people if not _is(p, current)], x, y)
+
+
+def _is(p: DetectedPerson, current: DetectedPerson | None) -> bool:
+    return current is not None and (p is current or same_person(p, current))
 
 
 def _nearest_at(people: list[DetectedPerson], x: float, y: float) -> DetectedPerson | None:
@@ -345,10 +368,13 @@ def find_person(
     return at_pixel(det, rgb, person, found) if pixel else found
 
 
-def at_pixel(det: BlazePose, rgb: np.ndarray, pixel, found: Found) -> Found:
-    """``found`` with the person at the clicked ``pixel`` chosen (:func:`person_at`),
-    added to its people when the search had missed them."""
-    p = person_at(det, rgb, pixel, found.people)
+def at_pixel(
+    det: BlazePose, rgb: np.ndarray, pixel, found: Found, current: DetectedPerson | None = None
+) -> Found:
+    """``found`` with the person at the clicked ``pixel`` chosen (:func:`person_at`;
+    ``current``: the person a pick replaces), added to its people when the search had
+    missed them."""
+    p = person_at(det, rgb, pixel, found.people, current)
     if p is None:
         return Found(None, found.people, "nobody found at the click", 0, found.sources)
     known = any(q is p for q in found.people)
