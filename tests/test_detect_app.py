@@ -218,7 +218,9 @@ def test_a_click_on_someone_detect_missed_finds_them(qtbot, ch, prior, tmp_path)
         people = w.detect.people[str(photo)]
         assert len(people) == len(before) + 1
         chosen = w.detect.found[str(photo)].person
-        assert is_target(chosen, target) and "found around the click" in w.detect.why[str(photo)]
+        assert is_target(chosen, target) and "found around it" in w.detect.why[str(photo)]
+        msg = w.statusBar().currentMessage()
+        assert msg == "Picked the person at the click, found around it", msg
         pts = [c.target for c in w.detect.detected_points() if c.enabled]
         x0, y0, bw, bh = target.box
         inside = [x0 <= x <= x0 + bw and y0 <= y <= y0 + bh for x, y in pts]

@@ -453,6 +453,6 @@ def test_a_click_on_someone_every_source_missed_finds_them_around_the_click():
     assert alone.rois  # it looked around first
     got = F.at_pixel(det, rgb, (800, 470), F.Found(found, [found], "one person found"))
     assert got.person is missed and set(map(id, got.people)) == {id(found), id(missed)}
-    assert got.why == "the person picked, found around the click"
+    assert got.why == "the person at the click, found around it"
     none = F.at_pixel(_FakeDetector(found), rgb, (800, 470), F.Found(None, [], "nobody found"))
     assert none.person is None and none.why == "nobody found at the click"

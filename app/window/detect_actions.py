@@ -378,7 +378,9 @@ class DetectController(QObject):
             self._next()
         elif self._done == 1 and "error" not in reply:
             v = self.verdict_of(path)  # nobody found: not in self.found
-            if v.ok:
+            if v.ok and "at" in reply:
+                self._status(f"Picked {self.why[path]}", 15_000)
+            elif v.ok:
                 self._status(f"Keypoints detected on 1 photo: {self.why[path]}", 15_000)
             else:
                 self._status(v.text, 30_000)

@@ -379,7 +379,7 @@ def at_pixel(
         return Found(None, found.people, "nobody found at the click", 0, found.sources)
     known = any(q is p for q in found.people)
     people = found.people if known else sorted([*found.people, p], key=lambda q: -q.area)
-    why = "the person picked" + ("" if known else ", found around the click")
+    why = "the person at the click" + ("" if known else ", found around it")
     deg = found.turned if p is found.person else 0
     return Found(p, people, why, deg, found.sources, quality(p) < ACCEPT, body_oddity(p) > ODD)
 
