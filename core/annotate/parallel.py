@@ -10,8 +10,10 @@ photo another process changed meanwhile (``session import-keypoints`` while ``se
 solve`` runs) is not stored over the change: the photo is queued again with its new
 constraints (:data:`REQUEUE` times at most). At most ``2 x workers`` jobs are queued at
 a time (a 100,000-photo session is not read into memory), and a local pool that loses
-a worker (killed, out of memory) is restarted with the photos it held. On a cluster the
-scheduler reschedules a dead worker's photos elsewhere itself.
+a worker (killed, out of memory) is restarted with the photos it held. On a cluster a
+task holds up to :data:`CLUSTER_CHUNK` photos (fewer towards the end), at most four
+tasks a worker thread are queued, and the scheduler reschedules a dead worker's tasks
+elsewhere itself.
 """
 
 from __future__ import annotations
@@ -135,9 +137,19 @@ class _ClusterPool:
 
         self.client = connect(address, timeout)
         self.ex = self.client.get_executor(pure=False)
+        self._slots: int | None = None
 
     def submit(self, fn, *args) -> Future:
         return self.ex.submit(fn, *args)
+
+    def slots(self) -> int:
+        """The cluster's worker threads (at least 1), asked once."""
+        if self._slots is None:
+            try:
+                self._slots = max(1, sum(self.client.nthreads().values()))
+            except Exception:  # an old scheduler, a worker gone meanwhile: guess small
+                self._slots = 1
+        return self._slots
 
     def restart(self) -> None:  # the scheduler reschedules a dead worker's tasks itself
         pass
@@ -172,14 +184,25 @@ def run_batch(
     t0 = time.perf_counter()
     rep = BatchReport()
     n = workers or default_workers()
-    chunk = 1
+    chunked = bool(cluster)  # a cluster's tasks hold several photos (run_chunk)
     if cluster:
-        pool, window, chunk = _ClusterPool(cluster), 64, CLUSTER_CHUNK
+        pool = _ClusterPool(cluster)
+        window = max(64, 4 * CLUSTER_CHUNK * pool.slots())
     elif n == 1:
         pool, window = _InlinePool(), 1  # each result written before the next job
     else:
         pool, window = _LocalPool(n, warm, settings), 2 * n
-    todo: Iterator[int] = iter(list(indices))
+    order = list(indices)
+    todo: Iterator[int] = iter(order)
+    left = [len(order)]  # photos not yet handed out (the retried ones apart)
+
+    def chunk() -> int:
+        """Photos in the next task: up to CLUSTER_CHUNK while many are left, fewer
+        towards the end so that no worker idles while another finishes a long task."""
+        if not chunked:
+            return 1
+        return max(1, min(CLUSTER_CHUNK, (left[0] + len(retry)) // (4 * pool.slots())))
+
     retry: list[PhotoJob] = []
     tries: dict[int, int] = {}
     pending: dict[Future, list[PhotoJob]] = {}
@@ -188,20 +211,22 @@ def run_batch(
         if retry:
             return retry.pop()
         for i in todo:
+            left[0] -= 1
             return jobs_of(session, [i], with_bytes)[0]
         return None
 
     def fill() -> None:
         while sum(map(len, pending.values())) < window:
-            jobs = []
-            while len(jobs) < chunk and (job := next_job()) is not None:
+            jobs: list[PhotoJob] = []
+            size = chunk()
+            while len(jobs) < size and (job := next_job()) is not None:
                 jobs.append(job)
             if not jobs:
                 return
-            if chunk == 1:
-                pending[pool.submit(work, jobs[0], settings)] = jobs
-            else:
+            if chunked:
                 pending[pool.submit(run_chunk, work, jobs, settings)] = jobs
+            else:
+                pending[pool.submit(work, jobs[0], settings)] = jobs
 
     def again(job: PhotoJob) -> bool:
         """Queue ``job`` again from the item as it is now; False when it is gone."""
@@ -220,7 +245,7 @@ def run_batch(
                 jobs = pending.pop(f)
                 try:
                     got = f.result()
-                    results = got if chunk > 1 else [got]
+                    results = got if chunked else [got]
                 except BrokenProcessPool:
                     broken = True
                     retry.extend(jobs)
@@ -246,10 +271,10 @@ def run_batch(
     return rep
 
 
-#: Photos a cluster task solves one after another: each task costs the client, the
-#: scheduler and the worker a few milliseconds besides its work, as much as a fifth of a
-#: 0.1 s photo on a 2-core machine that runs all three (docs/sessions.md).
-CLUSTER_CHUNK = 4
+#: Photos a cluster task solves one after another, at most: each task costs the
+#: client, the scheduler and the worker a few milliseconds besides its work, a large
+#: share of a 0.1 s photo on a 2-core machine that runs all three (docs/sessions.md).
+CLUSTER_CHUNK = 16
 
 
 def run_chunk(work, jobs: list[PhotoJob], settings) -> list[PhotoResult]:
