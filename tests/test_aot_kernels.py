@@ -120,7 +120,7 @@ def test_the_kernels_fall_back_to_numba_when_the_library_cannot_be_built(tmp_pat
     src = _copy_of_the_kernels(tmp_path)
     builds = []
 
-    def no_compiler(self, path):
+    def no_compiler(self, name, path):
         builds.append(path)
         raise RuntimeError("no C compiler found")
 

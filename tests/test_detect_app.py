@@ -146,6 +146,22 @@ def test_photos_opened_with_the_preference_on_are_detected(win, tmp_path):
 PHOTOS = data_dir("photos")
 
 
+def _shown_window(qtbot, ch, prior) -> MainWindow:
+    w = MainWindow(ch, prior)
+    qtbot.addWidget(w)
+    w.resize(1400, 900)
+    w.show()
+    qtbot.waitExposed(w)
+    return w
+
+
+def _detect_through_the_menu(w, photo) -> None:
+    """The photo opened, then File > Detect keypoints, waited for."""
+    w.sessions.open_photos([str(photo)])
+    _menu_action(w, "Detect keypoints").trigger()
+    assert w.detect.wait(180_000)
+
+
 @needs_detector
 @pytest.mark.skipif(
     not (PHOTOS / "aic").is_dir(), reason=f"real labelled photos not found at {PHOTOS}"
@@ -155,15 +171,9 @@ def test_pick_the_detected_person_by_clicking_on_them(qtbot, ch, prior, tmp_path
     person makes the detected points that person's."""
     photo = tmp_path / "three.jpg"
     shutil.copy(PHOTOS / "aic" / "054d9ce9201beffc76e5ff2169d2af2f027002ca.jpg", photo)
-    w = MainWindow(ch, prior)
-    qtbot.addWidget(w)
-    w.resize(1400, 900)
-    w.show()
-    qtbot.waitExposed(w)
+    w = _shown_window(qtbot, ch, prior)
     try:
-        w.sessions.open_photos([str(photo)])
-        _menu_action(w, "Detect keypoints").trigger()
-        assert w.detect.wait(180_000)
+        _detect_through_the_menu(w, photo)
         people = w.detect.people[str(photo)]
         assert len(people) >= 2
         first = {c.id: tuple(c.target) for c in w.detect.detected_points()}
@@ -199,15 +209,9 @@ def test_a_click_on_someone_detect_missed_finds_them(qtbot, ch, prior, tmp_path)
     target = next(t for t in photo_targets(PHOTOS) if t.name == name)
     photo = tmp_path / "two.jpg"
     shutil.copy(target.path, photo)
-    w = MainWindow(ch, prior)
-    qtbot.addWidget(w)
-    w.resize(1400, 900)
-    w.show()
-    qtbot.waitExposed(w)
+    w = _shown_window(qtbot, ch, prior)
     try:
-        w.sessions.open_photos([str(photo)])
-        _menu_action(w, "Detect keypoints").trigger()
-        assert w.detect.wait(180_000)
+        _detect_through_the_menu(w, photo)
         before = list(w.detect.people[str(photo)])
         assert not any(is_target(p, target) for p in before)  # Detect missed this one
         _menu_action(w, "Pick the detected person…").trigger()

@@ -112,7 +112,8 @@ class DetectController(QObject):
         self._total = 0
         self._done = 0
         self._picking = False
-        self._at: dict[str, tuple[float, float]] = {}  # a click to find the person at
+        # a pick to answer: the click, and the index of the photo's person it replaces
+        self._at: dict[str, tuple[float, float, int | None]] = {}
         self._reply.connect(self._on_reply)
         self._build_actions()
         self.overlay = _Overlay(self)
@@ -315,11 +316,9 @@ class DetectController(QObject):
         self._busy = path
         req: dict[str, Any] = {"id": path, "path": path}
         if path in self._at:  # a pick: the person at the click, among those known or not
-            req["at"] = list(self._at[path])
-            people = self.people.get(path) or []
-            req["people"] = [p.to_dict() for p in people]
-            current = self.found[path].person if path in self.found else None
-            req["current"] = next((k for k, p in enumerate(people) if p is current), None)
+            x, y, current = self._at[path]
+            req |= {"at": [x, y], "current": current}
+            req["people"] = [p.to_dict() for p in self.people.get(path) or []]
             self._status("Looking for the person at the click…")
         else:
             self._status(f"Detecting keypoints: {self._done + 1} of {self._total} ({path})…")
@@ -538,7 +537,8 @@ class DetectController(QObject):
         if self._busy == path:
             self._status("Still detecting this photo: pick again when it is done", 8000)
             return
-        self._at[path] = (float(x), float(y))
+        k = next((k for k, p in enumerate(people) if p is current), None)
+        self._at[path] = (float(x), float(y), k)
         item = self._item_of(path)
         if item is not None:
             self.enqueue([item])

@@ -19,7 +19,6 @@ import numpy as np
 
 from core.body.skeleton import Character
 from core.geometry.camera import MIN_DEPTH, PinholeCamera
-from core.solve import kernels as _SK
 from core.solve.constraints import (
     Constraint,
     Direction3D,
@@ -31,14 +30,13 @@ from core.solve.constraints import (
     Point2D,
     Point3D,
 )
+from core.solve.kernels import KERNELS
 
 #: Length (m) of the arms along a joint frame's axes whose ends an orientation3d term
 #: follows (any length gives the same residual; this one keeps the numbers of order 1).
 FRAME_ARM = 0.1
 
 _EPS_LEN = 1e-9
-
-
 _LOSS_CODE = {"l2": 0, "cauchy": 1, "geman-mcclure": 2}
 _NO_ROWS = np.empty((0, 0))  # the kernel's Jacobian argument when none is wanted
 
@@ -135,7 +133,7 @@ class Points2DTerm(Term):
             cam = self.cam
             r = np.empty(self.rows)
             Jr = np.empty((self.rows, J.shape[2])) if jac else _NO_ROWS
-            _SK.KERNELS.points2d(
+            KERNELS.points2d(
                 P, J, self.idx, cam.R, cam.t, cam.focal_xy, cam.principal_point, self.targets, self.w,
                 MIN_DEPTH, jac, r, Jr,
             )  # fmt: skip

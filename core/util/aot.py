@@ -7,8 +7,8 @@ interpreter's teardown of numba's compiler another 0.3 s (docs/sessions.md,
 functions of arrays, so :class:`Kernels` compiles them once with ``numba.pycc`` into
 a small extension module in the kernels' cache folder and loads that (0.4 ms,
 no numba) from then on. The library's name carries a hash of the kernel source, the
-signatures, numpy's and Python's versions: an edited kernel is compiled again, never
-run stale. Where it cannot be built (no C compiler, ``POSETRACE_AOT=0``), or for a
+signatures, numpy's and Python's versions and the processor's instruction set (it is
+built for this machine's): an edited kernel is compiled again, never run stale. Where it cannot be built (no C compiler, ``POSETRACE_AOT=0``), or for a
 kernel not exported (the parallel ``fk_batch``), the numba dispatcher is used as
 before: the same function, compiled just in time.
 """
@@ -70,9 +70,10 @@ class Kernels:
         h.update(f"{np.__version__} {sys.version} {sys.platform} {_cpu()}".encode())
         return f"{self.source.stem.lstrip('_')}_aot_{h.hexdigest()[:16]}"
 
-    def path(self) -> Path:
+    def path(self, name: str | None = None) -> Path:
+        """The library's file (``name``: :meth:`name`, when already at hand)."""
         suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-        return Path(kernel_cache_folder(self.source)) / (self.name() + suffix)
+        return Path(kernel_cache_folder(self.source)) / ((name or self.name()) + suffix)
 
     def library(self) -> ModuleType | None:
         """The loaded library, built first if there is none; None where it cannot be
@@ -85,7 +86,8 @@ class Kernels:
         if os.environ.get(ENV_SWITCH, "1") == "0":
             self.failure = f"{ENV_SWITCH}=0"
             return None
-        path = self.path()
+        name = self.name()  # the source and the CPU's flags read once
+        path = self.path(name)
         failed = path.with_suffix(".failed")
         if not path.exists():
             if failed.exists():
@@ -94,14 +96,14 @@ class Kernels:
             try:
                 with _locked(path.with_suffix(".lock")):
                     if not path.exists():  # another process may have built it meanwhile
-                        self._build(path)
+                        self._build(name, path)
             except Exception as exc:  # no compiler, a numba without pycc, a full disk
                 self.failure = f"{type(exc).__name__}: {exc}"
                 with contextlib.suppress(OSError):
                     failed.write_text(self.failure + "\n")
                 return None
         try:
-            spec = importlib.util.spec_from_file_location(self.name(), path)
+            spec = importlib.util.spec_from_file_location(name, path)
             mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
             spec.loader.exec_module(mod)  # type: ignore[union-attr]
         except (ImportError, OSError) as exc:  # a truncated or foreign file
@@ -109,9 +111,9 @@ class Kernels:
             return None
         return mod
 
-    def _build(self, path: Path) -> None:
-        """Compile the exported kernels with numba.pycc into ``path`` (atomically: a
-        reader sees the whole library or none)."""
+    def _build(self, name: str, path: Path) -> None:
+        """Compile the exported kernels with numba.pycc into the module ``name`` at
+        ``path`` (atomically: a reader sees the whole library or none)."""
         import warnings
 
         with warnings.catch_warnings():
@@ -120,7 +122,7 @@ class Kernels:
 
         jit = self.jit()
         with tempfile.TemporaryDirectory(dir=path.parent, prefix=".aot-") as tmp:
-            cc = CC(self.name())
+            cc = CC(name)
             cc.output_dir = tmp
             cc.verbose = False
             cc.target_cpu = "host"  # this machine's (the name's hash has its CPU flags)
